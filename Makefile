@@ -1,0 +1,23 @@
+# Set-up is part of every target: a fresh machine needs nothing but this repo.
+PY ?= python3
+STAMP := .setup.stamp
+
+.PHONY: setup demo test bench lint
+
+$(STAMP): setup.cfg pyproject.toml scripts/setup.sh
+	bash scripts/setup.sh
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m tetpipe demo --out out
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) -m pytest benchmarks -q --benchmark-only
+
+lint: $(STAMP)
+	$(PY) -m ruff check tetpipe tests benchmarks

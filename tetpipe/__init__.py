@@ -1,0 +1,56 @@
+"""tetpipe: from a 3D solid to a finite-element-ready tetrahedral mesh and a solved field.
+
+>>> import tetpipe as tp
+>>> plc = tp.poly.read_poly(tp.poly.CUBE_POLY_TEXT)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from . import errors, mesh, poly
+from .backends import tetrahedralize
+from .errors import (
+    BackendError,
+    BackendTimeout,
+    BackendUnavailable,
+    GeometryError,
+    MeshError,
+    OptionError,
+    PolyFormatError,
+    SolverError,
+    TetpipeError,
+)
+from .mesh import TetMesh
+from .poly import PLC
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "PLC",
+    "TetMesh",
+    "tetrahedralize",
+    "errors",
+    "mesh",
+    "poly",
+    "TetpipeError",
+    "GeometryError",
+    "PolyFormatError",
+    "MeshError",
+    "OptionError",
+    "BackendError",
+    "BackendTimeout",
+    "BackendUnavailable",
+    "SolverError",
+]
+
+# Submodules with heavier imports load on first attribute access, so that
+# `import tetpipe` stays fast (manifold3d, scipy, matplotlib are not touched).
+_LAZY = {"geometry", "quality", "fem", "study", "recommendations", "backends", "formats", "plot", "validate"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'tetpipe' has no attribute {name!r}")

@@ -1,0 +1,131 @@
+"""Meshing backends: a registry of one-function modules.
+
+Each backend module exposes ``tetrahedralize(plc, **options) -> TetMesh`` and
+``available() -> bool`` (plus ``version() -> str``).  Options with one meaning
+across backends: ``max_volume``, ``radius_edge``, ``min_dihedral``, ``timeout``;
+backend-specific options pass through.  A missing backend is an error only when
+it is used (:class:`~tetpipe.errors.BackendUnavailable` with an install hint).
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from types import ModuleType
+from typing import Any, Literal
+
+from ..errors import BackendUnavailable, OptionError
+from ..mesh import TetMesh
+from ..poly import PLC
+
+__all__ = ["BACKENDS", "BackendName", "available", "get", "tetrahedralize"]
+
+BackendName = Literal["tetgen", "tetgen-lib", "pytetwild", "gmsh"]
+
+#: backend name -> (module path, install hint)
+BACKENDS: dict[str, tuple[str, str]] = {
+    "tetgen": (
+        "tetpipe.backends.tetgen",
+        "install the TetGen program: `apt-get install tetgen` (Debian/Ubuntu), or build it from "
+        "https://wias-berlin.de/software/tetgen and put it on PATH or in $TETPIPE_TETGEN",
+    ),
+}
+
+
+def get(name: str) -> ModuleType:
+    """The backend module called `name`; raises if unknown or not installed."""
+    if name not in BACKENDS:
+        raise OptionError(f"unknown backend {name!r}; known backends: {', '.join(sorted(BACKENDS))}")
+    modname, hint = BACKENDS[name]
+    try:
+        mod = importlib.import_module(modname)
+    except ImportError as exc:
+        raise BackendUnavailable(f"backend {name!r} cannot be imported ({exc}); {hint}", backend=name) from None
+    if not mod.available():
+        raise BackendUnavailable(f"backend {name!r} is not available here; {hint}", backend=name)
+    return mod
+
+
+def available() -> list[str]:
+    """Names of the backends usable on this machine, reference (tetgen) first."""
+    names = []
+    for name, (modname, _) in BACKENDS.items():
+        try:
+            mod = importlib.import_module(modname)
+        except ImportError:
+            continue
+        try:
+            ok = bool(mod.available())
+        except Exception:  # a broken optional install must not break the listing
+            ok = False
+        if ok:
+            names.append(name)
+    return names
+
+
+def tetrahedralize(
+    plc: Any,
+    backend: str = "tetgen",
+    *,
+    max_volume: float | None = None,
+    radius_edge: float | None = None,
+    min_dihedral: float | None = None,
+    timeout: float | None = None,
+    check: bool = True,
+    **options: Any,
+) -> TetMesh:
+    """Tetrahedralize a PLC (or anything with a ``to_plc()``, e.g. an Assembly).
+
+    Parameters
+    ----------
+    plc : PLC or Assembly
+    backend : str
+        One of :func:`available`.
+    max_volume : float, optional
+        Global bound on the tet volume (TetGen ``-a``); region bounds apply too.
+    radius_edge : float, optional
+        Bound on circumradius / shortest edge (TetGen ``-q``).
+    min_dihedral : float, optional
+        Bound on the minimum dihedral angle in degrees (TetGen ``-q/``).
+    timeout : float, optional
+        Seconds before the backend is killed (:class:`~tetpipe.errors.BackendTimeout`).
+    check : bool
+        Validate the PLC before meshing (raises on invalid input).
+
+    Returns
+    -------
+    TetMesh
+        With ``info`` holding the backend, its version, options and seconds.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(plc, PLC):
+        to_plc = getattr(plc, "to_plc", None)
+        if to_plc is None:
+            raise OptionError(f"`plc` must be a tetpipe PLC or have a to_plc() method, got {type(plc).__name__}")
+        plc = to_plc()
+    _check_option("max_volume", max_volume)
+    _check_option("radius_edge", radius_edge)
+    _check_option("min_dihedral", min_dihedral)
+    _check_option("timeout", timeout)
+    mod = get(backend)
+    if check:
+        from .. import validate
+
+        validate.validate_plc(plc, backend=backend)
+    mesh = mod.tetrahedralize(
+        plc, max_volume=max_volume, radius_edge=radius_edge, min_dihedral=min_dihedral, timeout=timeout, **options
+    )
+    mesh.info["backend"] = backend
+    mesh.info["seconds_total"] = time.perf_counter() - t0
+    return mesh
+
+
+def _check_option(name: str, value: Any) -> None:
+    if value is None:
+        return
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise OptionError(f"`{name}` must be a number, got {value!r}") from None
+    if not v > 0 or v != v or v == float("inf"):
+        raise OptionError(f"`{name}` must be a positive finite number, got {value!r}")
