@@ -1,0 +1,848 @@
+"""Laplace's equation on a :class:`~tetpipe.mesh.TetMesh`, P1 and P2 Lagrange elements.
+
+Solves ``-div(eps grad V) = 0`` (the paper's Eq. 3, with a piecewise constant
+permittivity per region) with Dirichlet values on marked faces and zero flux on
+every other boundary face.  Assembly is vectorized over tets (batched gradients of
+the barycentric coordinates, one BLAS product for the element matrices, one
+``coo -> csr`` conversion that sums duplicates); Dirichlet dofs are eliminated
+while the COO triplets are built, so the reduced matrix stays symmetric positive
+definite.  Small systems are solved directly (SuperLU), large ones with conjugate
+gradients preconditioned by pyamg's smoothed aggregation.
+
+>>> import numpy as np, tetpipe as tp
+>>> pts = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]])
+>>> tets = np.array([[0, 1, 2, 3], [1, 2, 3, 4]])
+>>> faces, _ = tp.mesh.boundary_faces(tets)
+>>> mesh = tp.TetMesh(pts, tets, faces=faces, face_markers=np.ones(len(faces), np.int32))
+>>> sol = tp.fem.solve_laplace(mesh, dirichlet={1: lambda p: 2 * p[:, 0] - p[:, 2]})
+>>> bool(np.allclose(sol.field(), [-2.0, 0.0, 1.0]))  # E = -grad V
+True
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import warnings
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+import pyamg
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
+import scipy.sparse.linalg as spla
+
+from ._typing import ArrayLike, FloatArray, IntArray
+from .errors import OptionError, SolverError
+from .mesh import TetMesh
+
+if TYPE_CHECKING:  # pragma: no cover
+    import matplotlib.axes
+
+__all__ = ["solve_laplace", "LaplaceSolution", "Section", "DIRECT_MAX_DOFS"]
+
+log = logging.getLogger(__name__)
+
+DirichletValue = float | Callable[[FloatArray], ArrayLike]
+SolverName = Literal["auto", "direct", "cg"]
+
+#: "auto" uses the sparse direct solver up to this many unknowns, AMG-CG above.
+DIRECT_MAX_DOFS = 20_000
+
+#: local edges of a tet (vertex pairs); P2 dof 4 + e sits at the midpoint of edge e.
+TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]], dtype=np.int64)
+#: local edges of a triangle face
+TRI_EDGES = np.array([[0, 1], [1, 2], [0, 2]], dtype=np.int64)
+#: our local P2 dof order -> VTK_QUADRATIC_TETRA order (edges 01, 12, 02, 03, 13, 23)
+_VTK_TETRA10 = np.array([0, 1, 2, 3, 4, 7, 5, 6, 8, 9], dtype=np.int64)
+
+
+# ---------------------------------------------------------------------------------------
+# reference-element tables
+# ---------------------------------------------------------------------------------------
+def _grad_coeffs(order: int) -> np.ndarray:
+    """(nb, 4, 4) table A with grad(phi_a) = sum_{k,l} A[a, k, l] * lam_l * grad(lam_k).
+
+    P1: phi_i = lam_i, so grad phi_i = grad lam_i = sum_l lam_l grad lam_i.
+    P2: phi_i = lam_i (2 lam_i - 1) -> (4 lam_i - sum_l lam_l) grad lam_i;
+        phi_ij = 4 lam_i lam_j -> 4 lam_i grad lam_j + 4 lam_j grad lam_i.
+    """
+    if order == 1:
+        a = np.zeros((4, 4, 4))
+        for i in range(4):
+            a[i, i, :] = 1.0
+        return a
+    a = np.zeros((10, 4, 4))
+    for i in range(4):
+        a[i, i, :] = -1.0
+        a[i, i, i] += 4.0
+    for e, (i, j) in enumerate(TET_EDGES):
+        a[4 + e, j, i] += 4.0
+        a[4 + e, i, j] += 4.0
+    return a
+
+
+def _stiffness_table(order: int) -> np.ndarray:
+    """(nb*nb, 16) table T with K_e[a, b] = vol * sum_{kq} T[ab, kq] (grad lam_k . grad lam_q).
+
+    Uses the exact integral of lam_l lam_n over a tet: vol (1 + delta_ln) / 20.
+    """
+    a = _grad_coeffs(order)
+    mass = (np.ones((4, 4)) + np.eye(4)) / 20.0
+    t = np.einsum("akl,bqn,ln->abkq", a, a, mass)
+    nb = a.shape[0]
+    return t.reshape(nb * nb, 16)
+
+
+def _basis_values(order: int, bary: FloatArray) -> FloatArray:
+    """(q, nb) basis functions at barycentric points `bary` (q, 4)."""
+    if order == 1:
+        return bary.copy()
+    v = np.empty((len(bary), 10))
+    v[:, :4] = bary * (2.0 * bary - 1.0)
+    v[:, 4:] = 4.0 * bary[:, TET_EDGES[:, 0]] * bary[:, TET_EDGES[:, 1]]
+    return v
+
+
+def _barycentric_gradients(points: FloatArray, tets: IntArray) -> tuple[FloatArray, FloatArray]:
+    """Gradients of the barycentric coordinates and volumes.
+
+    Returns
+    -------
+    grads : (m, 4, 3) float64
+        ``grads[t, k]`` is grad(lam_k) on tet t (constant).
+    vol : (m,) float64
+        Signed volume (positive for a positively oriented tet).
+    """
+    p = points[tets]
+    e1, e2, e3 = (p[:, k] - p[:, 0] for k in (1, 2, 3))
+    # grad lam_1 = (e2 x e3) / det etc., det = e1 . (e2 x e3) = 6 vol
+    c1, c2, c3 = np.cross(e2, e3), np.cross(e3, e1), np.cross(e1, e2)
+    det = np.einsum("ij,ij->i", e1, c1)
+    g = np.empty((len(tets), 4, 3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+    g[:, 1] = c1 * inv[:, None]
+    g[:, 2] = c2 * inv[:, None]
+    g[:, 3] = c3 * inv[:, None]
+    g[:, 0] = -(g[:, 1] + g[:, 2] + g[:, 3])
+    return g, det / 6.0
+
+
+def _element_matrices(grads: FloatArray, weight: FloatArray, table: FloatArray) -> FloatArray:
+    """(m, nb, nb) element stiffness matrices; `weight` (m,) is eps * vol."""
+    gg = np.einsum("mkx,mqx->mkq", grads, grads).reshape(len(grads), 16)
+    nb = int(round(np.sqrt(table.shape[0])))
+    k = gg @ table.T
+    k *= weight[:, None]
+    return k.reshape(len(grads), nb, nb)
+
+
+# ---------------------------------------------------------------------------------------
+# dofs
+# ---------------------------------------------------------------------------------------
+def _edges(tets: IntArray, n_points: int) -> tuple[IntArray, IntArray]:
+    """Unique edges of the tets.
+
+    Returns
+    -------
+    edges : (e, 2) int64
+        Sorted vertex pairs, lexicographically sorted.
+    tet_edges : (m, 6) int64
+        Edge id of each local edge (order of ``TET_EDGES``).
+    """
+    e = np.sort(tets[:, TET_EDGES], axis=2).reshape(-1, 2)
+    key = e[:, 0] * np.int64(n_points) + e[:, 1]
+    uniq, inv = np.unique(key, return_inverse=True)
+    edges = np.stack([uniq // n_points, uniq % n_points], axis=1)
+    return edges, inv.reshape(len(tets), 6)
+
+
+def _lookup_edges(pairs: IntArray, edges: IntArray, n_points: int) -> IntArray:
+    """(k,) edge ids of the vertex pairs (k, 2) in the sorted `edges`; -1 if absent."""
+    s = np.sort(pairs, axis=1)
+    key = s[:, 0] * np.int64(n_points) + s[:, 1]
+    ekey = edges[:, 0] * np.int64(n_points) + edges[:, 1]
+    pos = np.searchsorted(ekey, key)
+    pos = np.minimum(pos, len(ekey) - 1)
+    return np.where(ekey[pos] == key, pos, -1)
+
+
+def _permittivity(mesh: TetMesh, permittivity: Any) -> FloatArray:
+    """(m,) permittivity of each tet."""
+    m = mesh.n_tets
+    if permittivity is None:
+        return np.ones(m)
+    if isinstance(permittivity, Mapping):
+        regions = mesh.regions
+        missing = [int(r) for r in regions if int(r) not in permittivity]
+        if missing:
+            raise OptionError(
+                f"`permittivity` has no value for region attribute(s) {missing}; "
+                f"the mesh has regions {regions.tolist()}, the mapping gives {sorted(permittivity)}"
+            )
+        lut_keys = np.array(sorted(int(k) for k in permittivity), dtype=np.int64)
+        lut_vals = np.array([float(permittivity[k]) for k in lut_keys], dtype=np.float64)
+        eps = lut_vals[np.searchsorted(lut_keys, mesh.tet_regions)]
+    elif np.ndim(permittivity) == 0:
+        eps = np.full(m, float(permittivity))
+    else:
+        eps = np.asarray(permittivity, dtype=np.float64)
+        if eps.shape != (m,):
+            raise OptionError(
+                f"`permittivity` must be a number, a {{region: value}} mapping or shape ({m},), got {eps.shape}"
+            )
+    if not np.all(np.isfinite(eps)) or np.any(eps <= 0):
+        bad = np.flatnonzero(~(np.isfinite(eps) & (eps > 0)))
+        raise OptionError(
+            f"`permittivity` must be finite and > 0; tet {bad[0]} (region {int(mesh.tet_regions[bad[0]])}) "
+            f"gets {eps[bad[0]]!r}"
+        )
+    return eps
+
+
+def _dirichlet_values(
+    mesh: TetMesh,
+    dirichlet: Mapping[int, DirichletValue],
+    order: int,
+    edges: IntArray | None,
+    dof_points: Callable[[IntArray], FloatArray],
+    n_dofs: int,
+) -> tuple[np.ndarray, FloatArray]:
+    """Dirichlet mask (n_dofs,) bool and values (n_dofs,) float64 (0 where free)."""
+    if not isinstance(dirichlet, Mapping) or len(dirichlet) == 0:
+        raise SolverError(
+            "no Dirichlet data: `dirichlet` must map at least one face marker to a value, "
+            "e.g. {1: 3500.0, 2: 0.0}; with zero flux everywhere the potential is defined only up to a constant"
+        )
+    present = mesh.markers
+    is_d = np.zeros(n_dofs, bool)
+    vals = np.zeros(n_dofs)
+    n = mesh.n_points
+    for marker, value in dirichlet.items():
+        try:
+            mk = int(marker)
+        except (TypeError, ValueError):
+            raise OptionError(f"Dirichlet keys must be integer face markers, got {marker!r}") from None
+        sel = mesh.faces[mesh.face_markers == mk]
+        if len(sel) == 0:
+            raise SolverError(
+                f"Dirichlet marker {mk} is not a face marker of the mesh; "
+                f"markers present: {present.tolist()} ({len(mesh.faces)} faces)"
+            )
+        dofs = np.unique(sel)
+        if order == 2:
+            eid = _lookup_edges(sel[:, TRI_EDGES].reshape(-1, 2), edges, n)
+            if np.any(eid < 0):
+                raise SolverError(f"faces with marker {mk} have edges that are not edges of any tet")
+            dofs = np.concatenate([dofs, n + np.unique(eid)])
+        if callable(value):
+            xyz = dof_points(dofs)
+            try:
+                g = np.asarray(value(xyz), dtype=np.float64)
+            except Exception as exc:
+                raise OptionError(f"the Dirichlet function for marker {mk} failed on points (k, 3): {exc}") from exc
+            if g.ndim == 0:
+                g = np.full(len(dofs), float(g))
+            if g.shape != (len(dofs),):
+                raise OptionError(
+                    f"the Dirichlet function for marker {mk} must map points (k, 3) to (k,), "
+                    f"got shape {g.shape} for k = {len(dofs)}"
+                )
+        else:
+            try:
+                g = np.full(len(dofs), float(value))
+            except (TypeError, ValueError):
+                raise OptionError(
+                    f"the Dirichlet value for marker {mk} must be a number or a function of points, got {value!r}"
+                ) from None
+        if not np.all(np.isfinite(g)):
+            raise OptionError(f"the Dirichlet values for marker {mk} are not all finite")
+        clash = is_d[dofs] & (np.abs(vals[dofs] - g) > 1e-12 * np.maximum(1.0, np.abs(g)))
+        if np.any(clash):
+            warnings.warn(
+                f"{int(clash.sum())} dofs lie on faces of marker {mk} and of an earlier marker with a "
+                f"different value; the value of marker {mk} (later in `dirichlet`) is used",
+                stacklevel=3,
+            )
+        is_d[dofs] = True
+        vals[dofs] = g
+    return is_d, vals
+
+
+def _check_floating(mesh: TetMesh, is_d_vertex: np.ndarray, used: np.ndarray) -> None:
+    """Raise if a connected component of the tets has no Dirichlet vertex."""
+    n, tets = mesh.n_points, mesh.tets
+    # vertices 0-1, 0-2, 0-3 of each tet connect all four of them
+    rows = np.repeat(tets[:, 0], 3)
+    cols = tets[:, 1:].reshape(-1)
+    g = sp.coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(n, n)).tocsr()
+    ncomp, label = csgraph.connected_components(g, directed=False)
+    if ncomp == 1 and np.any(is_d_vertex):
+        return
+    has_d = np.zeros(ncomp, bool)
+    has_d[label[is_d_vertex]] = True
+    comp_used = np.zeros(ncomp, bool)
+    comp_used[label[used]] = True
+    floating = np.flatnonzero(comp_used & ~has_d)
+    if len(floating):
+        tet_comp = label[tets[:, 0]]
+        bad = np.isin(tet_comp, floating)
+        regs = np.unique(mesh.tet_regions[bad]).tolist()
+        raise SolverError(
+            f"{len(floating)} of {int(comp_used.sum())} connected parts of the mesh have no Dirichlet face "
+            f"(floating: {int(bad.sum())} tets, region attribute(s) {regs}, e.g. tet {int(np.flatnonzero(bad)[0])}); "
+            "their potential is undetermined - add a Dirichlet marker on each part"
+        )
+
+
+# ---------------------------------------------------------------------------------------
+# solve
+# ---------------------------------------------------------------------------------------
+def solve_laplace(
+    mesh: TetMesh,
+    dirichlet: Mapping[int, DirichletValue],
+    permittivity: float | Mapping[int, float] | ArrayLike | None = None,
+    order: int = 1,
+    rtol: float = 1e-10,
+    solver: SolverName = "auto",
+    maxiter: int = 1000,
+) -> LaplaceSolution:
+    """Solve ``-div(eps grad V) = 0`` with Dirichlet data on marked faces.
+
+    Parameters
+    ----------
+    mesh : TetMesh
+        Positively oriented tets; ``faces``/``face_markers`` carry the markers.
+    dirichlet : dict {int: float or callable}
+        Face marker -> value on the dofs of those faces: a number, or a function
+        ``points (k, 3) -> (k,)`` evaluated at the dof positions (vertices; for
+        ``order=2`` also edge midpoints).  Later entries win on shared dofs (with
+        a warning if the values differ).  Faces not listed are zero-flux.
+    permittivity : float, dict {int: float}, (m,) float64 or None
+        Constant, per region attribute (``tet_regions``; every region needs a
+        value), or per tet.  None means 1: results are in the caller's units.
+    order : {1, 2}
+        Lagrange degree; P2 has one dof per vertex and one per edge midpoint.
+    rtol : float
+        Relative residual ``||b - A x|| / ||b||`` required of the iterative solver.
+    solver : {"auto", "direct", "cg"}
+        "direct": SuperLU; "cg": CG preconditioned with pyamg smoothed
+        aggregation; "auto": direct up to :data:`DIRECT_MAX_DOFS` unknowns.
+    maxiter : int
+        Iteration cap for "cg".
+
+    Returns
+    -------
+    LaplaceSolution
+
+    Raises
+    ------
+    SolverError
+        Empty Dirichlet data, an unknown marker, a part of the mesh without
+        Dirichlet data (floating), or CG not reaching `rtol`.
+    OptionError
+        Bad `order`, `solver`, `rtol`, permittivity or Dirichlet values.
+    """
+    t_start = time.perf_counter()
+    if order not in (1, 2):
+        raise OptionError(f"`order` must be 1 or 2, got {order!r}")
+    if solver not in ("auto", "direct", "cg"):
+        raise OptionError(f"`solver` must be 'auto', 'direct' or 'cg', got {solver!r}")
+    if not (np.isfinite(rtol) and 0 < rtol < 1):
+        raise OptionError(f"`rtol` must be in (0, 1), got {rtol!r}")
+    if not isinstance(mesh, TetMesh):
+        raise OptionError(f"`mesh` must be a TetMesh, got {type(mesh).__name__}")
+    if mesh.n_tets == 0:
+        raise SolverError("the mesh has no tetrahedra")
+    seconds: dict[str, float] = {}
+    points, tets = mesh.points, mesh.tets
+    n = mesh.n_points
+
+    # ---- dofs
+    t0 = time.perf_counter()
+    if order == 2:
+        edges, tet_edges = _edges(tets, n)
+        tet_dofs = np.concatenate([tets, n + tet_edges], axis=1)
+        n_dofs = n + len(edges)
+    else:
+        edges = None
+        tet_dofs = tets
+        n_dofs = n
+
+    def dof_points(d: IntArray) -> FloatArray:
+        d = np.asarray(d)
+        out = np.empty((len(d), 3))
+        v = d < n
+        out[v] = points[d[v]]
+        if edges is not None and np.any(~v):
+            e = edges[d[~v] - n]
+            out[~v] = 0.5 * (points[e[:, 0]] + points[e[:, 1]])
+        return out
+
+    eps = _permittivity(mesh, permittivity)
+    is_d, g = _dirichlet_values(mesh, dirichlet, order, edges, dof_points, n_dofs)
+    used = np.zeros(n, bool)
+    used[tets.reshape(-1)] = True
+    _check_floating(mesh, is_d[:n], used)
+    used_dof = np.zeros(n_dofs, bool)
+    used_dof[:n] = used
+    used_dof[n:] = True
+    free = used_dof & ~is_d
+    fmap = np.full(n_dofs, -1, dtype=np.int64)
+    n_free = int(free.sum())
+    fmap[free] = np.arange(n_free)
+    seconds["dofs"] = time.perf_counter() - t0
+
+    # ---- assembly with elimination of the Dirichlet dofs (symmetric: K_II u_I = -K_ID g_D)
+    t0 = time.perf_counter()
+    grads, vol = _barycentric_gradients(points, tets)
+    if np.any(vol <= 0):
+        bad = np.flatnonzero(vol <= 0)
+        raise SolverError(
+            f"{len(bad)} tets are not positively oriented (first: tet {bad[0]}, volume {vol[bad[0]]:.3g}); "
+            "use TetMesh.oriented()"
+        )
+    ke = _element_matrices(grads, eps * vol, _stiffness_table(order))
+    nb = tet_dofs.shape[1]
+    idx_t = np.int32 if n_dofs < 2**31 - 1 else np.int64
+    fl = fmap.astype(idx_t)[tet_dofs]  # (m, nb) free index or -1
+    r = np.repeat(fl, nb, axis=1).reshape(-1)
+    c = np.tile(fl, (1, nb)).reshape(-1)
+    data = ke.reshape(-1)
+    keep = (r >= 0) & (c >= 0)
+    a = sp.coo_matrix((data[keep], (r[keep], c[keep])), shape=(n_free, n_free)).tocsr()
+    # right-hand side: -sum over free rows of K_rc g_c for Dirichlet columns c
+    gl = g[tet_dofs]  # (m, nb), zero at free dofs
+    dl = is_d[tet_dofs]
+    contrib = -np.einsum("mij,mj->mi", ke, np.where(dl, gl, 0.0))
+    rows_f = fl >= 0
+    b = np.bincount(fl[rows_f], weights=contrib[rows_f], minlength=n_free)
+    del r, c, data, keep
+    seconds["assemble"] = time.perf_counter() - t0
+
+    # ---- solve
+    x = np.zeros(n_free)
+    iterations = 0
+    nb_norm = float(np.linalg.norm(b))
+    method = solver if solver != "auto" else ("direct" if n_free <= DIRECT_MAX_DOFS else "cg")
+    seconds["setup"] = 0.0
+    t0 = time.perf_counter()
+    if n_free == 0 or nb_norm == 0.0:
+        method = "none"
+    elif method == "direct":
+        x = spla.spsolve(a.tocsc(), b, permc_spec="MMD_AT_PLUS_A")
+    else:
+        ml = pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=500)
+        prec = ml.aspreconditioner(cycle="V")
+        seconds["setup"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        count = [0]
+
+        def _cb(_xk: FloatArray) -> None:
+            count[0] += 1
+
+        x, info_cg = spla.cg(a, b, rtol=rtol, atol=0.0, maxiter=maxiter, M=prec, callback=_cb)
+        iterations = count[0]
+        if info_cg != 0:
+            res = float(np.linalg.norm(b - a @ x)) / nb_norm
+            raise SolverError(
+                f"CG with AMG did not reach rtol={rtol:g} in {maxiter} iterations (relative residual {res:.3g}); "
+                "check the mesh quality or raise `maxiter`"
+            )
+    seconds["solve"] = time.perf_counter() - t0
+    residual = float(np.linalg.norm(b - a @ x)) / nb_norm if nb_norm > 0 else 0.0
+    values = np.where(is_d, g, 0.0)
+    values[free] = x
+    values[~used_dof] = np.nan
+    seconds["total"] = time.perf_counter() - t_start
+    info = {
+        "order": order,
+        "solver": method,
+        "n_dofs": n_dofs,
+        "n_free": n_free,
+        "n_dirichlet": int(is_d.sum()),
+        "nnz": int(a.nnz),
+        "iterations": iterations,
+        "residual": residual,
+        "rtol": rtol,
+        "seconds": seconds,
+    }
+    if not np.all(used):
+        info["unused_points"] = int((~used).sum())
+        warnings.warn(f"{info['unused_points']} points are used by no tet; their potential is NaN", stacklevel=2)
+    log.debug("solve_laplace: %s", info)
+    return LaplaceSolution(
+        mesh=mesh,
+        order=order,
+        values=values,
+        tet_dofs=tet_dofs,
+        edges=edges,
+        permittivity=eps,
+        dirichlet_mask=is_d,
+        info=info,
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# sections
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Section:
+    """The cut of a tet mesh by a plane.
+
+    Parameters
+    ----------
+    origin, normal : (3,) float64
+        The plane (normal has unit length).
+    axes : (2, 3) float64
+        Orthonormal in-plane directions; ``uv = (points - origin) @ axes.T``.
+    points : (p, 3) float64
+        Cut points: mesh vertices on the plane and edge/plane intersections (each once).
+    uv : (p, 2) float64
+        In-plane coordinates of `points`.
+    values : (p,) float64
+        Potential interpolated at `points` (exact for the element: linear on P1
+        edges, quadratic on P2 edges).
+    polygons : (q, 4) int64
+        Convex cut polygons (rows into `points`, counter-clockwise about
+        `normal`); triangles have -1 in the last column.  A mesh face lying in the
+        plane is listed once.
+    polygon_tets : (q,) int64
+        The tet each polygon comes from.
+    tets : (c,) int64
+        Tets crossing or touching the plane (a vertex within `tol`), sorted.
+    """
+
+    origin: FloatArray
+    normal: FloatArray
+    axes: FloatArray
+    points: FloatArray
+    uv: FloatArray
+    values: FloatArray
+    polygons: IntArray
+    polygon_tets: IntArray
+    tets: IntArray
+
+    @property
+    def n_tets(self) -> int:
+        """Number of tets crossing or touching the plane."""
+        return len(self.tets)
+
+    def triangles(self) -> IntArray:
+        """(t, 3) int64 fan triangulation of `polygons`."""
+        p = self.polygons
+        tri = p[:, [0, 1, 2]]
+        quad = p[p[:, 3] >= 0]
+        return np.concatenate([tri, quad[:, [0, 2, 3]]])
+
+    def area(self) -> float:
+        """Total area of the cut polygons."""
+        t = self.triangles()
+        q = self.uv[t]
+        d1, d2 = q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]
+        return float(0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]).sum())
+
+
+def _plane_axes(normal: FloatArray) -> FloatArray:
+    """(2, 3) orthonormal in-plane axes, right-handed with `normal`."""
+    k = int(np.argmin(np.abs(normal)))
+    helper = np.zeros(3)
+    helper[k] = 1.0
+    u = np.cross(helper, normal)
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    return np.stack([u, v])
+
+
+# ---------------------------------------------------------------------------------------
+# solution
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class LaplaceSolution:
+    """The discrete potential and what is derived from it.
+
+    Parameters
+    ----------
+    mesh : TetMesh
+    order : int
+        1 or 2.
+    values : (n_dofs,) float64
+        All dofs: vertices first, then (P2) edge midpoints in the order of `edges`.
+    tet_dofs : (m, 4) or (m, 10) int64
+        Dofs of each tet (P2: vertices, then edges 01, 02, 03, 12, 13, 23).
+    edges : (e, 2) int64 or None
+        P2 edges (sorted vertex pairs).
+    permittivity : (m,) float64
+    dirichlet_mask : (n_dofs,) bool
+    info : dict
+        ``order``, ``solver``, ``n_dofs``, ``n_free``, ``n_dirichlet``, ``nnz``,
+        ``iterations``, ``residual`` (relative), ``rtol``, ``seconds`` per phase
+        (``dofs``, ``assemble``, ``setup``, ``solve``, ``total``).
+    """
+
+    mesh: TetMesh
+    order: int
+    values: FloatArray
+    tet_dofs: IntArray
+    edges: IntArray | None
+    permittivity: FloatArray
+    dirichlet_mask: np.ndarray
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("values", "tet_dofs", "permittivity", "dirichlet_mask"):
+            getattr(self, name).setflags(write=False)
+
+    @property
+    def potential(self) -> FloatArray:
+        """(n_points,) float64 potential at the mesh vertices."""
+        return self.values[: self.mesh.n_points]
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, bary: ArrayLike) -> FloatArray:
+        """(m, q) potential at barycentric points `bary` (q, 4) of every tet."""
+        lam = np.atleast_2d(np.asarray(bary, dtype=np.float64))
+        return self.values[self.tet_dofs] @ _basis_values(self.order, lam).T
+
+    def gradient(self, bary: ArrayLike) -> FloatArray:
+        """(m, q, 3) grad V at barycentric points `bary` (q, 4) of every tet."""
+        lam = np.atleast_2d(np.asarray(bary, dtype=np.float64))
+        grads, _ = _barycentric_gradients(self.mesh.points, self.mesh.tets)
+        coef = np.einsum("akl,ql->qak", _grad_coeffs(self.order), lam)  # (q, nb, 4)
+        ue = self.values[self.tet_dofs]  # (m, nb)
+        w = np.einsum("ma,qak->mqk", ue, coef)  # (m, q, 4)
+        return np.einsum("mqk,mkx->mqx", w, grads)
+
+    def field(self, where: Literal["centroid", "vertices"] = "centroid") -> FloatArray:
+        """Electric field E = -grad V per tet.
+
+        Parameters
+        ----------
+        where : {"centroid", "vertices"}
+            "centroid": (m, 3), E at each tet's centroid (exact for P1, where E is
+            constant).  "vertices": (m, 4, 3), E at the tet's four vertices, which
+            define it completely for P2 (E is linear in each tet).
+        """
+        if where == "centroid":
+            return -self.gradient(np.full((1, 4), 0.25))[:, 0]
+        if where == "vertices":
+            return -self.gradient(np.eye(4))
+        raise OptionError(f"`where` must be 'centroid' or 'vertices', got {where!r}")
+
+    def tet_energy(self) -> FloatArray:
+        """(m,) float64 energy 1/2 int eps |grad V|^2 over each tet."""
+        grads, vol = _barycentric_gradients(self.mesh.points, self.mesh.tets)
+        ue = self.values[self.tet_dofs]
+        ke = _element_matrices(grads, self.permittivity * vol, _stiffness_table(self.order))
+        return 0.5 * np.einsum("mi,mij,mj->m", ue, ke, ue)
+
+    def energy(self) -> float:
+        """Field energy 1/2 int eps |grad V|^2 dx over the mesh (exact for the discrete V)."""
+        return float(self.tet_energy().sum())
+
+    def capacitance(self, voltage: float | None = None) -> float:
+        """2 x energy / voltage^2, in the units of the permittivity given.
+
+        Parameters
+        ----------
+        voltage : float, optional
+            The voltage difference; default: max - min of the Dirichlet values.
+        """
+        if voltage is None:
+            gd = self.values[self.dirichlet_mask]
+            voltage = float(gd.max() - gd.min()) if len(gd) else 0.0
+        if voltage == 0:
+            raise SolverError("the voltage difference is zero: the capacitance is undefined")
+        return 2.0 * self.energy() / float(voltage) ** 2
+
+    # ------------------------------------------------------------------ sections
+    def section(self, origin: ArrayLike, normal: ArrayLike, tol: float | None = None) -> Section:
+        """The cut of the mesh by the plane through `origin` with normal `normal`.
+
+        Parameters
+        ----------
+        origin : (3,) float64
+        normal : (3,) float64
+            Need not be unit length.
+        tol : float, optional
+            A vertex within `tol` of the plane counts as on it (default: 1e-12 x
+            the bounding-box diagonal).
+
+        Returns
+        -------
+        Section
+        """
+        o = np.asarray(origin, dtype=np.float64).reshape(3)
+        nrm = np.asarray(normal, dtype=np.float64).reshape(3)
+        ln = np.linalg.norm(nrm)
+        if not np.isfinite(ln) or ln == 0:
+            raise OptionError(f"`normal` must be a non-zero vector, got {nrm.tolist()}")
+        nrm = nrm / ln
+        pts, tets, n = self.mesh.points, self.mesh.tets, self.mesh.n_points
+        if tol is None:
+            tol = 1e-12 * float(np.linalg.norm(pts.max(0) - pts.min(0)))
+        d = (pts - o) @ nrm
+        s = np.where(d > tol, 1, np.where(d < -tol, -1, 0)).astype(np.int8)
+        st = s[tets]
+        hit = np.flatnonzero((st.min(1) <= 0) & (st.max(1) >= 0))
+        axes = _plane_axes(nrm)
+        if len(hit) == 0:
+            e2 = np.zeros((0, 2))
+            e3 = np.zeros((0, 3))
+            return Section(o, nrm, axes, e3, e2, np.zeros(0), np.zeros((0, 4), np.int64), np.zeros(0, np.int64), hit)
+        th = tets[hit]
+        sh = st[hit].astype(np.int64)
+        # 10 candidates per tet: 4 vertices (on the plane) and 6 edges (strictly crossing)
+        vi = np.concatenate([th, th[:, TET_EDGES[:, 0]]], axis=1)  # (c, 10)
+        vj = np.concatenate([th, th[:, TET_EDGES[:, 1]]], axis=1)
+        valid = np.concatenate([sh == 0, sh[:, TET_EDGES[:, 0]] * sh[:, TET_EDGES[:, 1]] < 0], axis=1)
+        lo, hi = np.minimum(vi, vj), np.maximum(vi, vj)
+        key = lo * np.int64(n) + hi
+        ci, cj = np.nonzero(valid)
+        ukey, inv = np.unique(key[ci, cj], return_inverse=True)
+        a, b = ukey // n, ukey % n
+        da, db = d[a], d[b]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(a == b, 0.0, da / (da - db))
+        cut = pts[a] + t[:, None] * (pts[b] - pts[a])
+        vals = (1 - t) * self.values[a] + t * self.values[b]
+        if self.order == 2:
+            # V along an edge is quadratic: nodal values at t = 0, 1 and the midpoint dof
+            on_edge = a != b
+            eid = _lookup_edges(np.stack([a[on_edge], b[on_edge]], 1), self.edges, n)
+            tt = t[on_edge]
+            vals[on_edge] = (
+                self.values[a[on_edge]] * (1 - tt) * (1 - 2 * tt)
+                + self.values[b[on_edge]] * tt * (2 * tt - 1)
+                + self.values[n + eid] * 4 * tt * (1 - tt)
+            )
+        uv = (cut - o) @ axes.T
+        # polygons: order each tet's cut points by angle about their centroid
+        pid = np.full(valid.shape, -1, np.int64)
+        pid[ci, cj] = inv
+        cnt = valid.sum(1)
+        poly_rows = np.flatnonzero(cnt >= 3)
+        pp = pid[poly_rows]
+        pv = pp >= 0
+        puv = uv[np.where(pv, pp, 0)]
+        cen = (puv * pv[..., None]).sum(1) / cnt[poly_rows, None]
+        ang = np.arctan2(puv[..., 1] - cen[:, None, 1], puv[..., 0] - cen[:, None, 0])
+        ang = np.where(pv, ang, np.inf)
+        order = np.argsort(ang, axis=1)[:, :4]
+        polys = np.take_along_axis(pp, order, axis=1)
+        # a face in the plane is cut from both of its tets: keep it once
+        skey = np.sort(np.where(polys >= 0, polys, np.iinfo(np.int64).max), axis=1)
+        _, first = np.unique(skey, axis=0, return_index=True)
+        first = np.sort(first)
+        return Section(
+            origin=o,
+            normal=nrm,
+            axes=axes,
+            points=cut,
+            uv=uv,
+            values=vals,
+            polygons=polys[first],
+            polygon_tets=hit[poly_rows][first],
+            tets=hit,
+        )
+
+    def plot_section(
+        self,
+        origin: ArrayLike,
+        normal: ArrayLike,
+        ax: matplotlib.axes.Axes | None = None,
+        *,
+        levels: int | ArrayLike = 20,
+        lines: int | ArrayLike | None = 10,
+        vmin: float | None = None,
+        vmax: float | None = None,
+        cmap: str = "viridis",
+        colorbar: bool = True,
+        edges: bool = False,
+    ) -> matplotlib.axes.Axes:
+        """Filled contours of the potential on a plane cut, with equipotential lines.
+
+        Parameters
+        ----------
+        origin, normal : (3,) float64
+            The plane, as in :meth:`section`.
+        ax : matplotlib Axes, optional
+            Drawn into; a new figure otherwise.
+        levels : int or (L,) float64
+            Filled-contour levels (count between `vmin` and `vmax`, or the values).
+        lines : int or (L,) float64 or None
+            Equipotential lines (count or values); None draws none.
+        vmin, vmax : float, optional
+            Colour range (default: the Dirichlet values' range), so several panels
+            can share one scale.
+        cmap : str
+        colorbar : bool
+        edges : bool
+            Also draw the cut polygons' outlines.
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+        """
+        import matplotlib.pyplot as plt
+        from matplotlib.tri import Triangulation
+
+        sec = self.section(origin, normal)
+        if ax is None:
+            _, ax = plt.subplots(figsize=(5, 4))
+        if len(sec.polygons) == 0:
+            raise SolverError("the plane does not cut the mesh")
+        gd = self.values[self.dirichlet_mask]
+        lo = float(gd.min()) if vmin is None else float(vmin)
+        hi = float(gd.max()) if vmax is None else float(vmax)
+        if hi <= lo:
+            hi = lo + 1.0
+        tri = Triangulation(sec.uv[:, 0], sec.uv[:, 1], sec.triangles())
+        lv = np.linspace(lo, hi, int(levels) + 1) if np.ndim(levels) == 0 else np.asarray(levels)
+        cs = ax.tricontourf(tri, sec.values, levels=lv, cmap=cmap, vmin=lo, vmax=hi, extend="both")
+        if lines is not None:
+            ll = np.linspace(lo, hi, int(lines) + 2)[1:-1] if np.ndim(lines) == 0 else np.asarray(lines)
+            ax.tricontour(tri, sec.values, levels=ll, colors="k", linewidths=0.6)
+        if edges:
+            ax.triplot(tri, color="0.5", linewidth=0.2)
+        if colorbar:
+            ax.figure.colorbar(cs, ax=ax, label="potential")
+        ax.set_aspect("equal")
+        ax.set_title(f"{sec.n_tets} tets cross or touch the plane")
+        return ax
+
+    # ------------------------------------------------------------------ output
+    def save(self, path: str | Path) -> Path:
+        """Write a VTU file: ``potential`` point data; ``field`` (E at centroids), ``region`` cell data.
+
+        P1 is written as ``tetra`` cells on the mesh vertices; P2 as ``tetra10``
+        cells with the edge midpoints appended to the points.  The file is written
+        under a temporary name and renamed into place.
+        """
+        import meshio
+
+        from ._io import atomic_path
+
+        path = Path(path)
+        if path.suffix.lower() != ".vtu":
+            raise OptionError(f"LaplaceSolution.save writes VTU; the path must end in .vtu, got {path.name!r}")
+        pts = self.mesh.points
+        if self.order == 2:
+            mid = 0.5 * (pts[self.edges[:, 0]] + pts[self.edges[:, 1]])
+            pts = np.concatenate([pts, mid])
+            cells = [("tetra10", np.asarray(self.tet_dofs)[:, _VTK_TETRA10])]
+        else:
+            cells = [("tetra", np.asarray(self.mesh.tets))]
+        out = meshio.Mesh(
+            pts,
+            cells,
+            point_data={"potential": np.asarray(self.values)},
+            cell_data={"field": [self.field()], "region": [np.asarray(self.mesh.tet_regions)]},
+        )
+        with atomic_path(path) as tmp:
+            meshio.write(tmp, out, file_format="vtu")
+        return path
