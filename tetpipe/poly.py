@@ -282,3 +282,679 @@ class PLC:
             f"PLC(name={self.name!r}, points={self.n_points}, facets={self.n_facets}, "
             f"polygons={self.n_polygons}, holes={len(self.holes)}, regions={len(self.regions)})"
         )
+
+
+# ====================================================================== file formats
+# TetGen's file formats (TetGen manual, section 5.2): .node, .poly, .smesh, .ele,
+# .face, .edge, .neigh.  Readers accept '#' comments and blank lines anywhere and
+# 0- or 1-based numbering (decided, as TetGen does, by the first index in the file).
+# Writers use repr precision ('%.17g') so a round trip is exact, and write to a
+# temporary file that is renamed into place.
+
+import os  # noqa: E402
+import re  # noqa: E402
+import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import NamedTuple  # noqa: E402
+
+from ._io import atomic_write  # noqa: E402
+from .errors import PolyFormatError  # noqa: E402
+
+__all__ += [
+    "read_poly",
+    "write_poly",
+    "read_smesh",
+    "write_smesh",
+    "read_node",
+    "write_node",
+    "read_ele",
+    "write_ele",
+    "read_face",
+    "write_face",
+    "read_edge",
+    "read_neigh",
+    "NodeData",
+    "TableData",
+]
+
+_MAX_COUNT = 10**10  # a declared count beyond this is surely garbage
+
+
+class NodeData(NamedTuple):
+    """The content of a ``.node`` file."""
+
+    points: FloatArray  #: (n, 3)
+    attributes: FloatArray  #: (n, a)
+    markers: Int32Array | None  #: (n,) or None when the file has no marker column
+    first_index: int  #: 0 or 1 (numbering base)
+
+
+class TableData(NamedTuple):
+    """The content of a ``.ele``/``.face``/``.edge``/``.neigh`` file (0-based indices)."""
+
+    cells: IntArray  #: (m, k) vertex (or neighbour) ids, 0-based
+    attributes: FloatArray  #: (m, a) (``.ele`` attributes; ``.face``/``.edge`` markers as floats)
+    first_index: int
+
+
+def _read_bytes(path: str | os.PathLike[str]) -> bytes:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read()
+    except OSError as exc:
+        raise PolyFormatError(f"cannot read file: {exc.strerror or exc}", path) from None
+
+
+def _strip_comments(data: bytes) -> bytes:
+    """Blank out '#' comments, keeping every newline (so line numbers stay right)."""
+    i = data.find(b"#")
+    if i < 0:
+        return data
+    j = data.rfind(b"\n", 0, i) + 1  # TetGen's own comment is a trailing line: scan only from it
+    return data[:j] + re.sub(rb"#[^\n]*", b"", data[j:])
+
+
+class _Lines:
+    """Non-empty, comment-free lines of a text file with their 1-based line numbers."""
+
+    def __init__(self, data: bytes, path: str):
+        self.path = path
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            line = data[: exc.start].count(b"\n") + 1
+            raise PolyFormatError("file is not text (undecodable byte)", path, line) from None
+        self.entries: list[tuple[int, list[str]]] = []
+        for i, raw in enumerate(text.split("\n")):
+            j = raw.find("#")
+            if j >= 0:
+                raw = raw[:j]
+            toks = raw.split()
+            if toks:
+                self.entries.append((i + 1, toks))
+        self.pos = 0
+        self.nlines = text.count("\n") + 1
+
+    def next(self, what: str) -> tuple[int, list[str]]:
+        if self.pos >= len(self.entries):
+            raise PolyFormatError(f"unexpected end of file: expected {what}", self.path, self.nlines)
+        e = self.entries[self.pos]
+        self.pos += 1
+        return e
+
+    def take(self, n: int, what: str) -> list[tuple[int, list[str]]]:
+        if self.pos + n > len(self.entries):
+            have = len(self.entries) - self.pos
+            raise PolyFormatError(
+                f"unexpected end of file: expected {n} {what} lines, found {have}", self.path, self.nlines
+            )
+        out = self.entries[self.pos : self.pos + n]
+        self.pos += n
+        return out
+
+    def at_end(self) -> bool:
+        return self.pos >= len(self.entries)
+
+
+def _int(tok: str, path: str, line: int, what: str) -> int:
+    try:
+        v = int(tok)
+    except ValueError:
+        try:
+            f = float(tok)
+        except ValueError:
+            raise PolyFormatError(f"expected an integer ({what}), got {tok!r}", path, line) from None
+        if f != int(f):
+            raise PolyFormatError(f"expected an integer ({what}), got {tok!r}", path, line) from None
+        v = int(f)
+    return v
+
+
+def _count(tok: str, path: str, line: int, what: str) -> int:
+    v = _int(tok, path, line, what)
+    if v < 0 or v > _MAX_COUNT:
+        raise PolyFormatError(f"{what} must be a non-negative count, got {tok}", path, line)
+    return v
+
+
+def _float_rows(rows: list[tuple[int, list[str]]], width: int, path: str, what: str) -> FloatArray:
+    """Parse equal-width rows of numbers; errors name the offending line."""
+    if not rows:
+        return np.zeros((0, width))
+    for line, toks in rows:
+        if len(toks) < width:
+            raise PolyFormatError(f"expected {width} numbers on a {what} line, got {len(toks)}", path, line)
+    flat = [t for _, toks in rows for t in toks[:width]]
+    try:
+        arr = np.array(flat, dtype=np.float64)
+    except ValueError:
+        for line, toks in rows:
+            for t in toks[:width]:
+                try:
+                    float(t)
+                except ValueError:
+                    raise PolyFormatError(f"expected a number on a {what} line, got {t!r}", path, line) from None
+        raise  # pragma: no cover
+    return arr.reshape(len(rows), width)
+
+
+def _node_header(lines: _Lines, path: str) -> tuple[int, int, int, int, int]:
+    line, toks = lines.next("the node-list header '<# of points> <dimension> <# of attributes> <markers>'")
+    n = _count(toks[0], path, line, "number of points")
+    dim = _int(toks[1], path, line, "dimension") if len(toks) > 1 else 3
+    nattr = _count(toks[2], path, line, "number of attributes") if len(toks) > 2 else 0
+    nmark = _count(toks[3], path, line, "boundary-marker flag") if len(toks) > 3 else 0
+    if n and dim != 3:
+        raise PolyFormatError(f"only 3D is supported: dimension must be 3, got {dim}", path, line)
+    if nmark not in (0, 1):
+        raise PolyFormatError(f"boundary-marker flag must be 0 or 1, got {nmark}", path, line)
+    return n, dim, nattr, nmark, line
+
+
+def _node_body(lines: _Lines, n: int, nattr: int, nmark: int, path: str) -> NodeData:
+    rows = lines.take(n, "node")
+    width = 4 + nattr + nmark
+    arr = _float_rows(rows, width, path, "node")
+    idx = arr[:, 0]
+    first = int(idx[0]) if n else 0
+    expect = np.arange(first, first + n, dtype=np.float64)
+    if n and not np.array_equal(idx, expect):
+        k = int(np.flatnonzero(idx != expect)[0])
+        raise PolyFormatError(
+            f"node numbers must be consecutive from {first}: expected {first + k}, got {idx[k]:g}", path, rows[k][0]
+        )
+    markers = arr[:, 4 + nattr].astype(np.int32) if nmark else None
+    return NodeData(np.ascontiguousarray(arr[:, 1:4]), np.ascontiguousarray(arr[:, 4 : 4 + nattr]), markers, first)
+
+
+def read_node(path: str | os.PathLike[str]) -> NodeData:
+    """Read a TetGen ``.node`` file.
+
+    Returns
+    -------
+    NodeData
+        ``points (n, 3)``, ``attributes (n, a)``, ``markers (n,)`` or None, ``first_index``.
+    """
+    path = str(path)
+    data = _strip_comments(_read_bytes(path))
+    head, sep, body = data.partition(b"\n")
+    toks = head.split()
+    if not toks:  # header not on the first line: take the slow path
+        lines = _Lines(data, path)
+        n, _, nattr, nmark, _ = _node_header(lines, path)
+        return _node_body(lines, n, nattr, nmark, path)
+    lines = _Lines(head, path)
+    n, _, nattr, nmark, _ = _node_header(lines, path)
+    width = 4 + nattr + nmark
+    arr = _fast_table(body, n, width, np.float64)
+    if arr is None:
+        lines = _Lines(data, path)
+        _node_header(lines, path)
+        nd = _node_body(lines, n, nattr, nmark, path)
+        _expect_end(lines, path, "node")
+        return nd
+    first = int(arr[0, 0]) if n else 0
+    if n and not np.array_equal(arr[:, 0], np.arange(first, first + n)):
+        lines = _Lines(data, path)
+        _node_header(lines, path)
+        _node_body(lines, n, nattr, nmark, path)  # raises with the line number
+    markers = arr[:, 4 + nattr].astype(np.int32) if nmark else None
+    return NodeData(np.ascontiguousarray(arr[:, 1:4]), np.ascontiguousarray(arr[:, 4 : 4 + nattr]), markers, first)
+
+
+def _fast_table(body: bytes, rows: int, width: int, dtype: Any) -> np.ndarray | None:
+    """Parse `rows` x `width` whitespace-separated numbers with numpy, or None if malformed."""
+    if rows == 0:
+        return np.zeros((0, width), dtype) if not body.strip() else None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            arr = np.fromstring(body, dtype=dtype, sep=" ")
+        except (ValueError, DeprecationWarning):
+            return None
+    if arr.size != rows * width:
+        return None
+    # the row structure must match too: as many non-empty lines as rows
+    nonempty = len(body.split(b"\n")) if rows < 64 else None
+    if nonempty is not None:
+        k = sum(1 for ln in body.split(b"\n") if ln.strip())
+        if k != rows:
+            return None
+    return arr.reshape(rows, width)
+
+
+def _expect_end(lines: _Lines, path: str, what: str) -> None:
+    if not lines.at_end():
+        line, toks = lines.next("")
+        raise PolyFormatError(f"unexpected data after the last {what}: {' '.join(toks[:6])!r}", path, line)
+
+
+def _read_table(path: str | os.PathLike[str], kind: str, width_of: Any) -> tuple[np.ndarray, int, int]:
+    """Read a TetGen table file (.ele/.face/.edge/.neigh): header then rows.
+
+    `width_of(header_ints)` gives ``(n_rows, columns after the index)``.
+    Returns the (rows, 1 + columns) array (index column first), the header line
+    ints and the raw data for diagnostics.
+    """
+    path = str(path)
+    data = _strip_comments(_read_bytes(path))
+    lines = None
+    head, _, body = data.partition(b"\n")
+    if not head.split():
+        lines = _Lines(data, path)
+        line, toks = lines.next(f"the {kind} header")
+    else:
+        line, toks = 1, head.decode("utf-8", "replace").split()
+    hdr = [_count(t, path, line, f"{kind} header value") for t in toks]
+    rows, cols = width_of(hdr, path, line)
+    arr = None
+    if lines is None:
+        arr = _fast_table(body, rows, 1 + cols, np.int64)
+        if arr is None:
+            arr = _fast_table(body, rows, 1 + cols, np.float64)
+    if arr is None:
+        lines = _Lines(data, path)
+        lines.next("header")
+        rws = lines.take(rows, kind)
+        arr = _float_rows(rws, 1 + cols, path, kind)
+        _expect_end(lines, path, kind)
+    first = int(arr[0, 0]) if rows else 0
+    if rows and not np.array_equal(arr[:, 0], np.arange(first, first + rows)):
+        k = int(np.flatnonzero(arr[:, 0] != np.arange(first, first + rows))[0])
+        lines = _Lines(data, path)
+        lines.next("header")
+        ln = lines.take(rows, kind)[k][0]
+        raise PolyFormatError(
+            f"{kind} numbers must be consecutive from {first}: expected {first + k}, got {arr[k, 0]:g}", path, ln
+        )
+    return arr, first, rows
+
+
+def _to_ids(vals: np.ndarray, base: int, n_nodes: int | None, path: str, kind: str) -> IntArray:
+    ids = vals - base if vals.dtype.kind in "iu" else vals.astype(np.int64) - base
+    if vals.dtype.kind == "f" and not np.array_equal(ids + base, vals):
+        raise PolyFormatError(f"{kind} vertex ids must be integers", path)
+    if ids.size and (ids.min() < 0 or (n_nodes is not None and ids.max() >= n_nodes)):
+        bad = int(np.flatnonzero((ids < 0) | ((ids >= n_nodes) if n_nodes is not None else False))[0] // ids.shape[1])
+        raise PolyFormatError(
+            f"{kind} {bad + base} refers to a node outside [{base}, {base + (n_nodes or 0) - 1}]", path
+        )
+    return ids
+
+
+def read_ele(path: str | os.PathLike[str], node_base: int | None = None, n_nodes: int | None = None) -> TableData:
+    """Read a TetGen ``.ele`` file (4- or 10-node tets, optional attributes).
+
+    Parameters
+    ----------
+    node_base : int, optional
+        Numbering base of the matching ``.node`` file (default: this file's own).
+    n_nodes : int, optional
+        Number of nodes, to check the ids.
+    """
+
+    def width(h: list[int], path: str, line: int) -> tuple[int, int]:
+        if len(h) < 2:
+            raise PolyFormatError("expected '<# of tetrahedra> <nodes per tet> [<# of attributes>]'", path, line)
+        if h[1] not in (4, 10):
+            raise PolyFormatError(f"nodes per tetrahedron must be 4 or 10, got {h[1]}", path, line)
+        return h[0], h[1] + (h[2] if len(h) > 2 else 0)
+
+    path = str(path)
+    arr, first, _ = _read_table(path, "tetrahedron", width)
+    k = 10 if arr.shape[1] >= 11 and _header_k(path) == 10 else 4
+    base = first if node_base is None else node_base
+    ids = _to_ids(arr[:, 1 : 1 + k], base, n_nodes, path, "tetrahedron")
+    return TableData(ids, arr[:, 1 + k :].astype(np.float64), first)
+
+
+def _header_k(path: str) -> int:
+    with open(path, "rb") as fh:
+        for raw in fh:
+            toks = raw.split(b"#", 1)[0].split()
+            if toks:
+                return int(toks[1]) if len(toks) > 1 else 4
+    return 4
+
+
+def read_face(path: str | os.PathLike[str], node_base: int | None = None, n_nodes: int | None = None) -> TableData:
+    """Read a TetGen ``.face`` file; ``attributes[:, 0]`` holds the markers (if any).
+
+    TetGen may append two adjacent-tet columns (``-nn``); they are dropped.
+    """
+
+    def width(h: list[int], path: str, line: int) -> tuple[int, int]:
+        if not h:
+            raise PolyFormatError("expected '<# of faces> <boundary marker (0 or 1)>'", path, line)
+        mark = h[1] if len(h) > 1 else 0
+        if mark not in (0, 1):
+            raise PolyFormatError(f"boundary-marker flag must be 0 or 1, got {mark}", path, line)
+        return h[0], 3 + mark
+
+    path = str(path)
+    arr, first, _ = _read_table(path, "face", width)
+    base = first if node_base is None else node_base
+    ids = _to_ids(arr[:, 1:4], base, n_nodes, path, "face")
+    return TableData(ids, arr[:, 4:].astype(np.float64), first)
+
+
+def read_edge(path: str | os.PathLike[str], node_base: int | None = None, n_nodes: int | None = None) -> TableData:
+    """Read a TetGen ``.edge`` file; ``attributes[:, 0]`` holds the markers (if any)."""
+
+    def width(h: list[int], path: str, line: int) -> tuple[int, int]:
+        if not h:
+            raise PolyFormatError("expected '<# of edges> <boundary marker (0 or 1)>'", path, line)
+        return h[0], 2 + (h[1] if len(h) > 1 else 0)
+
+    path = str(path)
+    arr, first, _ = _read_table(path, "edge", width)
+    base = first if node_base is None else node_base
+    ids = _to_ids(arr[:, 1:3], base, n_nodes, path, "edge")
+    return TableData(ids, arr[:, 3:].astype(np.float64), first)
+
+
+def read_neigh(path: str | os.PathLike[str], base: int | None = None) -> TableData:
+    """Read a TetGen ``.neigh`` file: 4 neighbour tets per tet, -1 where none (0-based)."""
+
+    def width(h: list[int], path: str, line: int) -> tuple[int, int]:
+        if not h:
+            raise PolyFormatError("expected '<# of tetrahedra> <4>'", path, line)
+        return h[0], 4
+
+    path = str(path)
+    arr, first, _ = _read_table(path, "neighbour", width)
+    b = first if base is None else base
+    raw = arr[:, 1:5].astype(np.int64)
+    # TetGen writes -1 for "no neighbour" whatever the base
+    ids = np.where(raw < 0, -1, raw - b)
+    return TableData(ids, np.zeros((len(ids), 0)), first)
+
+
+# ---------------------------------------------------------------------- writers
+def _fmt_float_rows(a: np.ndarray) -> str:
+    return "\n".join(" ".join(repr(float(x)) for x in row) for row in a) if len(a) else ""
+
+
+def _write_rows(fh: Any, first: int, cols: list[np.ndarray]) -> None:
+    """Write numbered rows: index then the given int/float columns, fast (savetxt)."""
+    n = len(cols[0]) if cols else 0
+    if n == 0:
+        return
+    idx = np.arange(first, first + n, dtype=np.int64)[:, None]
+    parts = [idx] + [c.reshape(n, -1) for c in cols]
+    if all(p.dtype.kind in "iu" for p in parts):
+        np.savetxt(fh, np.hstack(parts), fmt="%d")
+        return
+    fmts = []
+    for p in parts:
+        fmts += ["%d" if p.dtype.kind in "iu" else "%.17g"] * p.shape[1]
+    np.savetxt(fh, np.hstack([p.astype(np.float64) for p in parts]), fmt=fmts)
+
+
+def write_node(
+    path: str | os.PathLike[str],
+    points: ArrayLike,
+    attributes: ArrayLike | None = None,
+    markers: ArrayLike | None = None,
+    first_index: int = 0,
+) -> Path:
+    """Write a TetGen ``.node`` file (atomically, exact '%.17g' coordinates)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    with atomic_write(path) as fh:
+        _write_node_section(fh, pts, attributes, markers, first_index)
+    return Path(path)
+
+
+def _write_node_section(fh: Any, pts: np.ndarray, attributes: Any, markers: Any, first: int) -> None:
+    attr = np.zeros((len(pts), 0)) if attributes is None else np.asarray(attributes, np.float64).reshape(len(pts), -1)
+    cols: list[np.ndarray] = [pts, attr]
+    fh.write(f"{len(pts)} 3 {attr.shape[1]} {0 if markers is None else 1}\n")
+    if markers is not None:
+        cols.append(np.asarray(markers, dtype=np.int64).reshape(-1, 1))
+    _write_rows(fh, first, cols)
+
+
+def write_ele(
+    path: str | os.PathLike[str], tets: ArrayLike, attributes: ArrayLike | None = None, first_index: int = 0
+) -> Path:
+    """Write a TetGen ``.ele`` file; `tets` are 0-based and shifted by `first_index`."""
+    t = np.asarray(tets, dtype=np.int64)
+    attr = None if attributes is None else np.asarray(attributes).reshape(len(t), -1)
+    with atomic_write(path) as fh:
+        fh.write(f"{len(t)} {t.shape[1] if t.ndim == 2 else 4} {0 if attr is None else attr.shape[1]}\n")
+        cols = [t + first_index] + ([] if attr is None else [attr])
+        _write_rows(fh, first_index, cols)
+    return Path(path)
+
+
+def write_face(
+    path: str | os.PathLike[str], faces: ArrayLike, markers: ArrayLike | None = None, first_index: int = 0
+) -> Path:
+    """Write a TetGen ``.face`` file; `faces` are 0-based and shifted by `first_index`."""
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    with atomic_write(path) as fh:
+        fh.write(f"{len(f)} {0 if markers is None else 1}\n")
+        cols = [f + first_index] + ([] if markers is None else [np.asarray(markers, np.int64).reshape(-1, 1)])
+        _write_rows(fh, first_index, cols)
+    return Path(path)
+
+
+def _write_polys_section(fh: Any, plc: PLC, first: int, smesh: bool, markers: bool | None = None) -> None:
+    nf = plc.n_facets
+    has_marks = bool(np.any(plc.facet_markers)) if markers is None else bool(markers)
+    fh.write(f"# Part 2 - facet list\n{nf} {1 if has_marks else 0}\n")
+    sizes = plc.polygon_sizes
+    npoly = np.diff(plc.facet_offsets)
+    nholes = np.bincount(plc.facet_hole_facets, minlength=nf) if len(plc.facet_hole_facets) else np.zeros(nf, int)
+    verts = plc.polygon_vertices + first
+    simple = smesh or (np.all(npoly == 1) and not np.any(nholes))
+    k = int(sizes[0]) if len(sizes) else 0
+    if simple and len(sizes) and np.all(sizes == k):
+        # fast path: one polygon per facet, all of the same size
+        rows = verts.reshape(-1, k)
+        body = np.hstack([np.full((nf, 1), k, np.int64), rows] + ([plc.facet_markers.reshape(-1, 1).astype(np.int64)] if (smesh and has_marks) else []))
+        if smesh:
+            np.savetxt(fh, body, fmt="%d")
+        else:
+            head = np.column_stack([np.ones(nf, np.int64), np.zeros(nf, np.int64), plc.facet_markers.astype(np.int64)])
+            if not has_marks:
+                head = head[:, :1]
+            # interleave header and polygon lines
+            lines_h = [" ".join(map(str, r)) for r in head.tolist()]
+            lines_p = [" ".join(map(str, r)) for r in body.tolist()]
+            out = [None] * (2 * nf)
+            out[0::2] = lines_h
+            out[1::2] = lines_p
+            fh.write("\n".join(out))
+            fh.write("\n")
+        return
+    hole_order = np.argsort(plc.facet_hole_facets, kind="stable")
+    hole_start = np.concatenate([[0], np.cumsum(nholes)])
+    out: list[str] = []
+    po, fo = plc.polygon_offsets, plc.facet_offsets
+    for f in range(nf):
+        if not smesh:
+            out.append(f"{npoly[f]} {nholes[f]} {plc.facet_markers[f]}" if has_marks or nholes[f] else f"{npoly[f]}")
+        for p in range(fo[f], fo[f + 1]):
+            line = f"{sizes[p]} " + " ".join(map(str, verts[po[p] : po[p + 1]].tolist()))
+            if smesh and has_marks:
+                line += f" {plc.facet_markers[f]}"
+            out.append(line)
+        if not smesh:
+            for j, h in enumerate(hole_order[hole_start[f] : hole_start[f + 1]]):
+                x, y, z = plc.facet_holes[h]
+                out.append(f"{j + first} {x!r} {y!r} {z!r}")
+    fh.write("\n".join(out))
+    if out:
+        fh.write("\n")
+
+
+def _write_tail(fh: Any, plc: PLC, first: int) -> None:
+    fh.write(f"# Part 3 - hole list\n{len(plc.holes)}\n")
+    for i, (x, y, z) in enumerate(plc.holes.tolist()):
+        fh.write(f"{i + first} {x!r} {y!r} {z!r}\n")
+    fh.write(f"# Part 4 - region list\n{len(plc.regions)}\n")
+    for i, (x, y, z, a, v) in enumerate(plc.regions.tolist()):
+        fh.write(f"{i + first} {x!r} {y!r} {z!r} {a!r} {v!r}\n")
+
+
+def write_poly(
+    plc: PLC, path: str | os.PathLike[str], first_index: int = 1, markers: bool | None = None
+) -> Path:
+    """Write `plc` as a TetGen ``.poly`` file (all four parts; atomic; exact floats).
+
+    Parameters
+    ----------
+    first_index : int
+        0 or 1: numbering base written to the file (TetGen reads it from the first node).
+    markers : bool, optional
+        Write the facet-marker column; default: only if some marker is non-zero.
+        (Without it TetGen marks every boundary face 1.)
+    """
+    if first_index not in (0, 1):
+        raise ValueError(f"`first_index` must be 0 or 1, got {first_index}")
+    with atomic_write(path) as fh:
+        fh.write(f"# {plc.name}: written by tetpipe\n# Part 1 - node list\n")
+        _write_node_section(fh, plc.points, plc.point_attributes, plc.point_markers, first_index)
+        _write_polys_section(fh, plc, first_index, smesh=False, markers=markers)
+        _write_tail(fh, plc, first_index)
+    return Path(path)
+
+
+def write_smesh(plc: PLC, path: str | os.PathLike[str], first_index: int = 1) -> Path:
+    """Write `plc` as a TetGen ``.smesh`` file (polygons only: facets with several
+    polygons or facet holes cannot be expressed and raise :class:`GeometryError`)."""
+    if np.any(np.diff(plc.facet_offsets) != 1) or len(plc.facet_holes):
+        raise GeometryError("a .smesh file holds one polygon per facet and no facet holes; use write_poly")
+    with atomic_write(path) as fh:
+        fh.write(f"# {plc.name}: written by tetpipe\n# Part 1 - node list\n")
+        _write_node_section(fh, plc.points, plc.point_attributes, plc.point_markers, first_index)
+        _write_polys_section(fh, plc, first_index, smesh=True)
+        _write_tail(fh, plc, first_index)
+    return Path(path)
+
+
+# ---------------------------------------------------------------------- .poly / .smesh readers
+def read_poly(path: str | os.PathLike[str]) -> PLC:
+    """Read a TetGen ``.poly`` file (all four parts).
+
+    A node count of 0 means the points come from the ``.node`` file of the same name.
+    Raises :class:`PolyFormatError` naming the file, the line and what was expected.
+    """
+    return _read_plc(path, smesh=False)
+
+
+def read_smesh(path: str | os.PathLike[str]) -> PLC:
+    """Read a TetGen ``.smesh`` file (facets as single polygons with optional markers)."""
+    return _read_plc(path, smesh=True)
+
+
+def _read_plc(path: str | os.PathLike[str], smesh: bool) -> PLC:
+    path = str(path)
+    lines = _Lines(_read_bytes(path), path)
+    n, _, nattr, nmark, hline = _node_header(lines, path)
+    if n == 0:
+        node_path = os.path.splitext(path)[0] + ".node"
+        if not os.path.exists(node_path):
+            raise PolyFormatError(f"node count is 0 but there is no {os.path.basename(node_path)} beside it", path, hline)
+        nd = read_node(node_path)
+    else:
+        nd = _node_body(lines, n, nattr, nmark, path)
+    base = nd.first_index
+    n = len(nd.points)
+
+    line, toks = lines.next("the facet-list header '<# of facets> <boundary markers (0 or 1)>'")
+    nf = _count(toks[0], path, line, "number of facets")
+    fmark = _count(toks[1], path, line, "boundary-marker flag") if len(toks) > 1 else 0
+    if fmark not in (0, 1):
+        raise PolyFormatError(f"boundary-marker flag must be 0 or 1, got {fmark}", path, line)
+    if nf > len(lines.entries):
+        raise PolyFormatError(f"declares {nf} facets but the file has only {len(lines.entries)} lines", path, line)
+
+    poly_rows: list[tuple[int, list[str]]] = []
+    npoly = np.zeros(nf, np.int64)
+    markers = np.zeros(nf, np.int32)
+    fh_facet: list[int] = []
+    fh_rows: list[tuple[int, list[str]]] = []
+    for f in range(nf):
+        if smesh:
+            line, toks = lines.next(f"facet {f + base}: '<# of corners> <corner 1> ...'")
+            k = _count(toks[0], path, line, "number of corners")
+            if len(toks) < 1 + k:
+                raise PolyFormatError(f"facet {f + base} declares {k} corners but lists {len(toks) - 1}", path, line)
+            if fmark:
+                if len(toks) < 2 + k:
+                    raise PolyFormatError(f"facet {f + base} is missing its boundary marker", path, line)
+                markers[f] = _int(toks[1 + k], path, line, "boundary marker")
+            poly_rows.append((line, toks[: 1 + k]))
+            npoly[f] = 1
+            continue
+        line, toks = lines.next(f"facet {f + base}: '<# of polygons> [# of holes] [boundary marker]'")
+        p = _count(toks[0], path, line, "number of polygons")
+        h = _count(toks[1], path, line, "number of facet holes") if len(toks) > 1 else 0
+        if fmark and len(toks) > 2:
+            markers[f] = _int(toks[2], path, line, "boundary marker")
+        if p == 0:
+            raise PolyFormatError(f"facet {f + base} has no polygon", path, line)
+        npoly[f] = p
+        for line, toks in lines.take(p, f"polygon (of facet {f + base})"):
+            k = _count(toks[0], path, line, "number of corners")
+            if k == 0:
+                raise PolyFormatError(f"a polygon of facet {f + base} has no corners", path, line)
+            if len(toks) < 1 + k:
+                raise PolyFormatError(f"polygon declares {k} corners but lists {len(toks) - 1}", path, line)
+            poly_rows.append((line, toks[: 1 + k]))
+        for row in lines.take(h, f"facet-hole (of facet {f + base})"):
+            fh_rows.append(row)
+            fh_facet.append(f)
+
+    sizes = np.array([len(t) - 1 for _, t in poly_rows], dtype=np.int64)
+    flat = [t for _, toks in poly_rows for t in toks[1:]]
+    try:
+        pv = np.array(flat, dtype=np.int64)
+    except (ValueError, OverflowError):
+        for line, toks in poly_rows:
+            for t in toks[1:]:
+                _int(t, path, line, "vertex index")
+        raise  # pragma: no cover
+    pv -= base
+    if len(pv) and (pv.min() < 0 or pv.max() >= n):
+        bad = int(np.flatnonzero((pv < 0) | (pv >= n))[0])
+        row = int(np.searchsorted(np.cumsum(sizes), bad, side="right"))
+        raise PolyFormatError(
+            f"vertex index {pv[bad] + base} is out of range [{base}, {base + n - 1}]", path, poly_rows[row][0]
+        )
+    fhp = _float_rows(fh_rows, 4, path, "facet hole")[:, 1:]
+
+    holes = np.zeros((0, 3))
+    regions = np.zeros((0, 5))
+    if not lines.at_end():
+        line, toks = lines.next("the hole-list header")
+        nh = _count(toks[0], path, line, "number of holes")
+        holes = _float_rows(lines.take(nh, "hole"), 4, path, "hole")[:, 1:]
+        if not lines.at_end():
+            line, toks = lines.next("the region-list header")
+            nr = _count(toks[0], path, line, "number of regions")
+            rrows = lines.take(nr, "region")
+            for line, toks in rrows:
+                if len(toks) < 5:
+                    raise PolyFormatError(
+                        f"expected '<region #> <x> <y> <z> <attribute> [<max volume>]', got {len(toks)} numbers", path, line
+                    )
+            padded = [(ln, t[:6] if len(t) >= 6 else t[:5] + ["-1"]) for ln, t in rrows]
+            regions = _float_rows(padded, 6, path, "region")[:, 1:]
+            _expect_end(lines, path, "region")
+    return PLC(
+        points=nd.points,
+        polygon_vertices=pv,
+        polygon_offsets=np.concatenate([[0], np.cumsum(sizes)]),
+        facet_offsets=np.concatenate([[0], np.cumsum(npoly)]),
+        facet_markers=markers,
+        facet_holes=fhp,
+        facet_hole_facets=np.array(fh_facet, dtype=np.int64),
+        holes=holes,
+        regions=regions,
+        point_markers=nd.markers,
+        point_attributes=nd.attributes if nd.attributes.shape[1] else None,
+        name=Path(path).stem,
+    )

@@ -1,0 +1,309 @@
+"""The reference backend: the TetGen program, run as a subprocess.
+
+The PLC is written as a ``.poly`` into a temporary folder, TetGen runs there with
+switches built from the shared options, and ``.node``/``.ele``/``.face`` are read
+back with numpy.  A crash of TetGen (abort, segfault) or a timeout never takes the
+caller's process with it: it becomes a :class:`~tetpipe.errors.BackendError`
+carrying what TetGen printed.
+
+Switches (TetGen 1.5 manual, section 4.2): ``-p`` tetrahedralize a PLC, ``-q``
+quality bound (radius-edge ratio, ``/`` minimum dihedral angle), ``-a`` volume
+bound (a number: global; bare: per-region bounds from the region list), ``-A``
+region attributes, ``-z`` number output from zero, ``-Q`` quiet, ``-V`` verbose.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import poly
+from ..errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
+from ..mesh import TetMesh
+
+__all__ = ["tetrahedralize", "available", "version", "executable", "build_switches", "run"]
+
+NAME = "tetgen"
+
+#: messages with which TetGen says the input is bad even when it exits 0
+_FAILURE_MARKERS = (
+    "self-intersection",
+    "self-intersect",
+    "no valid",
+    "failed",
+    "invalid",
+    "error:",
+    "segmentation",
+    "terminate called",
+)
+
+
+def executable() -> str | None:
+    """Path of the TetGen program: ``$TETPIPE_TETGEN`` or ``tetgen`` on PATH."""
+    env = os.environ.get("TETPIPE_TETGEN")
+    if env:
+        return env if (os.path.isfile(env) and os.access(env, os.X_OK)) else shutil.which(env)
+    return shutil.which("tetgen")
+
+
+def available() -> bool:
+    return executable() is not None
+
+
+def version() -> str:
+    """TetGen's version (from the Debian package when it is the system program)."""
+    exe = executable()
+    if exe is None:
+        return "not installed"
+    if os.path.realpath(exe).startswith("/usr/bin/") and shutil.which("dpkg-query"):
+        r = subprocess.run(
+            ["dpkg-query", "-W", "-f", "${Version}", "tetgen"], capture_output=True, text=True, timeout=10
+        )
+        if r.returncode == 0 and r.stdout:
+            return r.stdout.strip()
+    return "unknown"
+
+
+def _num(x: float) -> str:
+    s = repr(float(x))
+    return s[:-2] if s.endswith(".0") else s
+
+
+def build_switches(
+    plc: poly.PLC | None = None,
+    *,
+    max_volume: float | None = None,
+    radius_edge: float | None = None,
+    min_dihedral: float | None = None,
+    quality: bool = True,
+    optimize: int | None = None,
+    verbose: bool = False,
+    refine: bool = False,
+    switches: str = "",
+) -> str:
+    """TetGen's command-line switches for the shared options.
+
+    ``quality=True`` with no bound given uses TetGen's defaults (``-q``: radius-edge
+    2.0, min dihedral 0).  Extra raw `switches` are appended as given.
+    """
+    s = "r" if refine else "p"
+    if quality or radius_edge is not None or min_dihedral is not None:
+        s += "q"
+        if radius_edge is not None:
+            s += _num(radius_edge)
+        if min_dihedral is not None:
+            s += "/" + _num(min_dihedral)
+    if max_volume is not None:
+        s += "a" + _num(max_volume)
+    has_regions = plc is not None and len(plc.regions) > 0
+    if has_regions and np.any(plc.regions[:, 4] > 0):
+        s += "a"  # bare -a: per-region volume bounds from the region list
+    if has_regions or refine:
+        s += "A"
+    if optimize is not None:
+        s += f"O{int(optimize)}"
+    s += "z"  # 0-based output
+    s += "V" if verbose else "Q"
+    extra = switches.lstrip("-")
+    return s + extra
+
+
+def default_timeout(plc: poly.PLC, max_volume: float | None) -> float:
+    """A generous timeout that grows with the requested mesh size (issue: bounded calls)."""
+    lo, hi = plc.bounding_box
+    box = float(np.prod(np.maximum(hi - lo, 0)))
+    est = 0.0
+    if max_volume:
+        est = box / max_volume
+    if len(plc.regions) and np.any(plc.regions[:, 4] > 0):
+        est = max(est, box / float(plc.regions[:, 4][plc.regions[:, 4] > 0].min()))
+    est = max(est, 20.0 * plc.n_polygons)
+    # ~2e-5 s per tet on one slow core, 10x margin, at least 2 minutes
+    return max(120.0, 10 * 2e-5 * est)
+
+
+def run(args: list[str], cwd: str, timeout: float) -> tuple[int, str, float]:
+    """Run TetGen unbuffered in its own process group; kill the group on timeout.
+
+    Returns (returncode, combined output, seconds).
+    """
+    cmd = list(args)
+    stdbuf = shutil.which("stdbuf")
+    if stdbuf:  # so TetGen's explanation is not lost in a buffer when it aborts
+        cmd = [stdbuf, "-o0", "-e0", *cmd]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(
+        cmd,
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        _kill(proc)
+        out, _ = proc.communicate()
+        text = out.decode("utf-8", "replace")
+        raise BackendTimeout(f"TetGen did not finish within {timeout:g} s and was killed", text, NAME) from None
+    except BaseException:  # Ctrl-C: never leave TetGen running
+        _kill(proc)
+        proc.wait()
+        raise
+    return proc.returncode, out.decode("utf-8", "replace"), time.perf_counter() - t0
+
+
+def _kill(proc: subprocess.Popen[bytes]) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def tetrahedralize(
+    plc: poly.PLC,
+    *,
+    max_volume: float | None = None,
+    radius_edge: float | None = None,
+    min_dihedral: float | None = None,
+    timeout: float | None = None,
+    quality: bool = True,
+    optimize: int | None = None,
+    switches: str = "",
+    verbose: bool = False,
+    keep_files: str | os.PathLike[str] | None = None,
+    **unknown: Any,
+) -> TetMesh:
+    """Mesh `plc` with the TetGen program.
+
+    Parameters
+    ----------
+    plc : PLC
+    max_volume, radius_edge, min_dihedral, timeout
+        Shared options (see :func:`tetpipe.tetrahedralize`).
+    quality : bool
+        Add ``-q`` even without explicit bounds (TetGen's default radius-edge 2.0).
+    optimize : int, optional
+        TetGen's mesh optimization level ``-O`` (0-10).
+    switches : str
+        Extra raw TetGen switches, appended (e.g. ``"Y"`` to keep the boundary).
+    verbose : bool
+        ``-V`` instead of ``-Q``; TetGen's report goes into ``info["output"]``.
+    keep_files : path, optional
+        Copy the ``.poly`` and TetGen's outputs into this folder.
+
+    Returns
+    -------
+    TetMesh
+        ``info``: backend version, switches, ``seconds_backend`` (TetGen's own run),
+        ``seconds_write``, ``seconds_read``, ``n_steiner`` and TetGen's output.
+    """
+    if unknown:
+        raise OptionError(f"unknown option(s) for the tetgen backend: {', '.join(sorted(unknown))}")
+    exe = executable()
+    if exe is None:
+        raise BackendUnavailable("the TetGen program was not found on PATH or in $TETPIPE_TETGEN", backend=NAME)
+    sw = build_switches(
+        plc,
+        max_volume=max_volume,
+        radius_edge=radius_edge,
+        min_dihedral=min_dihedral,
+        quality=quality,
+        optimize=optimize,
+        verbose=verbose,
+        switches=switches,
+    )
+    if timeout is None:
+        timeout = default_timeout(plc, max_volume)
+    with tempfile.TemporaryDirectory(prefix="tetpipe-tetgen-") as tmp:
+        t0 = time.perf_counter()
+        src = Path(tmp) / "plc.poly"
+        poly.write_poly(plc, src, first_index=0, markers=True)
+        t_write = time.perf_counter() - t0
+        rc, out, secs = run([exe, "-" + sw, src.name], tmp, timeout)
+        _raise_for_failure(rc, out, Path(tmp))
+        t1 = time.perf_counter()
+        mesh = read_output(Path(tmp) / "plc.1")
+        t_read = time.perf_counter() - t1
+        if keep_files is not None:
+            dest = Path(keep_files)
+            dest.mkdir(parents=True, exist_ok=True)
+            for f in Path(tmp).iterdir():
+                shutil.copy2(f, dest / f.name)
+    mesh.info.update(
+        backend=NAME,
+        version=version(),
+        switches="-" + sw,
+        seconds_backend=secs,
+        seconds_write=t_write,
+        seconds_read=t_read,
+        n_steiner=max(mesh.n_points - plc.n_points, 0),
+        output=out if verbose else out[-2000:],
+    )
+    return mesh
+
+
+def _raise_for_failure(rc: int, out: str, folder: Path) -> None:
+    low = out.lower()
+    if rc < 0:
+        try:
+            name = signal.Signals(-rc).name
+        except ValueError:
+            name = f"signal {-rc}"
+        hint = ""
+        if "terminate called" in low:
+            hint = " (TetGen aborts like this on invalid input: intersecting facets, NaN coordinates, a malformed file)"
+        raise BackendError(f"TetGen was killed by {name}{hint}", out, NAME)
+    if rc != 0:
+        raise BackendError(f"TetGen exited with status {rc}", out, NAME)
+    for marker in ("self-intersection", "self-intersect"):
+        if marker in low:
+            raise BackendError("TetGen found self-intersecting facets in the input", out, NAME)
+    if "no valid" in low or "failed" in low or "terminate called" in low:
+        raise BackendError("TetGen reported that it could not mesh the input", out, NAME)
+    if not (folder / "plc.1.ele").exists() or not (folder / "plc.1.node").exists():
+        raise BackendError(
+            "TetGen exited normally but wrote no mesh (typical of an open surface, a facet index out of "
+            "range, or a volume hole that removed everything)",
+            out,
+            NAME,
+        )
+
+
+def read_output(base: Path) -> TetMesh:
+    """Read ``base.node/.ele/.face`` written by TetGen into a positively oriented TetMesh."""
+    nd = poly.read_node(Path(f"{base}.node"))
+    n = len(nd.points)
+    ele = poly.read_ele(Path(f"{base}.ele"), node_base=nd.first_index, n_nodes=n)
+    if len(ele.cells) == 0:
+        raise BackendError(f"TetGen wrote an empty mesh ({base.name}.ele has no tetrahedra)", "", NAME)
+    regions = ele.attributes[:, 0].astype(np.int32) if ele.attributes.shape[1] else None
+    faces = markers = None
+    face_path = Path(f"{base}.face")
+    if face_path.exists():
+        fc = poly.read_face(face_path, node_base=nd.first_index, n_nodes=n)
+        faces = fc.cells
+        markers = fc.attributes[:, 0].astype(np.int32) if fc.attributes.shape[1] else None
+    tets = ele.cells[:, :4]
+    points = nd.points
+    # TetGen jettisons unused input points by default; compact if some remain anyway
+    used = np.zeros(n, bool)
+    used[tets.reshape(-1)] = True
+    if not used.all():
+        new = np.cumsum(used) - 1
+        points = points[used]
+        tets = new[tets]
+        if faces is not None:
+            keep = used[faces].all(axis=1)
+            faces = new[faces[keep]]
+            markers = None if markers is None else markers[keep]
+    return TetMesh(points=points, tets=tets, tet_regions=regions, faces=faces, face_markers=markers).oriented()
