@@ -671,10 +671,6 @@ def read_neigh(path: str | os.PathLike[str], base: int | None = None) -> TableDa
 
 
 # ---------------------------------------------------------------------- writers
-def _fmt_float_rows(a: np.ndarray) -> str:
-    return "\n".join(" ".join(repr(float(x)) for x in row) for row in a) if len(a) else ""
-
-
 def _write_rows(fh: Any, first: int, cols: list[np.ndarray]) -> None:
     """Write numbered rows: index then the given int/float columns, fast (savetxt)."""
     n = len(cols[0]) if cols else 0
@@ -782,7 +778,7 @@ def _write_polys_section(fh: Any, plc: PLC, first: int, smesh: bool, markers: bo
             out.append(line)
         if not smesh:
             for j, h in enumerate(hole_order[hole_start[f] : hole_start[f + 1]]):
-                x, y, z = plc.facet_holes[h]
+                x, y, z = plc.facet_holes[h].tolist()
                 out.append(f"{j + first} {x!r} {y!r} {z!r}")
     fh.write("\n".join(out))
     if out:
