@@ -1,0 +1,542 @@
+"""Private kernels behind :meth:`tetpipe.geometry.Assembly.to_plc`.
+
+From triangle surfaces of disjoint solids to one conforming PLC:
+
+1. merge coincident vertices of all parts (so touching parts share vertex ids);
+2. group each part's edge-adjacent coplanar triangles into planar facets and
+   trace their boundary loops (outer outline plus holes);
+3. facets of different parts lying in one plane are overlaid with 2D booleans
+   (Clipper2 through ``manifold3d.CrossSection``): the common part becomes one
+   interface facet, the rest stays with its part; output vertices are snapped
+   back onto the input vertices (new ones only where outlines cross);
+4. every vertex lying inside a polygon edge is inserted into that edge (no
+   T-junctions: TetGen needs facets to meet at shared vertices and edges only,
+   TetGen manual section 5.1.1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from manifold3d import CrossSection, FillRule
+from manifold3d import triangulate as _triangulate
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from ._typing import FloatArray, IntArray
+from .errors import GeometryError
+
+#: scaled 2D coordinates span about this many units (Clipper2 keeps 8 decimals)
+_SCALE2D = 1000.0
+
+
+@dataclass
+class Facet:
+    """One output facet: polygons (vertex-id loops), hole points, owner parts."""
+
+    loops: list[IntArray]
+    hole_points: list[FloatArray]
+    owners: tuple[int, ...]  # sorted part indices (1 = boundary of a part, 2 = interface)
+
+
+def merge_vertices(points: FloatArray, tol: float) -> tuple[FloatArray, IntArray]:
+    """Merge points closer than `tol`; returns (unique points (u, 3), map (n,) -> unique id)."""
+    n = len(points)
+    tree = cKDTree(points)
+    pairs = tree.query_pairs(tol, output_type="ndarray")
+    if len(pairs) == 0:
+        return points.copy(), np.arange(n, dtype=np.int64)
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(g, directed=False)
+    # representative: the first point of each component (keeps coordinates exact)
+    first = np.full(labels.max() + 1, n, np.int64)
+    np.minimum.at(first, labels, np.arange(n))
+    return points[first], labels.astype(np.int64)
+
+
+def _frame(normal: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Two unit vectors spanning the plane with unit `normal`."""
+    k = int(np.argmin(np.abs(normal)))
+    axis = np.zeros(3)
+    axis[k] = 1.0
+    e1 = np.cross(normal, axis)
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(normal, e1)
+
+
+def coplanar_groups(
+    points: FloatArray, tris: IntArray, tri_part: IntArray, tol: float
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """Label edge-connected coplanar triangles of the same part.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    tris : (t, 3) int64
+        Outward oriented triangles (merged vertex ids).
+    tri_part : (t,) int64
+        Part of each triangle.
+    tol : float
+        Distance below which a vertex counts as lying in a plane.
+
+    Returns
+    -------
+    group : (t,) int64
+        Group label of each triangle (0..g-1).
+    normals : (g, 3) float64
+        Unit outward normal of each group (its largest triangle's).
+    origins : (g, 3) float64
+        A point of each group's plane.
+    """
+    t = len(tris)
+    a, b, c = points[tris[:, 0]], points[tris[:, 1]], points[tris[:, 2]]
+    cr = np.cross(b - a, c - a)
+    area2 = np.linalg.norm(cr, axis=1)
+    longest = np.sqrt(np.max(np.stack([((b - a) ** 2).sum(1), ((c - b) ** 2).sum(1), ((a - c) ** 2).sum(1)]), axis=0))
+    good = area2 > 10.0 * tol * np.maximum(longest, tol)  # height 2A/L above 10 tol
+    nrm = np.zeros_like(cr)
+    nrm[good] = cr[good] / area2[good, None]
+    # triangle pairs sharing an edge (in opposite directions) inside one part
+    e_from = tris.reshape(-1)
+    e_to = tris[:, [1, 2, 0]].reshape(-1)
+    e_tri = np.repeat(np.arange(t), 3)
+    e_opp = tris[:, [2, 0, 1]].reshape(-1)  # vertex opposite each edge
+    lo, hi = np.minimum(e_from, e_to), np.maximum(e_from, e_to)
+    part = tri_part[e_tri]
+    order = np.lexsort((hi, lo, part))
+    lo_s, hi_s, p_s = lo[order], hi[order], part[order]
+    same = (lo_s[1:] == lo_s[:-1]) & (hi_s[1:] == hi_s[:-1]) & (p_s[1:] == p_s[:-1])
+    # keep only edges used exactly twice in their part (manifold edges)
+    start = np.flatnonzero(same)
+    ok = np.ones(len(start), bool)
+    if len(start):
+        ok &= ~np.isin(start - 1, start)  # not a third use
+        ok &= ~np.isin(start + 1, start)
+    i1, i2 = order[start[ok]], order[start[ok] + 1]
+    t1, t2 = e_tri[i1], e_tri[i2]
+    o1, o2 = e_opp[i1], e_opp[i2]
+    both = good[t1] & good[t2]
+    d12 = np.abs(np.einsum("ij,ij->i", nrm[t1], points[o2] - a[t1]))
+    d21 = np.abs(np.einsum("ij,ij->i", nrm[t2], points[o1] - a[t2]))
+    co = both & (d12 < tol) & (d21 < tol) & (np.einsum("ij,ij->i", nrm[t1], nrm[t2]) > 0.5)
+    links = [np.stack([t1[co], t2[co]], 1)]
+    # a sliver (no reliable normal) joins one good neighbour whose plane holds it
+    for s, g_ in ((t1, t2), (t2, t1)):
+        sel = ~good[s] & good[g_]
+        if np.any(sel):
+            ss, gg = s[sel], g_[sel]
+            dist = np.abs(np.einsum("ijk,ik->ij", points[tris[ss]] - a[gg][:, None, :], nrm[gg]))
+            fit = np.all(dist < tol, axis=1)
+            ss, gg = ss[fit], gg[fit]
+            _, first = np.unique(ss, return_index=True)
+            links.append(np.stack([ss[first], gg[first]], 1))
+    lk = np.concatenate(links)
+    g = coo_matrix((np.ones(len(lk)), (lk[:, 0], lk[:, 1])), shape=(t, t))
+    ng, group = connected_components(g, directed=False)
+    group = group.astype(np.int64)
+    # plane of each group: its largest triangle
+    best = np.full(ng, -1, np.int64)
+    key = np.lexsort((area2, group))  # by group, then area ascending
+    best[group[key]] = key  # last write wins = largest area
+    normals = nrm[best]
+    bad = ~good[best]
+    if np.any(bad):  # groups made of slivers only: keep the sliver's own (unreliable) normal
+        normals[bad] = cr[best[bad]] / np.maximum(area2[best[bad], None], 1e-300)
+    return group, normals, a[best]
+
+
+def group_loops(
+    points: FloatArray, tris: IntArray, group: IntArray, normals: FloatArray
+) -> list[list[IntArray]]:
+    """Boundary loops of each coplanar group, outer loops counter-clockwise about the normal.
+
+    Returns
+    -------
+    list of list of (k,) int64
+        ``loops[g]`` are the vertex-id loops of group `g`.
+    """
+    ng = len(normals)
+    loops: list[list[IntArray]] = [[] for _ in range(ng)]
+    counts = np.bincount(group, minlength=ng)
+    single = counts[group] == 1
+    for ti in np.flatnonzero(single):
+        loops[group[ti]].append(tris[ti].copy())
+    multi = np.flatnonzero(~single)
+    if len(multi) == 0:
+        return loops
+    mt = tris[multi]
+    mg = group[multi]
+    u = mt.reshape(-1)
+    v = mt[:, [1, 2, 0]].reshape(-1)
+    g = np.repeat(mg, 3)
+    n = int(points.shape[0])
+    k_fwd = (g * n + u) * n + v
+    k_rev = (g * n + v) * n + u
+    bnd = ~np.isin(k_fwd, k_rev)
+    u, v, g = u[bnd], v[bnd], g[bnd]
+    # next edge: the boundary edge of the same group starting where this one ends
+    skey = g * n + u
+    order = np.argsort(skey, kind="stable")
+    sk = skey[order]
+    want = g * n + v
+    lo = np.searchsorted(sk, want, side="left")
+    hi = np.searchsorted(sk, want, side="right")
+    if np.any(hi == lo):
+        raise GeometryError("a planar face has an open boundary (the surface is not closed)")
+    nxt = order[lo]
+    amb = np.flatnonzero(hi - lo > 1)
+    for e in amb:  # vertex visited twice by the outline: take the sharpest turn (simple loops)
+        cand = order[lo[e] : hi[e]]
+        nm = normals[g[e]]
+        e1, e2 = _frame(nm)
+        d0 = points[u[e]] - points[v[e]]
+        a0 = np.arctan2(d0 @ e2, d0 @ e1)
+        dc = points[v[cand]] - points[v[e]]
+        ac = np.mod(np.arctan2(dc @ e2, dc @ e1) - a0, 2 * np.pi)
+        ac[ac <= 1e-12] = 2 * np.pi
+        nxt[e] = cand[np.argmax(ac)]
+    used = np.zeros(len(u), bool)
+    # when ambiguous choices collide, fall back to a first-unused walk
+    for s in range(len(u)):
+        if used[s]:
+            continue
+        loop = []
+        e = s
+        while not used[e]:
+            used[e] = True
+            loop.append(u[e])
+            e2_ = nxt[e]
+            if used[e2_] and e2_ != s:
+                # pick any unused edge leaving v[e] in this group
+                cand = order[np.searchsorted(sk, g[e] * n + v[e]) : np.searchsorted(sk, g[e] * n + v[e], side="right")]
+                free = cand[~used[cand]]
+                if len(free) == 0:
+                    break
+                e2_ = free[0]
+            e = e2_
+        if len(loop) >= 3:
+            loops[g[s]].append(np.asarray(loop, np.int64))
+    return loops
+
+
+def plane_buckets(normals: FloatArray, origins: FloatArray, group_part: IntArray, scale: float) -> list[IntArray]:
+    """Sets of groups lying in one plane and belonging to at least two parts."""
+    d = np.einsum("ij,ij->i", normals, origins) / scale
+    key = np.concatenate([np.c_[normals, d], np.c_[-normals, -d]])
+    tree = cKDTree(key)
+    pairs = tree.query_pairs(1e-7, output_type="ndarray")
+    ng = len(normals)
+    pairs = pairs % ng
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    if len(pairs) == 0:
+        return []
+    m = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(ng, ng))
+    _, lab = connected_components(m, directed=False)
+    sizes = np.bincount(lab)
+    out = []
+    for L in np.flatnonzero(sizes > 1):
+        members = np.flatnonzero(lab == L)
+        if len(np.unique(group_part[members])) > 1:
+            out.append(members)
+    return out
+
+
+def _hole_point(loop2d: FloatArray) -> FloatArray:
+    """A point strictly inside the simple polygon `loop2d` (k, 2), any orientation."""
+    area = 0.5 * np.sum(loop2d[:, 0] * np.roll(loop2d[:, 1], -1) - np.roll(loop2d[:, 0], -1) * loop2d[:, 1])
+    poly = loop2d if area > 0 else loop2d[::-1]
+    tri = np.asarray(_triangulate([np.ascontiguousarray(poly)]), np.int64)
+    if len(tri) == 0:
+        return poly.mean(axis=0)
+    p = poly[tri]
+    ar = np.abs(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    return p[int(np.argmax(ar))].mean(axis=0)
+
+
+def loops_to_facet_holes(
+    points: FloatArray, loops: list[IntArray], normal: FloatArray
+) -> list[FloatArray]:
+    """Facet-hole points (3D) for the clockwise (hole) loops of a planar facet."""
+    if len(loops) < 2:
+        return []
+    e1, e2 = _frame(normal)
+    out = []
+    for lp in loops:
+        q = points[lp]
+        x, y = q @ e1, q @ e2
+        area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+        if area < 0:
+            h = _hole_point(np.c_[x, y])
+            # back to 3D in the plane of the loop
+            off = q[0] - (x[0] * e1 + y[0] * e2)
+            out.append(off + h[0] * e1 + h[1] * e2)
+    return out
+
+
+class _NewVertices:
+    """Vertices created by the 2D overlay, deduplicated."""
+
+    def __init__(self, base: int, tol: float):
+        self.base = base
+        self.tol = tol
+        self.pts: list[FloatArray] = []
+
+    def add(self, p: FloatArray) -> int:
+        for i, q in enumerate(self.pts):  # few: only where outlines cross
+            if np.linalg.norm(q - p) < self.tol:
+                return self.base + i
+        self.pts.append(p)
+        return self.base + len(self.pts) - 1
+
+
+def overlay_bucket(
+    points: FloatArray,
+    members: IntArray,
+    loops: list[list[IntArray]],
+    normals: FloatArray,
+    origins: FloatArray,
+    group_part: IntArray,
+    part_names: list[str],
+    tol: float,
+    scale: float,
+    newv: _NewVertices,
+) -> list[Facet]:
+    """Overlay the coplanar groups `members` of several parts; return the pieces as facets."""
+    nrm = normals[members[0]]
+    e1, e2 = _frame(nrm)
+    o = origins[members[0]]
+    s = _SCALE2D / scale
+    ids = np.unique(np.concatenate([np.concatenate(loops[g]) for g in members]))
+    uv = np.c_[(points[ids] - o) @ e1, (points[ids] - o) @ e2] * s
+    tree = cKDTree(uv)
+    snap = tol * s
+    segs = []
+    for g in members:
+        for lp in loops[g]:
+            segs.append(np.c_[lp, np.roll(lp, -1)])
+    seg = np.concatenate(segs)
+    pos = {int(v): i for i, v in enumerate(ids)}
+    seg_uv = np.array([[uv[pos[int(a)]], uv[pos[int(b)]]] for a, b in seg])
+
+    regions = []
+    for g in members:
+        cont = [uv[np.searchsorted(ids, lp)] for lp in loops[g]]
+        regions.append(CrossSection(cont, FillRule.EvenOdd))
+    pieces: list[tuple[CrossSection, frozenset[int]]] = []
+    for gi, reg in zip(members, regions):
+        rest = reg
+        nxt: list[tuple[CrossSection, frozenset[int]]] = []
+        for pc, own in pieces:
+            inter = pc ^ reg
+            if not _negligible(inter, snap):
+                nxt.append((inter, own | {int(gi)}))
+            diff = pc - reg
+            if not _negligible(diff, snap):
+                nxt.append((diff, own))
+            rest = rest - pc
+        if not _negligible(rest, snap):
+            nxt.append((rest, frozenset({int(gi)})))
+        pieces = nxt
+
+    out = []
+    for pc, own in pieces:
+        parts = sorted({int(group_part[g]) for g in own})
+        if len(parts) != len(own):
+            raise GeometryError(f"part {part_names[parts[0]]!r} covers one planar face twice (self-overlap)")
+        if len(own) > 2:
+            names = ", ".join(repr(part_names[p]) for p in parts)
+            raise GeometryError(f"parts {names} overlap: more than two meet on one face")
+        if len(own) == 2:
+            ga, gb = sorted(own)
+            if normals[ga] @ normals[gb] > 0:
+                raise GeometryError(
+                    f"parts {part_names[parts[0]]!r} and {part_names[parts[1]]!r} overlap "
+                    "(coplanar faces on the same side)"
+                )
+        for comp in pc.decompose():
+            polys = comp.to_polygons()
+            vloops = []
+            holes = []
+            for poly in polys:
+                poly = np.asarray(poly, np.float64)
+                vid = []
+                for q in poly:
+                    dist, j = tree.query(q)
+                    if dist <= snap:
+                        vid.append(int(ids[j]))
+                    else:
+                        vid.append(newv.add(_lift(q, seg_uv, seg, points, o, e1, e2, s, snap)))
+                # drop repeats created by snapping
+                vid_a = np.asarray(vid, np.int64)
+                keep = vid_a != np.roll(vid_a, 1)
+                vid_a = vid_a[keep]
+                if len(vid_a) < 3:
+                    continue
+                area = 0.5 * np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])
+                if area < 0:
+                    h = _hole_point(poly) / s
+                    holes.append(o + h[0] * e1 + h[1] * e2)
+                vloops.append(vid_a)
+            if vloops:
+                out.append(Facet(vloops, holes, tuple(parts)))
+    return out
+
+
+def _negligible(cs: CrossSection, width: float) -> bool:
+    """True if the region is empty or thinner than about `width` everywhere."""
+    if cs.is_empty() or cs.area() <= 0:
+        return True
+    return cs.offset(-2.0 * width, circular_segments=4).is_empty()
+
+
+def _lift(
+    q: FloatArray,
+    seg_uv: FloatArray,
+    seg: IntArray,
+    points: FloatArray,
+    o: FloatArray,
+    e1: FloatArray,
+    e2: FloatArray,
+    s: float,
+    snap: float,
+) -> FloatArray:
+    """3D position of an overlay vertex: on the input edges it lies on (exact), else lifted."""
+    a, b = seg_uv[:, 0], seg_uv[:, 1]
+    ab = b - a
+    L2 = np.maximum((ab**2).sum(1), 1e-300)
+    t = np.clip(((q - a) * ab).sum(1) / L2, 0.0, 1.0)
+    d = np.linalg.norm(a + t[:, None] * ab - q, axis=1)
+    near = np.flatnonzero(d < 10 * snap)
+    if len(near) >= 2:
+        i = near[0]
+        for j in near[1:]:
+            den = ab[i, 0] * ab[j, 1] - ab[i, 1] * ab[j, 0]
+            if abs(den) > 1e-9 * np.sqrt(L2[i] * L2[j]):
+                w = a[j] - a[i]
+                ti = (w[0] * ab[j, 1] - w[1] * ab[j, 0]) / den
+                pa, pb = points[seg[i, 0]], points[seg[i, 1]]
+                return pa + ti * (pb - pa)
+    if len(near) >= 1:
+        i = near[0]
+        pa, pb = points[seg[i, 0]], points[seg[i, 1]]
+        return pa + t[i] * (pb - pa)
+    return o + (q[0] * e1 + q[1] * e2) / s
+
+
+def split_edges(points: FloatArray, loops: list[IntArray], tol: float) -> list[IntArray]:
+    """Insert into every loop edge the loop vertices lying strictly inside it (no T-junctions).
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    loops : list of (k,) int64
+    tol : float
+        Distance from the edge below which a vertex lies on it.
+    """
+    if not loops:
+        return loops
+    sizes = np.array([len(lp) for lp in loops])
+    flat = np.concatenate(loops)
+    nxt = np.concatenate([np.roll(lp, -1) for lp in loops])
+    used = np.unique(flat)
+    tree = cKDTree(points[used])
+    pa, pb = points[flat], points[nxt]
+    mid = 0.5 * (pa + pb)
+    half = 0.5 * np.linalg.norm(pb - pa, axis=1)
+    cand = tree.query_ball_point(mid, half + tol)
+    lens = np.fromiter((len(c) for c in cand), np.int64, len(cand))
+    if lens.sum() == 0:
+        return loops
+    e_idx = np.repeat(np.arange(len(flat)), lens)
+    v = used[np.concatenate([np.asarray(c, np.int64) for c in cand if len(c)])]
+    keep = (v != flat[e_idx]) & (v != nxt[e_idx])
+    e_idx, v = e_idx[keep], v[keep]
+    ab = pb[e_idx] - pa[e_idx]
+    L2 = np.maximum((ab**2).sum(1), 1e-300)
+    t = ((points[v] - pa[e_idx]) * ab).sum(1) / L2
+    d = np.linalg.norm(pa[e_idx] + t[:, None] * ab - points[v], axis=1)
+    on = (d < tol) & (t > 0) & (t < 1)
+    e_idx, v, t = e_idx[on], v[on], t[on]
+    if len(e_idx) == 0:
+        return loops
+    order = np.lexsort((t, e_idx))
+    e_idx, v = e_idx[order], v[order]
+    # rebuild: after each edge's start vertex, its inserted vertices
+    ins_count = np.bincount(e_idx, minlength=len(flat))
+    new_flat = np.zeros(len(flat) + len(v), np.int64)
+    starts = np.arange(len(flat)) + np.concatenate([[0], np.cumsum(ins_count)[:-1]])
+    new_flat[starts] = flat
+    mask = np.ones(len(new_flat), bool)
+    mask[starts] = False
+    new_flat[mask] = v
+    bounds = np.cumsum(np.concatenate([[0], sizes])).astype(np.int64)
+    new_bounds = bounds + np.concatenate([[0], np.cumsum(np.add.reduceat(ins_count, bounds[:-1]))])
+    return [new_flat[new_bounds[i] : new_bounds[i + 1]] for i in range(len(loops))]
+
+
+def seed_inside(points: FloatArray, tris: IntArray, n_try: int = 16) -> FloatArray:
+    """A point strictly inside the closed outward-oriented surface (robust for non-convex solids).
+
+    Shoots a ray inward from the centroids of the largest triangles; the midpoint
+    between the start and the first surface hit lies inside.  The candidate with
+    the widest such chord is returned, after a parity check along another ray.
+    """
+    a, b, c = points[tris[:, 0]], points[tris[:, 1]], points[tris[:, 2]]
+    cr = np.cross(b - a, c - a)
+    area2 = np.linalg.norm(cr, axis=1)
+    cand = np.argsort(-area2)[:n_try]
+    best, best_len = None, -1.0
+    for ti in cand:
+        n = cr[ti] / area2[ti]
+        o = (a[ti] + b[ti] + c[ti]) / 3.0
+        t = _ray_hits(o, -n, a, b, c)
+        t = t[t > 1e-9 * np.sqrt(area2[ti])]
+        if len(t) == 0:
+            continue
+        tmin = float(t.min())
+        if tmin > best_len:
+            p = o - n * (0.5 * tmin)
+            if _inside_parity(p, a, b, c):
+                best, best_len = p, tmin
+    if best is None:
+        raise GeometryError("cannot find a point inside the part (is the surface closed and outward oriented?)")
+    return best
+
+
+def _ray_hits(o: FloatArray, d: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -> FloatArray:
+    """Ray parameters of all hits of ray o + t d with triangles (a, b, c) (Moller-Trumbore)."""
+    e1, e2 = b - a, c - a
+    p = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    ok = np.abs(det) > 1e-300
+    inv = np.zeros_like(det)
+    inv[ok] = 1.0 / det[ok]
+    s = o - a
+    u = np.einsum("ij,ij->i", s, p) * inv
+    q = np.cross(s, e1)
+    v = (q @ d) * inv
+    t = np.einsum("ij,ij->i", e2, q) * inv
+    eps = 1e-12
+    hit = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps)
+    return t[hit]
+
+
+def _inside_parity(p: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -> bool:
+    """Odd crossing count along an irrational direction (no hit exactly on an edge expected)."""
+    d = np.array([0.5773502691896258, 0.6324555320336759, 0.5163977794943222])
+    d /= np.linalg.norm(d)
+    e1, e2 = b - a, c - a
+    pp = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, pp)
+    ok = np.abs(det) > 1e-300
+    inv = np.zeros_like(det)
+    inv[ok] = 1.0 / det[ok]
+    s = p - a
+    u = np.einsum("ij,ij->i", s, pp) * inv
+    q = np.cross(s, e1)
+    v = (q @ d) * inv
+    t = np.einsum("ij,ij->i", e2, q) * inv
+    hit = ok & (u > 0) & (v > 0) & (u + v < 1) & (t > 0)
+    return bool(np.count_nonzero(hit) % 2 == 1)

@@ -1,0 +1,727 @@
+"""Solids as parts of an assembly, the paper's models, and surface import.
+
+A :class:`Part` is a named closed solid (a ``manifold3d.Manifold``) with a facet
+marker and a region attribute; an :class:`Assembly` is a group of disjoint parts
+that may touch.  :meth:`Assembly.to_plc` writes them into ONE conforming
+multi-region PLC, the library form of the paper's "meshing of mixed solids"
+script (section "Application of the Integration Strategy"):
+
+* coplanar adjacent triangles merge into polygon facets (the paper's first
+  recommendation: polygons instead of triangle soup);
+* where parts touch, the common surface becomes one interface facet imprinted on
+  both sides, so the tet mesh conforms at material interfaces;
+* each part gets a region seed strictly inside it (or a hole point, for parts
+  that are holes such as the capacitor plates).
+
+>>> import tetpipe as tp
+>>> asm = tp.geometry.MODELS["cube"]()
+>>> asm.volume
+8.0
+>>> plc = asm.to_plc()
+>>> plc.n_facets, plc.n_points, len(plc.regions)
+(6, 8, 1)
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from manifold3d import CrossSection, Error, Manifold, Mesh64
+
+from . import _plcbuild as _pb
+from ._typing import ArrayLike, FloatArray, IntArray
+from .errors import GeometryError
+from .poly import PLC
+
+__all__ = ["Part", "Assembly", "Air", "MODELS", "from_surface", "register_model"]
+
+#: relative tolerance (of the assembly's bounding-box diagonal) for coincidence
+REL_TOL = 1e-9
+
+
+# ---------------------------------------------------------------------------- parts
+@dataclass(frozen=True, eq=False)
+class Part:
+    """A named closed solid.
+
+    Parameters
+    ----------
+    name : str
+        Used in messages and reports.
+    solid : manifold3d.Manifold
+        A valid, non-empty manifold (status ``NoError``).
+    marker : int
+        Facet marker of the part's surface where it touches no other part.
+    region_attribute : int
+        TetGen region attribute of its tets (``TetMesh.tet_regions``).
+    max_volume : float, optional
+        Region volume bound (TetGen ``-a`` per region); None for none.
+    hole : bool
+        If True the part is a volume hole: its inside is not meshed, only its
+        surface is kept (with `marker`), e.g. the capacitor plates.
+    """
+
+    name: str
+    solid: Manifold
+    marker: int = 1
+    region_attribute: int = 1
+    max_volume: float | None = None
+    hole: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.solid, Manifold):
+            raise GeometryError(
+                f"part {self.name!r}: `solid` must be a manifold3d.Manifold, got {type(self.solid).__name__}"
+            )
+        st = self.solid.status()
+        if st != Error.NoError:
+            raise GeometryError(f"part {self.name!r}: the solid is not a valid manifold ({st.name})")
+        if self.solid.is_empty():
+            raise GeometryError(f"part {self.name!r}: the solid is empty")
+        if self.max_volume is not None and not (float(self.max_volume) > 0 and math.isfinite(self.max_volume)):
+            raise GeometryError(f"part {self.name!r}: `max_volume` must be a positive number, got {self.max_volume!r}")
+        object.__setattr__(self, "marker", int(self.marker))
+        object.__setattr__(self, "region_attribute", int(self.region_attribute))
+
+    @property
+    def volume(self) -> float:
+        """Volume of the solid."""
+        return float(self.solid.volume())
+
+    @property
+    def bounding_box(self) -> FloatArray:
+        """(2, 3) float64: min and max corner."""
+        b = self.solid.bounding_box()
+        return np.array([b[:3], b[3:]], dtype=np.float64)
+
+    def surface(self) -> tuple[FloatArray, IntArray]:
+        """The triangle surface: points (n, 3) float64 and outward triangles (t, 3) int64."""
+        m = self.solid.to_mesh64()
+        return np.asarray(m.vert_properties, np.float64)[:, :3].copy(), np.asarray(m.tri_verts, np.int64)
+
+    def replace(self, **changes: Any) -> Part:
+        """A copy with some fields changed."""
+        fields = {k: getattr(self, k) for k in ("name", "solid", "marker", "region_attribute", "max_volume", "hole")}
+        fields.update(changes)
+        return Part(**fields)
+
+    def __repr__(self) -> str:
+        kind = "hole" if self.hole else f"region={self.region_attribute}"
+        return f"Part({self.name!r}, volume={self.volume:.6g}, marker={self.marker}, {kind})"
+
+
+@dataclass(frozen=True)
+class Air:
+    """An enclosing air box: the bounding box grown by `margin` on every side.
+
+    Parameters
+    ----------
+    margin : (3,) float64
+        Gap per axis between the parts' bounding box and the box.
+    attribute : int
+        Region attribute of the air.
+    marker : int
+        Facet marker of the box's six faces.
+    max_volume : float, optional
+        Region volume bound of the air.
+    """
+
+    margin: tuple[float, float, float]
+    attribute: int
+    marker: int
+    max_volume: float | None = None
+
+
+# ---------------------------------------------------------------------------- assembly
+@dataclass(frozen=True, eq=False)
+class Assembly:
+    """Disjoint, possibly touching parts meshed together into one conforming mesh.
+
+    Parameters
+    ----------
+    parts : sequence of Part
+        Names must be distinct.
+    name : str
+    resolve : {None, "csg"}
+        None: overlapping parts are an error naming both.  ``"csg"``: each part
+        is cut by the parts listed before it (later minus earlier), so they touch.
+    interface_markers : dict, optional
+        ``{(name_a, name_b): marker}`` for the common surface of two touching
+        parts; defaults are listed by :meth:`interface_marker`.
+    air : Air, optional
+        Set by :meth:`with_air`.
+
+    Raises
+    ------
+    GeometryError
+        Two parts overlap (and `resolve` is None), a name repeats, a part
+        vanishes under ``resolve="csg"``.
+    """
+
+    parts: tuple[Part, ...]
+    name: str = "assembly"
+    resolve: str | None = None
+    interface_markers: dict[tuple[str, str], int] = field(default_factory=dict)
+    air: Air | None = None
+
+    def __post_init__(self) -> None:
+        parts = tuple(self.parts)
+        if not parts:
+            raise GeometryError("an Assembly needs at least one part")
+        for p in parts:
+            if not isinstance(p, Part):
+                raise GeometryError(f"`parts` must hold tetpipe Part objects, got {type(p).__name__}")
+        names = [p.name for p in parts]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise GeometryError(f"part names must be distinct; repeated: {', '.join(map(repr, dup))}")
+        if self.resolve not in (None, "csg"):
+            raise GeometryError(f"`resolve` must be None or 'csg', got {self.resolve!r}")
+        if self.resolve == "csg":
+            parts = _resolve_csg(parts)
+        else:
+            _check_overlaps(parts)
+        object.__setattr__(self, "parts", parts)
+        im = {}
+        for (a, b), m in dict(self.interface_markers).items():
+            if a not in names or b not in names:
+                raise GeometryError(f"`interface_markers` names an unknown part: {(a, b)!r}")
+            im[(a, b)] = im[(b, a)] = int(m)
+        object.__setattr__(self, "interface_markers", im)
+
+    # ------------------------------------------------------------------ views
+    def __getitem__(self, name: str) -> Part:
+        for p in self.parts:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+    @property
+    def bounding_box(self) -> FloatArray:
+        """(2, 3) float64: min and max corner of the parts (and the air box, if any)."""
+        boxes = np.array([p.bounding_box for p in self.parts])
+        bb = np.stack([boxes[:, 0].min(0), boxes[:, 1].max(0)])
+        if self.air is not None:
+            m = np.asarray(self.air.margin)
+            bb = bb + np.stack([-m, m])
+        return bb
+
+    @property
+    def parts_bounding_box(self) -> FloatArray:
+        """(2, 3) float64: min and max corner of the parts only."""
+        boxes = np.array([p.bounding_box for p in self.parts])
+        return np.stack([boxes[:, 0].min(0), boxes[:, 1].max(0)])
+
+    @property
+    def volume(self) -> float:
+        """Meshed volume: the non-hole parts plus the air (box minus every part)."""
+        return float(sum(self.region_volumes().values()))
+
+    def region_volumes(self) -> dict[int, float]:
+        """Volume per region attribute (parts sharing an attribute are summed; air included)."""
+        out: dict[int, float] = {}
+        for p in self.parts:
+            if not p.hole:
+                out[p.region_attribute] = out.get(p.region_attribute, 0.0) + p.volume
+        if self.air is not None:
+            lo, hi = self.bounding_box
+            box = float(np.prod(hi - lo))
+            out[self.air.attribute] = out.get(self.air.attribute, 0.0) + box - sum(p.volume for p in self.parts)
+        return out
+
+    @property
+    def n_regions(self) -> int:
+        """Number of distinct region attributes the mesh will carry."""
+        return len(self.region_volumes())
+
+    def interface_marker(self, a: str, b: str) -> int:
+        """Facet marker of the common surface of parts `a` and `b`.
+
+        A hole part lends its own marker (its surface bounds the mesh).  Otherwise
+        the `interface_markers` entry, else ``base + k`` with `base` one above
+        every part and air marker and `k` the index of the pair in
+        ``itertools.combinations(parts, 2)`` order.
+        """
+        names = [p.name for p in self.parts]
+        i, j = sorted((names.index(a), names.index(b)))
+        pi, pj = self.parts[i], self.parts[j]
+        if pi.hole or pj.hole:
+            return pi.marker if pi.hole else pj.marker
+        if (pi.name, pj.name) in self.interface_markers:
+            return self.interface_markers[(pi.name, pj.name)]
+        base = max([p.marker for p in self.parts] + ([self.air.marker] if self.air else [])) + 1
+        n = len(self.parts)
+        k = i * n - i * (i + 1) // 2 + (j - i - 1)
+        return base + k
+
+    def markers(self) -> dict[str, int]:
+        """Every marker by label: part names, ``"air"``, and ``"a|b"`` for interfaces."""
+        out = {p.name: p.marker for p in self.parts}
+        if self.air is not None:
+            out["air"] = self.air.marker
+        for pa, pb in itertools.combinations(self.parts, 2):
+            out[f"{pa.name}|{pb.name}"] = self.interface_marker(pa.name, pb.name)
+        return out
+
+    def with_air(
+        self,
+        margin: float | ArrayLike,
+        *,
+        attribute: int | None = None,
+        marker: int | None = None,
+        max_volume: float | None = None,
+    ) -> Assembly:
+        """A copy enclosed in an air box (its own region) grown by `margin` around the parts.
+
+        Parameters
+        ----------
+        margin : float or (3,) float
+            Gap between the parts' bounding box and the box, per axis if a triple.
+        attribute : int, optional
+            Region attribute of the air; default one above the parts' largest.
+        marker : int, optional
+            Marker of the box faces; default one above the parts' largest marker.
+        max_volume : float, optional
+            Volume bound of the air region.
+        """
+        m = np.broadcast_to(np.asarray(margin, dtype=np.float64), (3,))
+        if not np.all(np.isfinite(m)) or np.any(m <= 0):
+            raise GeometryError(f"`margin` must be positive and finite, got {margin!r}")
+        attr = max(p.region_attribute for p in self.parts) + 1 if attribute is None else int(attribute)
+        mk = max(p.marker for p in self.parts) + 1 if marker is None else int(marker)
+        air = Air((float(m[0]), float(m[1]), float(m[2])), attr, mk, max_volume)
+        return Assembly(self.parts, self.name, None, dict(self.interface_markers), air)
+
+    def to_manifold(self) -> Manifold:
+        """Every part (holes included) in one Manifold, for display."""
+        return Manifold.compose([p.solid for p in self.parts])
+
+    def __repr__(self) -> str:
+        air = "" if self.air is None else f", air={self.air.margin}"
+        return f"Assembly({self.name!r}, parts={[p.name for p in self.parts]}{air})"
+
+    # ------------------------------------------------------------------ the PLC
+    def to_plc(self) -> PLC:
+        """One conforming multi-region PLC of all parts (and the air box).
+
+        Returns
+        -------
+        PLC
+            Polygon facets (coplanar triangles merged; facet holes where a facet
+            has holes), facet markers per part and per interface (see
+            :meth:`markers`), one region seed per non-hole part (``x, y, z,
+            attribute, max_volume``), one hole point per hole part, and the air
+            region last.
+
+        Raises
+        ------
+        GeometryError
+            If two parts overlap on a face, a surface is open, or no point
+            strictly inside a part can be found.
+        """
+        lo, hi = self.bounding_box
+        diag = float(np.linalg.norm(hi - lo))
+        tol = REL_TOL * diag
+        surfs = [p.surface() for p in self.parts]
+        offs = np.cumsum([0] + [len(s[0]) for s in surfs])
+        pts = np.concatenate([s[0] for s in surfs])
+        tris = np.concatenate([s[1] + o for s, o in zip(surfs, offs[:-1])])
+        tri_part = np.concatenate([np.full(len(s[1]), i, np.int64) for i, s in enumerate(surfs)])
+        upts, vmap = _pb.merge_vertices(pts, tol)
+        tris = vmap[tris]
+        nondeg = (tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 2] != tris[:, 0])
+        tris, tri_part = tris[nondeg], tri_part[nondeg]
+
+        group, normals, origins = _pb.coplanar_groups(upts, tris, tri_part, tol)
+        ng = len(normals)
+        group_part = np.zeros(ng, np.int64)
+        group_part[group] = tri_part
+        loops = _pb.group_loops(upts, tris, group, normals)
+
+        names = [p.name for p in self.parts]
+        newv = _pb._NewVertices(len(upts), tol)
+        facets: list[_pb.Facet] = []
+        facet_normal: list[FloatArray] = []
+        in_bucket = np.zeros(ng, bool)
+        for members in _pb.plane_buckets(normals, origins, group_part, diag):
+            in_bucket[members] = True
+            got = _pb.overlay_bucket(upts, members, loops, normals, origins, group_part, names, tol, diag, newv)
+            facets.extend(got)
+            facet_normal.extend([normals[members[0]]] * len(got))
+        for g in np.flatnonzero(~in_bucket):
+            facets.append(_pb.Facet(loops[g], [], (int(group_part[g]),)))
+            facet_normal.append(normals[g])
+        allpts = np.concatenate([upts, np.array(newv.pts).reshape(-1, 3)])
+        for f, nrm in zip(facets, facet_normal):
+            if not f.hole_points and len(f.loops) > 1:
+                f.hole_points = _pb.loops_to_facet_holes(allpts, f.loops, nrm)
+
+        # air box: six quads, corner ids after every other point
+        air_loops: list[IntArray] = []
+        if self.air is not None:
+            n0 = len(allpts)
+            corners = np.array([[x, y, z] for z in (lo[2], hi[2]) for y in (lo[1], hi[1]) for x in (lo[0], hi[0])])
+            allpts = np.concatenate([allpts, corners])
+            quads = np.array([[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]])
+            air_loops = list(quads + n0)
+
+        # no T-junctions: vertices on polygon edges go into those edges
+        flat_loops = [lp for f in facets for lp in f.loops]
+        flat_loops = _pb.split_edges(allpts, flat_loops, tol)
+        k = 0
+        for f in facets:
+            f.loops = flat_loops[k : k + len(f.loops)]
+            k += len(f.loops)
+
+        markers = []
+        for f in facets:
+            if len(f.owners) == 1:
+                markers.append(self.parts[f.owners[0]].marker)
+            else:
+                markers.append(self.interface_marker(names[f.owners[0]], names[f.owners[1]]))
+        all_facets = [f.loops for f in facets] + [[q] for q in air_loops]
+        if self.air is not None:
+            markers += [self.air.marker] * 6
+        fh = [(i, tuple(h)) for i, f in enumerate(facets) for h in f.hole_points]
+
+        # keep used points only
+        used = np.zeros(len(allpts), bool)
+        for pl in all_facets:
+            for lp in pl:
+                used[lp] = True
+        remap = np.cumsum(used) - 1
+        all_facets = [[remap[lp] for lp in pl] for pl in all_facets]
+
+        regions, holes = [], []
+        for p, (sp, st) in zip(self.parts, surfs):
+            seed = _pb.seed_inside(sp, st)
+            if p.hole:
+                holes.append(seed)
+            else:
+                mv = -1.0 if p.max_volume is None else float(p.max_volume)
+                regions.append([*seed, p.region_attribute, mv])
+        if self.air is not None:
+            m = np.asarray(self.air.margin)
+            seed = lo + 0.5 * m
+            mv = -1.0 if self.air.max_volume is None else float(self.air.max_volume)
+            regions.append([*seed, self.air.attribute, mv])
+        return PLC.from_facets(
+            allpts[used],
+            all_facets,
+            np.asarray(markers, np.int32),
+            facet_holes=fh,
+            holes=np.asarray(holes, np.float64).reshape(-1, 3),
+            regions=np.asarray(regions, np.float64).reshape(-1, 5),
+            name=self.name,
+        )
+
+
+def _overlap_volume(a: Manifold, b: Manifold) -> float:
+    ba, bb = a.bounding_box(), b.bounding_box()
+    if any(ba[k] > bb[k + 3] or bb[k] > ba[k + 3] for k in range(3)):
+        return 0.0
+    return float((a ^ b).volume())
+
+
+def _check_overlaps(parts: Sequence[Part]) -> None:
+    for pa, pb in itertools.combinations(parts, 2):
+        v = _overlap_volume(pa.solid, pb.solid)
+        if v > REL_TOL * min(pa.volume, pb.volume) * 1e3:
+            raise GeometryError(
+                f"parts {pa.name!r} and {pb.name!r} overlap (common volume {v:.6g}); "
+                "move them apart or pass resolve='csg' (later part minus earlier ones)"
+            )
+
+
+def _resolve_csg(parts: Sequence[Part]) -> tuple[Part, ...]:
+    out: list[Part] = []
+    for p in parts:
+        solid = p.solid
+        for q in out:
+            if _overlap_volume(solid, q.solid) > 0:
+                solid = solid - q.solid
+        if solid.is_empty() or solid.volume() <= REL_TOL * p.volume:
+            raise GeometryError(f"part {p.name!r} vanishes when cut by the parts before it (resolve='csg')")
+        out.append(p.replace(solid=solid) if solid is not p.solid else p)
+    return tuple(out)
+
+
+# ---------------------------------------------------------------------------- surface import
+def from_surface(
+    source: str | Path | tuple[ArrayLike, ArrayLike],
+    name: str | None = None,
+    *,
+    marker: int = 1,
+    region_attribute: int = 1,
+    max_volume: float | None = None,
+    hole: bool = False,
+) -> Part:
+    """A Part from a closed triangle surface: a file (STL, OBJ, PLY, OFF) or ``(points, faces)``.
+
+    Parameters
+    ----------
+    source : path or (points (n, 3) float, faces (t, 3) int)
+        Files are read with trimesh (coincident vertices merged, as STL needs).
+    name : str, optional
+        Default: the file stem, or ``"surface"``.
+
+    Raises
+    ------
+    GeometryError
+        Naming the defect and where: an edge used by one face only (open
+        surface), by more than two faces (non-manifold), twice in the same
+        direction (inconsistent orientation), an inward orientation, or a
+        degenerate face.
+    """
+    if isinstance(source, (str, Path)):
+        import trimesh
+
+        path = Path(source)
+        if not path.exists():
+            raise GeometryError(f"{path}: no such file")
+        try:
+            tm = trimesh.load(str(path), force="mesh", process=True)
+        except Exception as exc:  # trimesh raises many types on bad files
+            raise GeometryError(f"{path}: cannot read the surface ({exc})") from None
+        points, faces = np.asarray(tm.vertices, np.float64), np.asarray(tm.faces, np.int64)
+        label = name or path.stem
+    else:
+        try:
+            points_in, faces_in = source
+        except (TypeError, ValueError):
+            raise GeometryError("`source` must be a file path or a (points, faces) pair") from None
+        points = np.asarray(points_in, np.float64)
+        faces = np.asarray(faces_in, np.int64)
+        label = name or "surface"
+    check_surface(points, faces, label)
+    mesh = Mesh64(vert_properties=np.ascontiguousarray(points), tri_verts=np.ascontiguousarray(faces, np.uint64))
+    solid = Manifold(mesh)
+    st = solid.status()
+    if st != Error.NoError:
+        raise GeometryError(f"{label}: manifold3d rejects the surface ({st.name})")
+    return Part(label, solid, marker, region_attribute, max_volume, hole)
+
+
+def check_surface(points: FloatArray, faces: IntArray, label: str = "surface") -> None:
+    """Raise :class:`GeometryError` unless (points, faces) is a closed, manifold, outward surface.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    faces : (t, 3) int64
+    """
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise GeometryError(f"{label}: `points` must have shape (n, 3), got {points.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise GeometryError(f"{label}: `faces` must have shape (t, 3), got {faces.shape}")
+    if len(faces) < 4:
+        raise GeometryError(f"{label}: a closed surface needs at least 4 faces, got {len(faces)}")
+    if not np.all(np.isfinite(points)):
+        raise GeometryError(f"{label}: points have NaN or infinite coordinates")
+    if faces.min() < 0 or faces.max() >= len(points):
+        bad = int(np.flatnonzero((faces < 0).any(1) | (faces >= len(points)).any(1))[0])
+        raise GeometryError(f"{label}: face {bad} refers to a point outside [0, {len(points)})")
+    rep = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
+    if np.any(rep):
+        raise GeometryError(f"{label}: {int(rep.sum())} degenerate faces repeat a vertex (first: face {int(np.flatnonzero(rep)[0])})")
+    u = faces.reshape(-1)
+    v = faces[:, [1, 2, 0]].reshape(-1)
+    fid = np.repeat(np.arange(len(faces)), 3)
+    lo, hi = np.minimum(u, v), np.maximum(u, v)
+    key = np.stack([lo, hi], 1)
+    uk, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    if np.any(cnt == 1):
+        e = uk[np.flatnonzero(cnt == 1)]
+        f = fid[np.flatnonzero(cnt[inv] == 1)[0]]
+        raise GeometryError(
+            f"{label}: the surface is not closed: {len(e)} boundary edges "
+            f"(first: edge ({e[0, 0]}, {e[0, 1]}) of face {f})"
+        )
+    if np.any(cnt > 2):
+        e = uk[np.flatnonzero(cnt > 2)]
+        raise GeometryError(
+            f"{label}: the surface is not manifold: {len(e)} edges shared by more than two faces "
+            f"(first: edge ({e[0, 0]}, {e[0, 1]}))"
+        )
+    dk = np.stack([u, v], 1)
+    ud, dinv, dcnt = np.unique(dk, axis=0, return_inverse=True, return_counts=True)
+    if np.any(dcnt > 1):
+        bad = np.flatnonzero(dcnt[dinv.reshape(-1)] > 1)
+        fa, fb = fid[bad[0]], fid[bad[1]] if len(bad) > 1 else fid[bad[0]]
+        e = ud[dinv.reshape(-1)[bad[0]]]
+        raise GeometryError(
+            f"{label}: inconsistent orientation: faces {fa} and {fb} traverse edge ({e[0]}, {e[1]}) "
+            "in the same direction"
+        )
+    p = points[faces]
+    vol = float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+    if vol <= 0:
+        raise GeometryError(f"{label}: the surface is oriented inwards (signed volume {vol:.6g}); flip the faces")
+
+
+# ---------------------------------------------------------------------------- models
+ModelFactory = Callable[..., Assembly]
+MODELS: dict[str, ModelFactory] = {}
+
+
+def register_model(name: str) -> Callable[[ModelFactory], ModelFactory]:
+    """Decorator adding a factory to :data:`MODELS` under `name`."""
+
+    def deco(fn: ModelFactory) -> ModelFactory:
+        MODELS[name] = fn
+        return fn
+
+    return deco
+
+
+def _circle(r: float, n: int, phase: float = 0.0, center: tuple[float, float] = (0.0, 0.0)) -> FloatArray:
+    t = phase + 2 * np.pi * np.arange(n) / n
+    return np.c_[center[0] + r * np.cos(t), center[1] + r * np.sin(t)]
+
+
+def _rounded_rect(x0: float, y0: float, x1: float, y1: float, r: float, n_arc: int) -> FloatArray:
+    """(k, 2) counter-clockwise outline of a rectangle with corner radius `r` (n_arc segments per corner)."""
+    if r <= 0:
+        return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], np.float64)
+    cs = [(x1 - r, y0 + r, -np.pi / 2), (x1 - r, y1 - r, 0.0), (x0 + r, y1 - r, np.pi / 2), (x0 + r, y0 + r, np.pi)]
+    pts = []
+    for cx, cy, a0 in cs:
+        t = a0 + np.linspace(0, np.pi / 2, n_arc + 1)
+        pts.append(np.c_[cx + r * np.cos(t), cy + r * np.sin(t)])
+    return np.concatenate(pts)
+
+
+def _ring_mesh(circles: Sequence[FloatArray]) -> tuple[FloatArray, IntArray]:
+    """Closed ring solid from 4 circles (each (n, 3), same angular order): 4 quad bands.
+
+    Band ``j`` joins circle ``j`` to circle ``j + 1`` (cyclically).  Used for the
+    thick-walled sweep and revolve segments of the Klein bottle: consecutive
+    segments share a band vertex for vertex, so their union is exact.
+    """
+    n = len(circles[0])
+    pts = np.concatenate(circles)
+    j = np.arange(n)
+    tris = []
+    for b in range(4):
+        c0, c1 = b * n, ((b + 1) % 4) * n
+        a0, a1 = c0 + j, c0 + (j + 1) % n
+        b0, b1 = c1 + j, c1 + (j + 1) % n
+        tris.append(np.stack([a0, a1, b1], 1))
+        tris.append(np.stack([a0, b1, b0], 1))
+    t = np.concatenate(tris).astype(np.int64)
+    p = pts[t]
+    if np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() < 0:
+        t = t[:, ::-1]
+    return pts, t
+
+
+def _tube_mesh(c0: FloatArray, c1: FloatArray) -> tuple[FloatArray, IntArray]:
+    """Closed solid between two circles (each (n, 3)): one band and two fan caps."""
+    n = len(c0)
+    pts = np.concatenate([c0, c1, c0.mean(0, keepdims=True), c1.mean(0, keepdims=True)])
+    j = np.arange(n)
+    a0, a1, b0, b1 = j, (j + 1) % n, n + j, n + (j + 1) % n
+    t = np.concatenate(
+        [
+            np.stack([a0, a1, b1], 1),
+            np.stack([a0, b1, b0], 1),
+            np.stack([np.full(n, 2 * n), a1, a0], 1),
+            np.stack([np.full(n, 2 * n + 1), b0, b1], 1),
+        ]
+    ).astype(np.int64)
+    p = pts[t]
+    if np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() < 0:
+        t = t[:, ::-1]
+    return pts, t
+
+
+def _manifold(pts: FloatArray, tris: IntArray) -> Manifold:
+    m = Manifold(Mesh64(vert_properties=np.ascontiguousarray(pts), tri_verts=np.ascontiguousarray(tris, np.uint64)))
+    if m.status() != Error.NoError:  # pragma: no cover - construction bug
+        raise GeometryError(f"internal: a model piece is not a manifold ({m.status().name})")
+    return m
+
+
+def _extrude(cs: CrossSection, height: float, z0: float = 0.0) -> Manifold:
+    return Manifold.extrude(cs, height).translate([0.0, 0.0, z0])
+
+
+# ------------------------------------------------------------------ cube
+@register_model("cube")
+def cube(side: float = 2.0, *, marker: int = 1) -> Assembly:
+    """The paper's Fig. 8 cube: ``[0, side]^3`` (side 2), one part."""
+    return Assembly([Part("cube", Manifold.cube([side, side, side]), marker, 1)], name="cube")
+
+
+# ------------------------------------------------------------------ C magnet
+@register_model("c-magnet")
+def c_magnet(
+    width: float = 10.0,
+    height: float = 8.0,
+    leg: float = 2.0,
+    depth: float = 2.0,
+    gap: float = 1.0,
+    outer_radius: float = 1.5,
+    inner_radius: float = 0.6,
+    coil_height: float = 2.4,
+    coil_thickness: float = 0.8,
+    n_arc: int = 6,
+) -> Assembly:
+    """A C-type magnet core with rounded transitions and a coil around its back leg.
+
+    The core is the C profile (outer and inner outlines with rounded corners,
+    an air gap of `gap` cut through the front leg) extruded by `depth`; the coil
+    is a rounded rectangular ring whose inner faces lie on the back leg, so the
+    two parts share an interface.  Rounded corners follow the paper's second
+    recommendation (denser vertices at transitions, Fig. 10); `n_arc` segments
+    per corner.
+
+    Parts: ``core`` (marker 1, region 1), ``coil`` (marker 2, region 2).
+    """
+    W, H, t, D = width, height, leg, depth
+    if not (0 < 2 * t < min(W, H) and gap < H - 2 * t and coil_height < H - 2 * t - 2 * inner_radius):
+        raise GeometryError("c-magnet: inconsistent dimensions (leg, gap and coil must fit the core)")
+    outer = _rounded_rect(0, 0, W, H, outer_radius, n_arc)
+    inner = _rounded_rect(t, t, W - t, H - t, inner_radius, n_arc)
+    prof = CrossSection([outer]) - CrossSection([inner])
+    cut = CrossSection([np.array([[W - 1.5 * t, (H - gap) / 2], [W + t, (H - gap) / 2], [W + t, (H + gap) / 2], [W - 1.5 * t, (H + gap) / 2]])])
+    core = _extrude(prof - cut, D)
+    c = coil_thickness
+    ring = CrossSection([_rounded_rect(-c, -c, t + c, D + c, c, n_arc)]) - CrossSection([_rounded_rect(0, 0, t, D, 0, 1)])
+    # profile in (x, z), extruded along y: rotate the z-extrusion by +90 deg about x
+    coil = Manifold.extrude(ring, coil_height).rotate([90.0, 0.0, 0.0]).translate([0.0, (H + coil_height) / 2, 0.0])
+    return Assembly([Part("core", core, 1, 1), Part("coil", coil, 2, 2)], name="c-magnet")
+
+
+# ------------------------------------------------------------------ capacitor
+@register_model("capacitor")
+def capacitor(
+    length: float = 0.020,
+    width: float = 0.020,
+    thickness: float = 0.001,
+    separation: float = 0.004,
+    margin: tuple[float, float, float] = (0.010, 0.010, 0.008),
+) -> Assembly:
+    """The paper's parallel-plate capacitor in cm: two plates (volume holes) in an air box.
+
+    The plates span ``x, y`` in ``[-length/2, length/2] x [-width/2, width/2]``, so
+    by default they end at x = 0.010 cm and the paper's section plane x = 0.011 cm
+    lies 0.001 cm beyond them; `separation` is the gap between their inner faces.
+    Plate surfaces carry marker 1 (upper, z > 0) and 2 (lower) for Dirichlet data;
+    the air is region 1, its box faces marker 3.
+    """
+    L, Wd, T, S = length, width, thickness, separation
+    plate = Manifold.cube([L, Wd, T])
+    upper = plate.translate([-L / 2, -Wd / 2, S / 2])
+    lower = plate.translate([-L / 2, -Wd / 2, -S / 2 - T])
+    asm = Assembly(
+        [Part("upper plate", upper, 1, 0, hole=True), Part("lower plate", lower, 2, 0, hole=True)], name="capacitor"
+    )
+    return asm.with_air(margin, attribute=1, marker=3)
