@@ -14,11 +14,13 @@ region attributes, ``-z`` number output from zero, ``-Q`` quiet, ``-V`` verbose.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
 import subprocess
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -130,10 +132,11 @@ def default_timeout(plc: poly.PLC, max_volume: float | None) -> float:
     return max(120.0, 10 * 2e-5 * est)
 
 
-def run(args: list[str], cwd: str, timeout: float) -> tuple[int, str, float]:
+def run(args: list[str], cwd: str, timeout: float) -> tuple[int, str, float, float]:
     """Run TetGen unbuffered in its own process group; kill the group on timeout.
 
-    Returns (returncode, combined output, seconds).
+    Returns (returncode, combined output, seconds, peak resident memory in MB of
+    the TetGen process, from ``wait4``'s rusage).
     """
     cmd = list(args)
     stdbuf = shutil.which("stdbuf")
@@ -148,18 +151,41 @@ def run(args: list[str], cwd: str, timeout: float) -> tuple[int, str, float]:
         stdin=subprocess.DEVNULL,
         start_new_session=True,
     )
+    chunks: list[bytes] = []
+    reader = threading.Thread(target=lambda: chunks.append(proc.stdout.read()), daemon=True)  # type: ignore[union-attr]
+    reader.start()
     try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
+        status, usage = _wait(proc, t0 + timeout)
+    except BaseException:  # timeout or Ctrl-C: never leave TetGen running
         _kill(proc)
-        out, _ = proc.communicate()
-        text = out.decode("utf-8", "replace")
-        raise BackendTimeout(f"TetGen did not finish within {timeout:g} s and was killed", text, NAME) from None
-    except BaseException:  # Ctrl-C: never leave TetGen running
-        _kill(proc)
-        proc.wait()
+        with contextlib.suppress(ChildProcessError):
+            os.wait4(proc.pid, 0)
+        proc.returncode = -9
+        reader.join(5)
+        if proc.stdout:
+            proc.stdout.close()
         raise
-    return proc.returncode, out.decode("utf-8", "replace"), time.perf_counter() - t0
+    secs = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    reader.join()
+    if proc.stdout:
+        proc.stdout.close()
+    out = b"".join(chunks).decode("utf-8", "replace")
+    return proc.returncode, out, secs, usage.ru_maxrss / 1024.0
+
+
+def _wait(proc: subprocess.Popen[bytes], deadline: float) -> tuple[int, Any]:
+    """Wait for `proc` (polling ``wait4``), raising BackendTimeout past `deadline`."""
+    delay = 0.001
+    while True:
+        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        if pid:
+            return status, usage
+        now = time.perf_counter()
+        if now >= deadline:
+            raise BackendTimeout("TetGen did not finish within its timeout and was killed", "", NAME)
+        time.sleep(min(delay, deadline - now))
+        delay = min(delay * 2, 0.05)
 
 
 def _kill(proc: subprocess.Popen[bytes]) -> None:
@@ -229,7 +255,15 @@ def tetrahedralize(
         src = Path(tmp) / "plc.poly"
         poly.write_poly(plc, src, first_index=0, markers=True)
         t_write = time.perf_counter() - t0
-        rc, out, secs = run([exe, "-" + sw, src.name], tmp, timeout)
+        try:
+            rc, out, secs, peak_mb = run([exe, "-" + sw, src.name], tmp, timeout)
+        except BackendTimeout as exc:
+            raise BackendTimeout(
+                f"TetGen did not finish within {timeout:g} s and was killed (switches -{sw}); "
+                "raise `timeout` or coarsen the mesh",
+                exc.output,
+                NAME,
+            ) from None
         _raise_for_failure(rc, out, Path(tmp))
         t1 = time.perf_counter()
         mesh = read_output(Path(tmp) / "plc.1")
@@ -244,6 +278,7 @@ def tetrahedralize(
         version=version(),
         switches="-" + sw,
         seconds_backend=secs,
+        peak_memory_mb=peak_mb,
         seconds_write=t_write,
         seconds_read=t_read,
         n_steiner=max(mesh.n_points - plc.n_points, 0),
