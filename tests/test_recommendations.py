@@ -1,0 +1,357 @@
+"""Tests of tetpipe.recommendations on hand-made surfaces: every finding fires on its
+defect and stays silent on a clean cube; apply() keeps volume and validity."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tetpipe import recommendations as R
+from tetpipe._triangulate import triangulate_plc
+from tetpipe.errors import GeometryError
+from tetpipe.poly import PLC
+
+# the paper's Fig. 8 cube (side 2), outward quads
+CUBE_PTS = np.array(
+    [[2, 2, 0], [2, 0, 0], [0, 0, 0], [0, 2, 0], [2, 2, 2], [2, 0, 2], [0, 0, 2], [0, 2, 2]], dtype=float
+)
+CUBE_QUADS = np.array([[0, 1, 2, 3], [4, 7, 6, 5], [0, 4, 5, 1], [1, 5, 6, 2], [2, 6, 7, 3], [4, 0, 3, 7]])
+
+
+def cube(offset=(0.0, 0.0, 0.0), scale=1.0, quads=CUBE_QUADS, **kw) -> PLC:
+    return PLC.from_triangles(CUBE_PTS * scale + np.asarray(offset), quads, **kw)
+
+
+def cube_tris(points=CUBE_PTS) -> PLC:
+    q = CUBE_QUADS
+    tris = np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+    return PLC.from_triangles(points, tris)
+
+
+def merge(*plcs: PLC) -> PLC:
+    """Disjoint union of single-polygon-per-facet PLCs."""
+    pts, polys, off = [], [], 0
+    for p in plcs:
+        pts.append(p.points)
+        polys += [(p.polygon(i) + off).tolist() for i in range(p.n_polygons)]
+        off += p.n_points
+    return PLC.from_polygons(np.concatenate(pts), polys)
+
+
+def kinds(plc, **kw):
+    return R.check(plc, **kw).kinds
+
+
+# ----------------------------------------------------------------------------- clean inputs
+
+
+def test_clean_cube_has_no_findings():
+    r = R.check(cube())
+    assert r.ok, str(r)
+    assert r.volume == pytest.approx(8.0) and r.signed_volume == pytest.approx(8.0)
+    assert str(r).endswith("no findings")
+    r.raise_for_errors()
+
+
+def test_clean_triangulated_cube_and_sphere():
+    assert R.check(cube_tris()).ok
+    trimesh = pytest.importorskip("trimesh")
+    s = trimesh.creation.icosphere(3)
+    r = R.check(PLC.from_triangles(s.vertices, s.faces))
+    assert r.errors == () and r.volume == pytest.approx(s.volume, rel=1e-12)
+
+
+def two_region_box() -> PLC:
+    """A 2 x 1 x 1 box split by an interface at x = 1: its 4 interface edges are shared by 3 facets."""
+    x = [0.0, 1.0, 2.0]
+    pts = np.array([[xi, y, z] for xi in x for y in (0, 1) for z in (0, 1)], float)
+    idx = lambda i, y, z: 4 * i + 2 * y + z  # noqa: E731
+    polys = [
+        [idx(0, 0, 0), idx(0, 0, 1), idx(0, 1, 1), idx(0, 1, 0)],  # x = 0
+        [idx(2, 0, 0), idx(2, 1, 0), idx(2, 1, 1), idx(2, 0, 1)],  # x = 2
+        [idx(1, 0, 0), idx(1, 1, 0), idx(1, 1, 1), idx(1, 0, 1)],  # interface
+    ]
+    for i in (0, 1):
+        a, b = i, i + 1
+        polys += [
+            [idx(a, 0, 0), idx(b, 0, 0), idx(b, 0, 1), idx(a, 0, 1)],  # y = 0
+            [idx(a, 1, 0), idx(a, 1, 1), idx(b, 1, 1), idx(b, 1, 0)],  # y = 1
+            [idx(a, 0, 0), idx(a, 1, 0), idx(b, 1, 0), idx(b, 0, 0)],  # z = 0
+            [idx(a, 0, 1), idx(b, 0, 1), idx(b, 1, 1), idx(a, 1, 1)],  # z = 1
+        ]
+    regions = [[0.5, 0.5, 0.5, 1, 0], [1.5, 0.5, 0.5, 2, 0]]
+    return PLC.from_polygons(pts, polys, regions=regions)
+
+
+def test_region_interface_is_not_non_manifold():
+    r = R.check(two_region_box())
+    assert r.ok, str(r)
+    assert r.volume == pytest.approx(2.0)
+
+
+def test_facet_with_hole_and_tunnel_is_clean():
+    # a 3 x 3 x 1 slab with a square through-hole: top and bottom facets carry an inner polygon
+    o = [[0, 0], [3, 0], [3, 3], [0, 3]]
+    i = [[1, 1], [1, 2], [2, 2], [2, 1]]
+    pts = np.array([[x, y, z] for z in (0, 1) for x, y in o + i], float)
+    top = [[8, 9, 10, 11], [12, 13, 14, 15]]  # outline and inner polygon
+    bot = [[3, 2, 1, 0], [7, 6, 5, 4]]
+    sides = [[a, b, b + 8, a + 8] for a, b in zip([0, 1, 2, 3], [1, 2, 3, 0])]
+    holes = [[b, a, a + 8, b + 8] for a, b in zip([4, 5, 6, 7], [5, 6, 7, 4])]
+    facets = [top, bot] + [[s] for s in sides] + [[h] for h in holes]
+    plc = PLC.from_facets(pts, facets, facet_holes=[(0, (1.5, 1.5, 1.0)), (1, (1.5, 1.5, 0.0))])
+    r = R.check(plc)
+    assert r.errors == (), str(r)
+    assert r.volume == pytest.approx(8.0)
+
+
+# ----------------------------------------------------------------------------- each defect fires
+
+
+def test_nan_point():
+    pts = CUBE_PTS.copy()
+    pts[3, 1] = np.nan
+    r = R.check(PLC.from_triangles(pts, CUBE_QUADS))
+    assert r.kinds == {"nan"} and not r.ok
+    with pytest.raises(GeometryError, match="NaN"):
+        r.raise_for_errors()
+
+
+def test_coincident_vertices():
+    pts = np.concatenate([CUBE_PTS, [[2, 2, 2 + 1e-12]]])
+    plc = PLC.from_triangles(pts, CUBE_QUADS)
+    r = R.check(plc)
+    assert "coincident-vertices" in r
+    assert r["coincident-vertices"].ids.tolist() == [[4, 8]]
+    assert r["coincident-vertices"].severity == "error"
+    # the same point 1e-3 away is fine
+    pts[8, 2] = 2.001
+    assert "coincident-vertices" not in kinds(PLC.from_triangles(pts, CUBE_QUADS))
+
+
+def test_degenerate_facet():
+    # a sliver facet 0-1-mid(0,1) glued nowhere: zero area
+    pts = np.concatenate([CUBE_PTS, [[2, 1, 0]]])
+    polys = CUBE_QUADS.tolist() + [[0, 8, 1]]
+    r = R.check(PLC.from_polygons(pts, polys))
+    assert "degenerate-facet" in r and 6 in r["degenerate-facet"].ids
+    # a polygon repeating a vertex
+    polys = CUBE_QUADS.tolist()
+    polys[0] = [0, 1, 1, 2, 3]
+    assert "degenerate-facet" in kinds(PLC.from_polygons(CUBE_PTS, polys))
+
+
+def test_open_edges():
+    r = R.check(cube(quads=CUBE_QUADS[1:]))
+    assert "open-edge" in r
+    e = r["open-edge"].ids
+    assert sorted(map(tuple, e.tolist())) == [(0, 1), (0, 3), (1, 2), (2, 3)]
+    with pytest.raises(GeometryError, match="open-edge"):
+        r.raise_for_errors()
+
+
+def test_non_manifold_edge_between_cubes_touching_along_an_edge():
+    a = cube()
+    b = cube(offset=(2, 2, 0))  # shares the edge x = y = 2 with `a` (vertices duplicated, then merged)
+    m = merge(a, b)
+    # weld the duplicated vertices of the common edge
+    pts, pv = m.points, m.polygon_vertices.copy()
+    for i in range(8, 16):
+        j = np.flatnonzero(np.all(np.isclose(pts[:8], pts[i]), axis=1))
+        if len(j):
+            pv[pv == i] = j[0]
+    plc = m.replace(polygon_vertices=pv)
+    used = np.unique(pv)
+    keep = np.zeros(len(pts), int) - 1
+    keep[used] = np.arange(len(used))
+    plc = PLC.from_polygons(pts[used], [keep[plc.polygon(i)] for i in range(plc.n_polygons)])
+    r = R.check(plc)
+    assert "non-manifold-edge" in r, str(r)
+    assert r["non-manifold-edge"].ids.shape == (1, 2)
+    assert "open-edge" not in r
+
+
+def test_dangling_fin_outside():
+    pts = np.concatenate([CUBE_PTS, [[3, 2, 0], [3, 2, 2]]])  # a fin continuing face x=2 beyond the edge
+    polys = CUBE_QUADS.tolist() + [[0, 8, 9, 4]]
+    r = R.check(PLC.from_polygons(pts, polys))
+    assert {"dangling-facet", "non-manifold-edge", "open-edge"} <= r.kinds
+    assert r["dangling-facet"].ids.tolist() == [6]
+
+
+def test_inverted_and_inconsistent_orientation():
+    r = R.check(cube(quads=CUBE_QUADS[:, ::-1]))
+    assert r.kinds == {"inverted-orientation"}
+    assert r.volume == pytest.approx(8.0) and r.signed_volume == pytest.approx(-8.0)
+    assert r["inverted-orientation"].severity == "warning"
+    q = CUBE_QUADS.copy()
+    q[2] = q[2, ::-1]
+    r = R.check(cube(quads=q))
+    assert r.kinds == {"inconsistent-orientation"}
+    assert r["inconsistent-orientation"].ids.tolist() == [2]
+
+
+def test_self_intersection_of_overlapping_cubes():
+    plc = merge(cube(), cube(offset=(1, 1, 1)))
+    r = R.check(plc)
+    assert "self-intersection" in r and r["self-intersection"].severity == "error"
+    # disjoint cubes do not intersect; touching at one vertex would be non-conforming, not tested
+    assert "self-intersection" not in kinds(merge(cube(), cube(offset=(3, 0, 0))))
+    # a cube nested strictly inside another is a valid (two-region) PLC
+    assert R.check(merge(cube(), cube(offset=(0.5, 0.5, 0.5), scale=0.5))).errors == ()
+
+
+def test_self_intersection_fold_over_coplanar():
+    # a triangle folded back onto its coplanar neighbour: shares an edge, overlaps it
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.5, 0.2, 0]], float)
+    plc = PLC.from_triangles(pts, [[0, 1, 2], [1, 0, 3]])
+    assert "self-intersection" in kinds(plc)
+    pts[3] = [0.5, -0.2, 0]
+    assert "self-intersection" not in kinds(PLC.from_triangles(pts, [[0, 1, 2], [1, 0, 3]]))
+
+
+def test_non_planar_facet_warning():
+    pts = CUBE_PTS.copy()
+    pts[0, 2] = 0.01
+    r = R.check(PLC.from_triangles(pts, CUBE_QUADS))
+    assert "non-planar-facet" in r and r["non-planar-facet"].severity == "warning"
+    assert r["non-planar-facet"].ids.tolist() == [0]  # the move is within the planes x = 2 and y = 2
+
+
+def test_angle_warning():
+    pts = CUBE_PTS.copy()
+    pts[:, 0] *= 10.0  # 20 x 2 x 2 box
+    r = R.check(PLC.from_triangles(pts, np.concatenate([CUBE_QUADS[:, [0, 1, 2]], CUBE_QUADS[:, [0, 2, 3]]])))
+    assert r.kinds == {"angle"}
+    f = r["angle"]
+    assert f.severity == "warning" and len(f.ids) == 8  # the 8 long triangles; the end caps are 45-45-90
+    assert R.check(PLC.from_triangles(pts, CUBE_QUADS)).ok  # as quads, all angles are 90
+
+
+def wedge(apex_deg=10.0, length=10.0) -> PLC:
+    """A prism with a sharp fold (apex angle `apex_deg`) and long thin side facets."""
+    h = 1.0
+    half = np.tan(np.radians(apex_deg / 2)) * h
+    sec = np.array([[0.0, 0.0], [half, h], [-half, h]])
+    pts = np.array([[x, y, z] for x in (0.0, length) for y, z in sec])
+    polys = [[0, 2, 1], [3, 4, 5], [0, 1, 4, 3], [1, 2, 5, 4], [2, 0, 3, 5]]
+    return PLC.from_polygons(pts, polys, name="wedge")
+
+
+def test_sparse_transition_warning():
+    r = R.check(wedge())
+    assert "sparse-transition" in r
+    assert r["sparse-transition"].ids.tolist() == [[0, 3]]
+    assert r["sparse-transition"].values[0] == pytest.approx(170.0)
+    # a short fold is not sparse
+    assert "sparse-transition" not in kinds(wedge(length=0.5))
+
+
+def test_report_str_and_raise():
+    r = R.check(cube(quads=CUBE_QUADS[1:]))
+    s = str(r)
+    assert "errors" in s and "open-edge" in s
+    with pytest.raises(GeometryError) as ei:
+        r.raise_for_errors()
+    assert "open-edge" in str(ei.value) and "dangling" in str(ei.value)
+
+
+def test_check_accepts_objects_with_to_plc():
+    class Part:
+        def to_plc(self, check=True):
+            assert check is False
+            return cube()
+
+    assert R.check(Part()).ok
+    with pytest.raises(GeometryError, match="to_plc"):
+        R.check(object())
+
+
+# ----------------------------------------------------------------------------- triangulation
+
+
+def test_triangulate_keeps_area_and_winding():
+    trimesh = pytest.importorskip("trimesh")
+    # an L-shaped (non-convex) prism
+    sec = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], float)
+    pts = np.array([[x, y, z] for z in (0.0, 1.0) for x, y in sec])
+    k = len(sec)
+    polys = [list(range(k))[::-1], list(range(k, 2 * k))] + [[i, (i + 1) % k, (i + 1) % k + k, i + k] for i in range(k)]
+    plc = PLC.from_polygons(pts, polys)
+    tris, fac = triangulate_plc(plc)
+    m = trimesh.Trimesh(pts, tris, process=False)
+    assert m.is_watertight and m.is_winding_consistent
+    assert m.volume == pytest.approx(3.0)
+    assert np.bincount(fac).tolist() == [4, 4, 2, 2, 2, 2, 2, 2]
+    assert R.check(plc).errors == ()
+
+
+# ----------------------------------------------------------------------------- apply
+
+
+def test_apply_merges_triangle_pairs_into_quads():
+    out, log = R.apply(cube_tris(), return_log=True)
+    assert isinstance(out, PLC)
+    assert out.n_facets == 6 and np.all(out.polygon_sizes == 4)
+    assert R.check(out).ok
+    assert "merged 12" in str(log)
+
+
+def test_apply_does_not_merge_non_coplanar_or_bad_quads():
+    pts = CUBE_PTS.copy()
+    pts[:, 0] *= 10.0
+    p = PLC.from_triangles(pts, np.concatenate([CUBE_QUADS[:, [0, 1, 2]], CUBE_QUADS[:, [0, 2, 3]]]))
+    out = R.apply(p, subdivide=False, transitions=False)
+    assert out.n_facets == 6 and R.check(out).ok
+    # a tetrahedron has no coplanar pair
+    tet = PLC.from_triangles(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]), [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
+    assert R.apply(tet, subdivide=False, transitions=False).n_facets == 4
+
+
+def test_apply_subdivides_conformingly_and_keeps_volume():
+    w = wedge()
+    before = R.check(w)
+    out, log = R.apply(w, return_log=True, max_levels=2)
+    after = log.after
+    assert after.errors == ()
+    assert after.volume == pytest.approx(before.volume, rel=1e-9)
+    assert out.n_points > w.n_points
+    # the end caps were split level by level, the fold got points, and the sparse-transition warning is gone
+    s = str(log)
+    assert "level 1" in s and "level 2" in s and "rec. 2" in s
+    assert "sparse-transition" not in after
+    # corner angles survive subdivision: rec. 3 cannot fix the 10-degree apex, and says so
+    assert "angle" in after and "could not fix" in s
+
+
+@pytest.mark.parametrize("apex_x", [1.0, 0.3])
+def test_subdivide_cuts_obtuse_angle_at_altitude_foot(apex_x):
+    # a flat triangle with a ~170-degree angle: split at the altitude foot, no angle above 90 remains
+    pts = np.array([[0, 0, 0], [2, 0, 0], [apex_x, 0.05, 0]])
+    base = PLC.from_triangles(pts, [[0, 1, 2]])
+    out, n2, n4, nq, left = R._subdivide_level(base, 30, 160, 1e-6, 1e-3)
+    assert (n2, n4, nq) == (1, 0, 0)
+    ang = R.corner_angles(out)[0]
+    assert ang.max() == pytest.approx(90.0)
+    assert np.allclose(out.points[-1], [apex_x, 0, 0])
+    # a 4-split keeps a 170-degree corner (a child similar to the parent): the reason not to use it
+    quad = PLC.from_polygons(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]]), [[0, 1, 2, 3]])
+    assert R._subdivide_level(quad, 30, 160, 1e-6, 1e-3)[2:4] == (0, 0)  # complying: untouched
+
+
+def test_apply_rejects_invalid_input_and_tiny_min_edge():
+    with pytest.raises(GeometryError, match="open-edge"):
+        R.apply(cube(quads=CUBE_QUADS[1:]))
+    from tetpipe.errors import OptionError
+
+    with pytest.raises(OptionError, match="min_edge"):
+        R.apply(cube(), min_edge=1e-12)
+
+
+def test_apply_on_two_regions_keeps_interface_valid():
+    p = two_region_box()
+    tris, fac = triangulate_plc(p)
+    tri_plc = PLC.from_triangles(p.points, tris, regions=p.regions)
+    out, log = R.apply(tri_plc, return_log=True)
+    assert log.after.errors == () and log.after.volume == pytest.approx(2.0, rel=1e-12)
+    assert out.n_facets == 11 and len(out.regions) == 2

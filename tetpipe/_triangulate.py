@@ -1,0 +1,253 @@
+"""Triangulate the facets of a PLC (reusable by every module that needs triangles).
+
+Single-polygon facets (the common case: triangles, quads, convex n-gons) are
+handled in bulk: triangles pass through, convex polygons without straight
+(collinear) vertices are fanned, grouped by size.  Non-convex polygons and
+facets made of several polygons (outlines with holes, inner polygons, several
+coplanar pieces) go through ``manifold3d.triangulate`` one facet at a time.
+
+Nesting rule for multi-polygon facets: polygon ``Q`` is a child of ``P`` when a
+point strictly inside ``Q`` lies inside ``P``; ``P``'s area is ``P`` minus its
+direct children.  ``P`` is a hole (left untriangulated) when one of the facet's
+hole points lies in that area.  Polygons with fewer than 3 vertices (TetGen's
+segments inside a facet) carry no area and are skipped.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._typing import FloatArray, IntArray
+from .poly import PLC
+
+__all__ = ["triangulate_plc", "polygon_normals", "plane_basis"]
+
+
+def polygon_normals(points: FloatArray, pv: IntArray, po: IntArray) -> FloatArray:
+    """Newell normals (length = 2 x area) of the CSR polygons ``pv``/``po``.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    pv : (s,) int64
+        Concatenated polygon vertices.
+    po : (p + 1,) int64
+        Polygon offsets.
+
+    Returns
+    -------
+    (p, 3) float64
+        Zero for polygons with fewer than 3 vertices.
+    """
+    sizes = np.diff(po)
+    out = np.zeros((len(sizes), 3))
+    if len(pv) == 0:
+        return out
+    nxt = np.arange(len(pv)) + 1
+    last = po[1:] - 1
+    nz = sizes > 0
+    nxt[last[nz]] = po[:-1][nz]
+    # shift to the polygon's first vertex for round-off (Newell is translation invariant)
+    poly_of = np.repeat(np.arange(len(sizes)), sizes)
+    origin = points[pv[po[:-1][nz]]]
+    base = np.zeros((len(sizes), 3))
+    base[nz] = origin
+    a = points[pv] - base[poly_of]
+    b = points[pv[nxt]] - base[poly_of]
+    cr = np.cross(a, b)
+    for k in range(3):
+        out[:, k] = np.bincount(poly_of, cr[:, k], minlength=len(sizes))
+    out[sizes < 3] = 0.0
+    return out
+
+
+def plane_basis(normal: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Two unit vectors ``u, v`` with ``(u, v, n)`` right-handed, for (k, 3) or (3,) normals."""
+    n = np.asarray(normal, dtype=np.float64)
+    single = n.ndim == 1
+    n = np.atleast_2d(n)
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    nn = np.divide(n, length, out=np.tile([0.0, 0.0, 1.0], (len(n), 1)), where=length > 0)
+    helper = np.where(np.abs(nn[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    u = np.cross(helper, nn)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(nn, u)
+    return (u[0], v[0]) if single else (u, v)
+
+
+def _fan_convex(points: FloatArray, rows: IntArray, normals: FloatArray, straight_tol: float) -> np.ndarray:
+    """(q,) bool: polygon rows (q, k) that are strictly convex (no straight or reflex vertex)."""
+    p = points[rows]
+    e_in = p - np.roll(p, 1, axis=1)
+    e_out = np.roll(p, -1, axis=1) - p
+    turn = np.einsum("qkj,qj->qk", np.cross(e_in, e_out), normals)
+    scale = np.linalg.norm(e_in, axis=2) * np.linalg.norm(e_out, axis=2) * np.linalg.norm(normals, axis=1)[:, None]
+    return np.all(turn > straight_tol * scale, axis=1)
+
+
+def _point_in_polygon(pt: FloatArray, poly: FloatArray) -> bool:
+    """Even-odd test of a 2-D point against a 2-D polygon (k, 2)."""
+    x, y = pt
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    cond = (a[:, 1] > y) != (b[:, 1] > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xs = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return bool(np.count_nonzero(cond & (x < xs)) % 2)
+
+
+def _triangulate_2d(loops: list[FloatArray]) -> np.ndarray:
+    import manifold3d
+
+    if not loops:
+        return np.zeros((0, 3), np.int64)
+    return np.asarray(manifold3d.triangulate([np.ascontiguousarray(lp) for lp in loops]), dtype=np.int64).reshape(-1, 3)
+
+
+def _signed_area_2d(xy: FloatArray) -> float:
+    x, y = xy[:, 0], xy[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _triangulate_facet(plc: PLC, f: int, normals: FloatArray) -> tuple[list[np.ndarray], list[int]]:
+    """Triangles (global ids) and their polygon ids for one multi-polygon or non-convex facet."""
+    p0, p1 = int(plc.facet_offsets[f]), int(plc.facet_offsets[f + 1])
+    polys = [p for p in range(p0, p1) if plc.polygon_offsets[p + 1] - plc.polygon_offsets[p] >= 3]
+    if not polys:
+        return [], []
+    nrm = normals[polys]
+    n = nrm[np.argmax(np.linalg.norm(nrm, axis=1))]
+    if not np.any(n):
+        return [], []
+    u, v = plane_basis(n)
+    ids = [plc.polygon(p) for p in polys]
+    xy = [np.stack([plc.points[i] @ u, plc.points[i] @ v], axis=1) for i in ids]
+    areas = np.array([_signed_area_2d(c) for c in xy])
+    keep = np.abs(areas) > 0
+    # a point strictly inside each polygon: centroid of its largest triangle
+    inner = []
+    for c, a in zip(xy, areas):
+        if a == 0:
+            inner.append(None)
+            continue
+        loop = c if a > 0 else c[::-1]
+        t = _triangulate_2d([loop])
+        if len(t) == 0:
+            inner.append(None)
+            continue
+        tri = loop[t]
+        e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        ar = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        inner.append(tri[np.argmax(ar)].mean(axis=0))
+    m = len(polys)
+    parent = np.full(m, -1)
+    for i in range(m):
+        if inner[i] is None or not keep[i]:
+            continue
+        best = -1
+        for j in range(m):
+            if j != i and keep[j] and abs(areas[j]) > abs(areas[i]) and _point_in_polygon(inner[i], xy[j]):
+                if best < 0 or abs(areas[j]) < abs(areas[best]):
+                    best = j
+        parent[i] = best
+    hole_pts = plc.facet_holes[plc.facet_hole_facets == f]
+    hole_xy = np.stack([hole_pts @ u, hole_pts @ v], axis=1) if len(hole_pts) else np.zeros((0, 2))
+    tris: list[np.ndarray] = []
+    tri_poly: list[int] = []
+    for i in range(m):
+        if not keep[i]:
+            continue
+        children = [j for j in range(m) if parent[j] == i]
+        is_hole = False
+        for h in hole_xy:
+            if _point_in_polygon(h, xy[i]) and not any(_point_in_polygon(h, xy[j]) for j in children):
+                is_hole = True
+                break
+        if is_hole:
+            continue
+        loops, gids = [], []
+        for j, ccw in [(i, True)] + [(j, False) for j in children]:
+            c, g = xy[j], ids[j]
+            if (areas[j] > 0) != ccw:
+                c, g = c[::-1], g[::-1]
+            loops.append(c)
+            gids.append(g)
+        t = _triangulate_2d(loops)
+        if len(t) == 0:
+            continue
+        # every triangle of the facet is wound like its largest polygon (normal `n`)
+        g = np.concatenate(gids)[t]
+        tris.append(g)
+        tri_poly.extend([polys[i]] * len(g))
+    return tris, tri_poly
+
+
+def triangulate_plc(
+    plc: PLC, *, return_polygon: bool = False, straight_tol: float = 1e-9
+) -> tuple[IntArray, IntArray] | tuple[IntArray, IntArray, IntArray]:
+    """Triangulate every facet of `plc`, keeping each facet's winding.
+
+    Parameters
+    ----------
+    plc : PLC
+    return_polygon : bool
+        Also return the polygon each triangle comes from.
+    straight_tol : float
+        Relative turn below which a polygon vertex counts as straight (such
+        polygons are ear-clipped, not fanned, to avoid zero-area triangles).
+
+    Returns
+    -------
+    tris : (t, 3) int64
+        Vertex ids; each triangle is wound like its facet (a single polygon's
+        own winding; in a multi-polygon facet, that of its largest polygon).
+    tri_facet : (t,) int64
+        Facet of each triangle.
+    tri_polygon : (t,) int64
+        Only with ``return_polygon=True``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from tetpipe.poly import PLC
+    >>> sq = PLC.from_polygons(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.]]), [[0, 1, 2, 3]])
+    >>> tris, fac = triangulate_plc(sq)
+    >>> tris.tolist(), fac.tolist()
+    ([[0, 1, 2], [0, 2, 3]], [0, 0])
+    """
+    pv, po, fo = plc.polygon_vertices, plc.polygon_offsets, plc.facet_offsets
+    sizes = np.diff(po)
+    poly_facet = plc.polygon_facets
+    polys_per_facet = np.diff(fo)
+    single = polys_per_facet[poly_facet] == 1
+    normals = polygon_normals(plc.points, pv, po)
+    out_t: list[np.ndarray] = []
+    out_p: list[np.ndarray] = []
+    slow_facets: list[np.ndarray] = [np.unique(poly_facet[~single])]
+    for k in np.unique(sizes[single & (sizes >= 3)]):
+        ids = np.flatnonzero(single & (sizes == k))
+        rows = pv[po[ids][:, None] + np.arange(k)]
+        if k == 3:
+            out_t.append(rows)
+            out_p.append(ids)
+            continue
+        ok = _fan_convex(plc.points, rows, normals[ids], straight_tol)
+        r = rows[ok]
+        j = np.arange(1, k - 1)
+        fan = np.stack([np.broadcast_to(r[:, [0]], (len(r), k - 2)), r[:, j], r[:, j + 1]], axis=2)
+        out_t.append(fan.reshape(-1, 3))
+        out_p.append(np.repeat(ids[ok], k - 2))
+        slow_facets.append(poly_facet[ids[~ok]])
+    for f in np.unique(np.concatenate(slow_facets)).tolist():
+        t, tp_ = _triangulate_facet(plc, f, normals)
+        if t:
+            out_t.append(np.concatenate(t))
+            out_p.append(np.asarray(tp_, dtype=np.int64))
+    tris = np.concatenate(out_t).astype(np.int64) if out_t else np.zeros((0, 3), np.int64)
+    tri_poly = np.concatenate(out_p).astype(np.int64) if out_p else np.zeros(0, np.int64)
+    order = np.argsort(tri_poly, kind="stable")
+    tris, tri_poly = tris[order], tri_poly[order]
+    tri_facet = poly_facet[tri_poly]
+    if return_polygon:
+        return tris, tri_facet, tri_poly
+    return tris, tri_facet
