@@ -221,15 +221,39 @@ def group_loops(
     return loops
 
 
-def plane_buckets(normals: FloatArray, origins: FloatArray, group_part: IntArray, scale: float) -> list[IntArray]:
-    """Sets of groups lying in one plane and belonging to at least two parts."""
+def plane_buckets(
+    points: FloatArray,
+    loops: list[list[IntArray]],
+    normals: FloatArray,
+    origins: FloatArray,
+    group_part: IntArray,
+    scale: float,
+    tol: float,
+) -> list[IntArray]:
+    """Sets of groups lying in one plane and belonging to at least two parts.
+
+    Candidates come from nearby plane keys ``(n, n.o / scale)`` of either
+    orientation; a pair counts as coplanar when every loop vertex of each group
+    lies within `tol` of the other's plane (robust for small facets whose
+    normal is poorly determined).
+    """
     d = np.einsum("ij,ij->i", normals, origins) / scale
     key = np.concatenate([np.c_[normals, d], np.c_[-normals, -d]])
     tree = cKDTree(key)
-    pairs = tree.query_pairs(1e-7, output_type="ndarray")
+    pairs = tree.query_pairs(1e-3, output_type="ndarray")
     ng = len(normals)
     pairs = pairs % ng
-    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    pairs = pairs[(pairs[:, 0] != pairs[:, 1]) & (group_part[pairs[:, 0]] != group_part[pairs[:, 1]])]
+    if len(pairs) == 0:
+        return []
+    pairs = np.unique(np.sort(pairs, axis=1), axis=0)
+    verts = [np.concatenate(lp) if lp else np.zeros(0, np.int64) for lp in loops]
+    ok = np.zeros(len(pairs), bool)
+    for k, (i, j) in enumerate(pairs):
+        di = np.abs((points[verts[j]] - origins[i]) @ normals[i])
+        dj = np.abs((points[verts[i]] - origins[j]) @ normals[j])
+        ok[k] = di.max(initial=0.0) < tol and dj.max(initial=0.0) < tol
+    pairs = pairs[ok]
     if len(pairs) == 0:
         return []
     m = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(ng, ng))
@@ -237,9 +261,7 @@ def plane_buckets(normals: FloatArray, origins: FloatArray, group_part: IntArray
     sizes = np.bincount(lab)
     out = []
     for L in np.flatnonzero(sizes > 1):
-        members = np.flatnonzero(lab == L)
-        if len(np.unique(group_part[members])) > 1:
-            out.append(members)
+        out.append(np.flatnonzero(lab == L))
     return out
 
 

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from manifold3d import CrossSection, Error, Manifold, Mesh64
+from manifold3d import CrossSection, Error, FillRule, Manifold, Mesh64
 
 from . import _plcbuild as _pb
 from ._typing import ArrayLike, FloatArray, IntArray
@@ -349,7 +349,7 @@ class Assembly:
         facets: list[_pb.Facet] = []
         facet_normal: list[FloatArray] = []
         in_bucket = np.zeros(ng, bool)
-        for members in _pb.plane_buckets(normals, origins, group_part, diag):
+        for members in _pb.plane_buckets(upts, loops, normals, origins, group_part, diag, 10 * tol):
             in_bucket[members] = True
             got = _pb.overlay_bucket(upts, members, loops, normals, origins, group_part, names, tol, diag, newv)
             facets.extend(got)
@@ -725,3 +725,104 @@ def capacitor(
         [Part("upper plate", upper, 1, 0, hole=True), Part("lower plate", lower, 2, 0, hole=True)], name="capacitor"
     )
     return asm.with_air(margin, attribute=1, marker=3)
+
+
+# ------------------------------------------------------------------ PM motor
+def _arc_pts(r: float, k0: int, k1: int, n: int) -> FloatArray:
+    """Points of the circle of radius `r` at grid angles ``2 pi k / n`` for k = k0..k1."""
+    k = np.arange(k0, k1 + 1)
+    t = 2 * np.pi * k / n
+    return np.c_[r * np.cos(t), r * np.sin(t)]
+
+
+def _sector(r0: float, r1: float, k0: int, k1: int, n: int) -> CrossSection:
+    """Annular sector between radii r0 < r1 over grid angles k0..k1 (counter-clockwise)."""
+    return CrossSection([np.concatenate([_arc_pts(r1, k0, k1, n), _arc_pts(r0, k0, k1, n)[::-1]])])
+
+
+@register_model("pm-motor")
+def pm_motor(
+    stator_outer: float = 10.0,
+    stator_inner: float = 6.0,
+    rotor_outer: float = 5.7,
+    rotor_yoke: float = 4.2,
+    shaft_radius: float = 1.5,
+    magnet_outer: float = 5.5,
+    length: float = 2.0,
+    n_slots: int = 24,
+    slot_depth: float = 2.4,
+    slot_width: float = 1.0,
+    n_poles: int = 4,
+    pole_arc: float = 0.5,
+    magnet_arc: float = 0.34,
+    n_grid: int = 96,
+) -> Assembly:
+    """An electrical machine with permanent-magnet supplementary poles (after Zhao et al. 2012).
+
+    A slotted stator; a rotor whose yoke carries `n_poles` salient main poles;
+    between neighbouring main poles a permanent magnet sits on the yoke (each
+    magnet its own part); a shaft in the rotor bore; and the air gap (with the
+    inter-polar spaces) as its own region.  All profiles are built in 2D on one
+    angular grid of `n_grid` steps, so touching arcs share vertices exactly, and
+    extruded by `length`.  `pole_arc` and `magnet_arc` are fractions of the pole
+    pitch.
+
+    Parts (marker = region): ``stator`` 1, ``rotor`` 2, ``shaft`` 3, ``air gap`` 4,
+    ``magnet 1..n_poles`` 5, 6, ...
+    """
+    n = n_grid
+    if n % n_poles or n % n_slots:
+        raise GeometryError("pm-motor: `n_grid` must be a multiple of `n_poles` and `n_slots`")
+    if not (shaft_radius < rotor_yoke < magnet_outer < rotor_outer < stator_inner < stator_outer):
+        raise GeometryError("pm-motor: radii must increase: shaft < yoke < magnet < rotor < stator inner < outer")
+    pitch = n // n_poles
+    kp = max(1, round(pole_arc * pitch / 2))
+    km = max(1, round(magnet_arc * pitch / 2))
+    if kp + km >= pitch // 2:
+        raise GeometryError("pm-motor: `pole_arc` + `magnet_arc` must leave a gap between pole and magnet")
+    disc = lambda r: CrossSection([_arc_pts(r, 0, n - 1, n)])  # noqa: E731
+    yoke = disc(rotor_yoke) - disc(shaft_radius)
+    poles = [_sector(rotor_yoke, rotor_outer, p * pitch - kp, p * pitch + kp, n) for p in range(n_poles)]
+    rotor = CrossSection.batch_boolean([yoke, *poles], _union_op())
+    mags = [_sector(rotor_yoke, magnet_outer, p * pitch + pitch // 2 - km, p * pitch + pitch // 2 + km, n) for p in range(n_poles)]
+    shaft = disc(shaft_radius)
+    # stator: outer circle and a bore outline of tooth arcs and slot outlines, built
+    # vertex by vertex so the tooth arcs are exactly the air gap's outline
+    sp = n // n_slots
+    if sp < 3:
+        raise GeometryError("pm-motor: `n_grid` must give at least 3 grid steps per slot pitch")
+    w0 = stator_inner * np.sin(2 * np.pi / n)
+    w1 = max(slot_width / 2, w0)
+    d = slot_depth
+    local = np.array([[0.25 * d, w0], [0.4 * d, w1], [d - w1, w1], [d, 0.4 * w1]])
+    bore = []
+    for s in range(n_slots):
+        kc = s * sp + sp // 2  # slot centre on the grid
+        a = 2 * np.pi * kc / n
+        rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        half = local.copy()
+        half[:, 0] += stator_inner * np.cos(2 * np.pi / n)
+        walls = np.concatenate([half * [1, -1], (half * [1, 1])[::-1]]) @ rot.T
+        bore.append(_arc_pts(stator_inner, kc - 1, kc - 1, n))
+        bore.append(walls)
+        k_next = (s + 1) * sp + sp // 2
+        bore.append(_arc_pts(stator_inner, kc + 1, k_next - 2, n))
+    bore_pts = np.concatenate(bore)
+    stator = CrossSection([_arc_pts(stator_outer, 0, n - 1, n), bore_pts[::-1]], FillRule.EvenOdd)
+    solid_rotor = CrossSection.batch_boolean([rotor, shaft, *mags], _union_op())
+    air = disc(stator_inner) - solid_rotor
+    L = length
+    parts = [
+        Part("stator", _extrude(stator, L), 1, 1),
+        Part("rotor", _extrude(rotor, L), 2, 2),
+        Part("shaft", _extrude(shaft, L), 3, 3),
+        Part("air gap", _extrude(air, L), 4, 4),
+    ]
+    parts += [Part(f"magnet {i + 1}", _extrude(m, L), 5 + i, 5 + i) for i, m in enumerate(mags)]
+    return Assembly(parts, name="pm-motor")
+
+
+def _union_op() -> Any:
+    from manifold3d import OpType
+
+    return OpType.Add
