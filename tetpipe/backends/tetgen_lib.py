@@ -1,0 +1,174 @@
+"""``tetgen-lib``: TetGen 1.6 in process through the pip ``tetgen`` package (no files).
+
+Same switches as the :mod:`~tetpipe.backends.tetgen` reference
+(:func:`tetpipe.backends.tetgen.build_switches`), given to TetGen as its own
+switch string.  The package's loader takes triangles only, so the PLC's polygons
+are triangulated first (:func:`tetpipe._triangulate.triangulate_plc`; every
+triangle keeps its facet's marker, and TetGen merges coplanar triangles of one
+facet back).  Regions (with their volume bounds) and holes go through the
+package's low-level ``PyTetgen`` object (``load_region``, ``load_hole``,
+``load_facet_markers``); region attributes come back per tet and facet markers
+per boundary/interface triangle (``return_triface_markers``).
+
+The native call runs in a child process by default (see
+:mod:`tetpipe.backends._isolate`): TetGen aborts or segfaults on some invalid
+inputs, and that must not take the caller with it.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from .. import poly
+from ..errors import BackendError, BackendUnavailable, OptionError
+from ..mesh import TetMesh
+from . import _isolate
+
+__all__ = ["tetrahedralize", "available", "version"]
+
+NAME = "tetgen-lib"
+
+
+def available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("tetgen") is not None
+
+
+def version() -> str:
+    """The pip package's version (it embeds TetGen 1.6)."""
+    try:
+        from importlib.metadata import version as _v
+
+        return f"tetgen {_v('tetgen')} (TetGen 1.6)"
+    except Exception:
+        return "unknown"
+
+
+def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Worker side: load the triangulated PLC into ``PyTetgen``, run, return arrays."""
+    from tetgen import _tetgen
+
+    _isolate.failure_hook(options)
+    tg = _tetgen.PyTetgen()
+    tg.load_mesh(np.array(arrays["points"], dtype=np.float64), np.array(arrays["tris"], dtype=np.int32))
+    tg.load_facet_markers(np.array(arrays["markers"], dtype=np.int32))
+    for r in arrays["regions"]:
+        tg.load_region([float(x) for x in r])
+    for h in arrays["holes"]:
+        tg.load_hole([float(x) for x in h])
+    t0 = time.perf_counter()
+    try:
+        tg.tetrahedralize(switches_str=options["switches"])
+    except Exception as exc:  # TetGen's own error (the package turns its throw into RuntimeError)
+        raise BackendError(f"TetGen (in process) failed: {exc}", "", NAME) from None
+    secs = time.perf_counter() - t0
+    if tg.n_nodes == 0 or tg.n_cells == 0:
+        raise BackendError(
+            "TetGen (in process) produced no mesh (typical of an open or self-intersecting surface, or a volume "
+            "hole that removed everything)",
+            "",
+            NAME,
+        )
+    attrs = np.asarray(tg.return_tetrahedron_attributes(), dtype=np.float64)
+    out = {
+        "points": np.asarray(tg.return_nodes(), dtype=np.float64),
+        "tets": np.asarray(tg.return_tets(), dtype=np.int64),
+        "attributes": attrs.reshape(len(attrs), -1) if attrs.size else np.zeros((0, 0)),
+        "faces": np.asarray(tg.return_trifaces(), dtype=np.int64).reshape(-1, 3),
+        "face_markers": np.asarray(tg.return_triface_markers(), dtype=np.int32),
+    }
+    return out, {"seconds_backend": secs}
+
+
+def tetrahedralize(
+    plc: poly.PLC,
+    *,
+    max_volume: float | None = None,
+    radius_edge: float | None = None,
+    min_dihedral: float | None = None,
+    timeout: float | None = None,
+    quality: bool = True,
+    optimize: int | None = None,
+    switches: str = "",
+    isolate: bool = True,
+    _test_hook: str | None = None,
+    **unknown: Any,
+) -> TetMesh:
+    """Mesh `plc` with TetGen 1.6 in process (isolated in a child process by default).
+
+    Parameters
+    ----------
+    plc : PLC
+    max_volume, radius_edge, min_dihedral, timeout
+        Shared options (see :func:`tetpipe.tetrahedralize`); the switches are
+        those of the ``tetgen`` backend.  ``timeout`` needs ``isolate=True``.
+    quality, optimize, switches
+        As for the ``tetgen`` backend.
+    isolate : bool
+        Run TetGen in a child process (default), so an abort or segfault becomes
+        a :class:`~tetpipe.errors.BackendError`; ``False`` runs it here.
+
+    Returns
+    -------
+    TetMesh
+        ``info``: backend, version, switches, ``seconds_backend`` (TetGen alone),
+        ``seconds_isolation``, ``seconds_triangulate``, ``n_steiner``.
+    """
+    if unknown:
+        raise OptionError(f"unknown option(s) for the tetgen-lib backend: {', '.join(sorted(unknown))}")
+    if not available():
+        raise BackendUnavailable("the `tetgen` Python package is not installed: pip install tetgen", backend=NAME)
+    if timeout is not None and not isolate:
+        raise OptionError("`timeout` needs isolate=True (an in-process native call cannot be interrupted)")
+    from .._triangulate import triangulate_plc
+    from .tetgen import build_switches, default_timeout
+
+    sw = build_switches(
+        plc,
+        max_volume=max_volume,
+        radius_edge=radius_edge,
+        min_dihedral=min_dihedral,
+        quality=quality,
+        optimize=optimize,
+        switches=switches,
+    )
+    t0 = time.perf_counter()
+    tris, tri_facet = triangulate_plc(plc)
+    t_tri = time.perf_counter() - t0
+    if len(tris) == 0:
+        raise BackendError("the PLC has no facet with area to mesh", "", NAME)
+    arrays = {
+        "points": plc.points,
+        "tris": tris.astype(np.int32),
+        "markers": plc.facet_markers[tri_facet],
+        "regions": plc.regions,
+        "holes": plc.holes,
+    }
+    opts: dict[str, Any] = {"switches": sw}
+    if _test_hook is not None:
+        opts["_test_hook"] = _test_hook
+    if timeout is None and isolate:
+        timeout = default_timeout(plc, max_volume)
+    out, info = _isolate.call(f"{__name__}:_kernel", arrays, opts, backend=NAME, isolate=isolate, timeout=timeout)
+    attrs = out["attributes"]
+    regions = attrs[:, 0].astype(np.int32) if attrs.ndim == 2 and attrs.shape[1] and len(attrs) else None
+    mesh = TetMesh(
+        points=out["points"],
+        tets=out["tets"],
+        tet_regions=regions,
+        faces=out["faces"],
+        face_markers=out["face_markers"],
+    ).oriented()
+    mesh.info.update(
+        info,
+        backend=NAME,
+        version=version(),
+        switches="-" + sw,
+        seconds_triangulate=t_tri,
+        n_steiner=max(mesh.n_points - plc.n_points, 0),
+    )
+    return mesh
