@@ -89,15 +89,13 @@ def _cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
-def _kernel(xyz: tuple[FloatArray, FloatArray, FloatArray], t: IntArray, out: dict[str, np.ndarray], s: int) -> None:
+def _kernel(pts: FloatArray, t: IntArray, out: dict[str, np.ndarray], s: int) -> None:
     """Fill ``out[name][s:s+len(t)]`` for the tets `t` (c, 4); see :func:`tet_metrics`."""
-    X, Y, Z = xyz
     e = s + len(t)
-    i0, i1, i2, i3 = t[:, 0], t[:, 1], t[:, 2], t[:, 3]
-    x0, y0, z0 = X.take(i0), Y.take(i0), Z.take(i0)
-    x1, y1, z1 = X.take(i1), Y.take(i1), Z.take(i1)
-    x2, y2, z2 = X.take(i2), Y.take(i2), Z.take(i2)
-    x3, y3, z3 = X.take(i3), Y.take(i3), Z.take(i3)
+    # one gather of whole (x, y, z) rows (one cache line per vertex, not three), then an
+    # in-cache transpose to (4, 3, c) so that all the arithmetic below is unit-stride
+    g = np.ascontiguousarray(pts.take(t.T, axis=0).transpose(0, 2, 1))
+    (x0, y0, z0), (x1, y1, z1), (x2, y2, z2), (x3, y3, z3) = g
     # edge vectors from p0, and the three edges of the face opposite p0
     ax, ay, az = x1 - x0, y1 - y0, z1 - z0
     bx, by, bz = x2 - x0, y2 - y0, z2 - z0
@@ -145,22 +143,30 @@ def _kernel(xyz: tuple[FloatArray, FloatArray, FloatArray], t: IntArray, out: di
         q = _LENG_C * v6 / (lsum * np.sqrt(lsum))
         out["leng_q"][s:e] = np.where(lsum > 0, np.minimum(q, 1.0), 0.0)
         out["edge_ratio"][s:e] = np.where(lmin > 0, np.sqrt(lmax / lmin), np.inf)
-        r0 = np.where(a0 > 0, 1.0 / a0, 0.0)
-        r1 = np.where(a1 > 0, 1.0 / a1, 0.0)
-        r2 = np.where(a2 > 0, 1.0 / a2, 0.0)
-        r3 = np.where(a3 > 0, 1.0 / a3, 0.0)
-    # cosine of the dihedral angle at edge (i, j) = -n_k . n_l / (|n_k||n_l|), with
-    # {k, l} the two other vertices (the faces opposite them share the edge).
-    cos = (
-        -(n2x * n3x + n2y * n3y + n2z * n3z) * (r2 * r3),  # edge 01
-        -(n1x * n3x + n1y * n3y + n1z * n3z) * (r1 * r3),  # edge 02
-        -(n1x * n2x + n1y * n2y + n1z * n2z) * (r1 * r2),  # edge 03
-        -(n0x * n3x + n0y * n3y + n0z * n3z) * (r0 * r3),  # edge 12
-        -(n0x * n2x + n0y * n2y + n0z * n2z) * (r0 * r2),  # edge 13
-        -(n0x * n1x + n0y * n1y + n0z * n1z) * (r0 * r1),  # edge 23
+    # unit normals (a zero-area face keeps a zero normal: its cosines are 0, never NaN)
+    r0, r1, r2, r3 = (np.divide(1.0, a, out=np.zeros_like(a), where=a > 0) for a in (a0, a1, a2, a3))
+    n0x, n0y, n0z = n0x * r0, n0y * r0, n0z * r0
+    n1x, n1y, n1z = n1x * r1, n1y * r1, n1z * r1
+    n2x, n2y, n2z = n2x * r2, n2y * r2, n2z * r2
+    n3x, n3y, n3z = n3x * r3, n3y * r3, n3z * r3
+    # cosine of the dihedral angle at edge (i, j) = -n_k . n_l, with {k, l} the two
+    # other vertices (the faces opposite them share the edge); kept here without the
+    # minus sign, so the smallest angle comes from the smallest dot product.
+    dots = (
+        n2x * n3x + n2y * n3y + n2z * n3z,  # edge 01
+        n1x * n3x + n1y * n3y + n1z * n3z,  # edge 02
+        n1x * n2x + n1y * n2y + n1z * n2z,  # edge 03
+        n0x * n3x + n0y * n3y + n0z * n3z,  # edge 12
+        n0x * n2x + n0y * n2y + n0z * n2z,  # edge 13
+        n0x * n1x + n0y * n1y + n0z * n1z,  # edge 23
     )
-    cmax = np.maximum(np.maximum(np.maximum(cos[0], cos[1]), np.maximum(cos[2], cos[3])), np.maximum(cos[4], cos[5]))
-    cmin = np.minimum(np.minimum(np.minimum(cos[0], cos[1]), np.minimum(cos[2], cos[3])), np.minimum(cos[4], cos[5]))
+    dlo = np.minimum(
+        np.minimum(np.minimum(dots[0], dots[1]), np.minimum(dots[2], dots[3])), np.minimum(dots[4], dots[5])
+    )
+    dhi = np.maximum(
+        np.maximum(np.maximum(dots[0], dots[1]), np.maximum(dots[2], dots[3])), np.maximum(dots[4], dots[5])
+    )
+    cmax, cmin = np.negative(dlo, out=dlo), np.negative(dhi, out=dhi)
     # a flat tet's dihedral angles are exactly 0 and 180; rounding would leave ~1e-6 degrees
     dmin = np.arccos(np.clip(cmax, -1.0, 1.0, out=cmax), out=cmax)
     dmin *= _DEG
@@ -171,7 +177,7 @@ def _kernel(xyz: tuple[FloatArray, FloatArray, FloatArray], t: IntArray, out: di
     if "dihedral_angles" in out:
         d = out["dihedral_angles"][s:e]
         for k in range(6):
-            d[:, k] = np.arccos(np.clip(cos[k], -1.0, 1.0))
+            d[:, k] = np.arccos(np.clip(-dots[k], -1.0, 1.0))
         d *= _DEG
 
 
@@ -210,10 +216,9 @@ def tet_metrics(points: ArrayLike, tets: ArrayLike, *, dihedrals: bool = False) 
     out: dict[str, np.ndarray] = {k: np.zeros(m) for k in names}
     if dihedrals:
         out["dihedral_angles"] = np.zeros((m, 6))
-    # one contiguous coordinate array per axis: gathers and arithmetic stay unit-stride
-    xyz = (np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), np.ascontiguousarray(pts[:, 2]))
+    pts = np.ascontiguousarray(pts)
     for s in range(0, m, _CHUNK):
-        _kernel(xyz, tt[s : s + _CHUNK], out, s)
+        _kernel(pts, tt[s : s + _CHUNK], out, s)
     return out
 
 
