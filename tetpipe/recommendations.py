@@ -412,11 +412,15 @@ def _candidate_pairs(lo: FloatArray, hi: FloatArray, tol: float) -> IntArray:
         return np.zeros((0, 2), np.int64)
     first = np.repeat(np.arange(len(cell)), npart)
     off = np.arange(total) - np.repeat(np.cumsum(npart) - npart, npart)
-    i, j = tri[first], tri[first + 1 + off]
-    i, j = np.minimum(i, j), np.maximum(i, j)
-    keyp = np.unique(i * t + j)
-    i, j = keyp // t, keyp % t
+    f2 = first + 1 + off
+    i, j = tri[first], tri[f2]
+    # report each pair once: in the cell holding the low corner of the two boxes' overlap
+    corner = np.floor((np.maximum(lo[i], lo[j]) - gmin) / h).astype(np.int64)
+    cc = np.stack([ix, iy, iz], axis=1)[o][first]
+    over = np.all(corner == cc, axis=1)
+    i, j = i[over], j[over]
     over = np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
+    i, j = np.minimum(i, j), np.maximum(i, j)
     return np.stack([i[over], j[over]], axis=1)
 
 
@@ -530,7 +534,8 @@ def _self_intersections(pts: FloatArray, tris: IntArray, tol: float, chunk: int 
             P1 = np.stack([np.einsum("mkj,mj->mk", A[mc], u), np.einsum("mkj,mj->mk", A[mc], v)], axis=2)
             P2 = np.stack([np.einsum("mkj,mj->mk", B[mc], u), np.einsum("mkj,mj->mk", B[mc], v)], axis=2)
             hit[np.flatnonzero(mc)] = _coplanar_overlap(P1, P2, sh1[mc], sh2[mc], tol)
-        mn = np.flatnonzero(m1 & ~coplanar)
+        # sharing no vertex: all six edges against the other triangle
+        mn = np.flatnonzero(good & (ns == 0) & ~coplanar)
         if len(mn):
             An, Bn, s1n, s2n = A[mn], B[mn], sh1[mn], sh2[mn]
             h = np.zeros(len(mn), bool)
@@ -539,6 +544,18 @@ def _self_intersections(pts: FloatArray, tris: IntArray, tol: float, chunk: int 
                 h |= _seg_tri(An[:, k], An[:, k2], s1n[:, k], s1n[:, k2], Bn[:, 0], Bn[:, 1], Bn[:, 2], tol)
                 h |= _seg_tri(Bn[:, k], Bn[:, k2], s2n[:, k], s2n[:, k2], An[:, 0], An[:, 1], An[:, 2], tol)
             hit[mn] = h
+        # sharing one vertex v: an edge through v meets the other plane only at v (or lies in
+        # it, and then an edge opposite v sees the contact), so the opposite edges suffice
+        mv = np.flatnonzero(good & (ns == 1) & ~coplanar)
+        if len(mv):
+            r = np.arange(len(mv))
+            k1 = np.argmax(sh1[mv], axis=1)
+            k2 = np.argmax(sh2[mv], axis=1)
+            Av, Bv = A[mv], B[mv]
+            no = np.zeros(len(mv), bool)
+            h = _seg_tri(Av[r, (k1 + 1) % 3], Av[r, (k1 + 2) % 3], no, no, Bv[:, 0], Bv[:, 1], Bv[:, 2], tol)
+            h |= _seg_tri(Bv[r, (k2 + 1) % 3], Bv[r, (k2 + 2) % 3], no, no, Av[:, 0], Av[:, 1], Av[:, 2], tol)
+            hit[mv] = h
         out.append(cand[s : s + chunk][hit])
     return np.concatenate(out) if out else np.zeros((0, 2), np.int64)
 
