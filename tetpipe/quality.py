@@ -222,7 +222,7 @@ def tet_metrics(points: ArrayLike, tets: ArrayLike, *, dihedrals: bool = False) 
     return out
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class Quality:
     """Per-tet quality of a :class:`~tetpipe.mesh.TetMesh`; build it with :func:`measure`.
 
@@ -258,6 +258,12 @@ class Quality:
     max_dihedral: FloatArray  #: (m,)
     edge_ratio: FloatArray  #: (m,)
     dihedral_angles: FloatArray | None = None  #: (m, 6)
+
+    def __repr__(self) -> str:
+        return (
+            f"Quality(n_tets={self.n_tets}, dihedral=[{self.min_dihedral.min():.4g}, {self.max_dihedral.max():.4g}] deg, "
+            f"aspect_ratio_max={self.aspect_ratio.max():.4g}, leng_q_min={self.leng_q.min():.4g})"
+        )
 
     @property
     def n_tets(self) -> int:
