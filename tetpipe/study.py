@@ -233,6 +233,10 @@ def refine_study(
             prev = study.levels[-1]
             fill = (total_volume / prev.n_tets) / (prev.max_volume if prev.max_volume else total_volume / prev.n_tets)
             bound = total_volume / (want * fill)
+            # always progress: below the previous level's mean tet volume and bound
+            bound = min(bound, 0.7 * total_volume / prev.n_tets)
+            if prev.max_volume is not None:
+                bound = min(bound, 0.5 * prev.max_volume)
         t0 = time.perf_counter()
         mesh = tetrahedralize(plc, backend=backend, max_volume=bound, **opts)
         t_mesh = time.perf_counter() - t0
@@ -266,6 +270,234 @@ def refine_study(
             bar.update(1)
             bar.set_postfix(tets=f"{mesh.n_tets:,}")
         del mesh
+    if bar is not None:
+        bar.close()
+    return study
+
+
+# ====================================================================== capacitor
+EPS0_F_PER_CM = 8.8541878128e-14  #: vacuum permittivity in F/cm (the capacitor is in cm)
+
+#: The paper's three capacitor meshes and the tets crossing/touching x = 0.011 cm.
+PAPER_CAPACITOR = [
+    {"n_points": 41, "n_tets": 148, "n_section_tets": 48},
+    {"n_points": 614, "n_tets": 3_251, "n_section_tets": 275},
+    {"n_points": 21_486, "n_tets": 122_842, "n_section_tets": 4_891},
+]
+
+
+def palmer_capacitance(a: float, b: float, d: float, eps: float = EPS0_F_PER_CM) -> float:
+    """Palmer (1937) fringing formula for two a x b plates at distance d.
+
+    C = eps a b / d * [1 + d/(pi a) (1 + ln(2 pi a / d))] [1 + d/(pi b) (1 + ln(2 pi b / d))]
+    (thin plates in free space).
+    """
+    fa = 1 + d / (math.pi * a) * (1 + math.log(2 * math.pi * a / d))
+    fb = 1 + d / (math.pi * b) * (1 + math.log(2 * math.pi * b / d))
+    return eps * a * b / d * fa * fb
+
+
+def mesh_near(
+    plc: PLC, target_tets: int, *, backend: str = "tetgen", tol: float = 0.15, max_tries: int = 8, **options: Any
+) -> Any:
+    """Mesh `plc` with a volume bound tuned (secant steps on log n vs log bound) to about `target_tets`.
+
+    Returns the mesh closest to the target among those tried.
+    """
+    from .backends import tetrahedralize
+
+    lo, hi = plc.bounding_box
+    box = float((hi - lo).prod())
+    bound = box / target_tets
+    best = None
+    for _ in range(max_tries):
+        mesh = tetrahedralize(plc, backend=backend, max_volume=bound, **options)
+        err = abs(mesh.n_tets / target_tets - 1)
+        if best is None or err < best[0]:
+            best = (err, mesh)
+        if err <= tol:
+            break
+        # n ~ bound^-1 away from the boundary-dominated regime
+        bound *= (mesh.n_tets / target_tets) ** 1.0
+    assert best is not None
+    return best[1]
+
+
+def _coarsest_near(plc: PLC, target: int, backend: str) -> Any:
+    """The raw mesh closest to `target` tets among TetGen's unbounded meshes.
+
+    A volume bound on a PLC this coarse makes TetGen split every encroached
+    segment first (the capacitor jumps from 66 to ~2,000 tets), so the coarsest
+    level picks among the raw mesh (``-p``) and loose radius-edge bounds instead.
+    """
+    from .backends import tetrahedralize
+
+    candidates = [tetrahedralize(plc, backend=backend, quality=False)]
+    for q in (100.0, 8.0, 5.0, 3.0, 2.0):
+        candidates.append(tetrahedralize(plc, backend=backend, radius_edge=q))
+    return min(candidates, key=lambda m: abs(math.log(m.n_tets / target)))
+
+
+@dataclass
+class CapacitorLevel:
+    n_points: int
+    n_tets: int
+    n_section_tets: int  #: tets crossing or touching the section plane
+    capacitance: float  #: F (eps0 in F/cm, lengths in cm)
+    energy: float
+    seconds_mesh: float
+    seconds_solve: float
+    iterations: int | None
+    paper: dict[str, int] | None = None
+    solution: Any = field(default=None, repr=False)
+
+
+@dataclass
+class CapacitorStudy:
+    """The capacitor at several refinements: counts, capacitance, and the section panels."""
+
+    section_x: float
+    voltage: float
+    palmer: float  #: Palmer's fringing formula for the plates
+    levels: list[CapacitorLevel] = field(default_factory=list)
+
+    def rows(self) -> list[dict[str, Any]]:
+        out = []
+        c_fine = self.levels[-1].capacitance
+        for lv in self.levels:
+            out.append(
+                {
+                    "n_points": lv.n_points,
+                    "n_tets": lv.n_tets,
+                    "paper_n_tets": None if lv.paper is None else lv.paper["n_tets"],
+                    "n_section_tets": lv.n_section_tets,
+                    "paper_n_section_tets": None if lv.paper is None else lv.paper["n_section_tets"],
+                    "capacitance_pF": lv.capacitance * 1e12,
+                    "rel_diff_vs_finest": lv.capacitance / c_fine - 1,
+                    "rel_diff_vs_palmer": lv.capacitance / self.palmer - 1,
+                    "seconds_mesh": lv.seconds_mesh,
+                    "seconds_solve": lv.seconds_solve,
+                }
+            )
+        return out
+
+    def to_markdown(self) -> str:
+        head = (
+            f"| points | tets (paper) | tets crossing x = {self.section_x:.3g} cm (paper) | C, pF | vs finest | vs Palmer | mesh s | solve s |"
+        )
+        lines = [head, "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for r in self.rows():
+            pt = "" if r["paper_n_tets"] is None else f" ({r['paper_n_tets']:,})"
+            ps = "" if r["paper_n_section_tets"] is None else f" ({r['paper_n_section_tets']:,})"
+            lines.append(
+                f"| {r['n_points']:,} | {r['n_tets']:,}{pt} | {r['n_section_tets']:,}{ps} | {r['capacitance_pF']:.5f} | "
+                f"{100 * r['rel_diff_vs_finest']:+.3f}% | {100 * r['rel_diff_vs_palmer']:+.2f}% | "
+                f"{r['seconds_mesh']:.2f} | {r['seconds_solve']:.2f} |"
+            )
+        lines.append(f"\nPalmer (1937) fringing formula for these plates: {self.palmer * 1e12:.5f} pF.")
+        return "\n".join(lines)
+
+    def plot(self, path: Any, n_panels: int = 3) -> Any:
+        """The paper's Fig. 31: equipotentials on the section plane, one panel per level, same 0-V scale."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from ._io import atomic_path
+
+        levels = [lv for lv in self.levels if lv.solution is not None][:n_panels]
+        fig, axes = plt.subplots(1, len(levels), figsize=(5.0 * len(levels) + 1.0, 3.4), squeeze=False, constrained_layout=True)
+        import numpy as np
+        from matplotlib.ticker import MaxNLocator
+        from matplotlib.tri import Triangulation
+
+        for ax, lv in zip(axes[0], levels):
+            sec = lv.solution.section((self.section_x, 0.0, 0.0), (1.0, 0.0, 0.0))
+            # y across, z up: the plates appear as horizontal bands, as in the paper's Fig. 31
+            tri = Triangulation(sec.points[:, 1], sec.points[:, 2], sec.triangles())
+            ax.tricontourf(tri, sec.values, levels=np.linspace(0, self.voltage, 36), cmap="jet", extend="both")
+            ax.tricontour(tri, sec.values, levels=np.linspace(0, self.voltage, 15)[1:-1], colors="k", linewidths=0.5)
+            ax.set_aspect("equal")
+            ax.set_title(f"{lv.n_tets:,} tets ({lv.n_section_tets:,} cross the plane)")
+            ax.set_xlabel("y (cm)")
+            ax.set_ylabel("z (cm)")
+            ax.xaxis.set_major_locator(MaxNLocator(5))
+        sm = plt.cm.ScalarMappable(cmap="jet", norm=plt.Normalize(0, self.voltage))
+        fig.colorbar(sm, ax=axes[0].tolist(), label="electric potential (V)", shrink=0.85, pad=0.01)
+        fig.suptitle(f"Parallel-plate capacitor: potential on the plane x = {self.section_x:g} cm (plates end at x = 0.01 cm)")
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+        plt.close(fig)
+        return path
+
+
+def capacitor_study(
+    targets: Sequence[int] = (148, 3_251, 122_842, 400_000),
+    *,
+    voltage: float = 3500.0,
+    section_x: float = 0.011,
+    order: int = 1,
+    backend: str = "tetgen",
+    keep_solutions: int = 3,
+    rtol: float = 1e-10,
+    params: dict[str, Any] | None = None,
+    progress: bool | None = None,
+) -> CapacitorStudy:
+    """The paper's capacitor study, with numbers.
+
+    Meshes the ``capacitor`` model near each target tet count (the first three
+    are the paper's 148 / 3,251 / 122,842; the coarsest uses no quality bound, as
+    a raw TetGen mesh, the others TetGen's default ``-q``), solves Laplace's
+    equation with the upper plate at `voltage` and the lower at 0 V (P1 or P2),
+    counts the tets crossing or touching the plane x = `section_x`, and computes
+    the capacitance with eps0 in F/cm.
+
+    Returns
+    -------
+    CapacitorStudy
+    """
+    from . import fem
+    from .geometry import MODELS
+
+    p = dict(params or {})
+    asm = MODELS["capacitor"](**p)
+    plc = asm.to_plc()
+    defaults = {"length": 0.020, "width": 0.020, "separation": 0.004}
+    defaults.update({k: v for k, v in p.items() if k in defaults})
+    study = CapacitorStudy(
+        section_x=section_x,
+        voltage=voltage,
+        palmer=palmer_capacitance(defaults["length"], defaults["width"], defaults["separation"]),
+    )
+    bar = _progress(len(targets), progress, "capacitor")
+    for i, target in enumerate(targets):
+        t0 = time.perf_counter()
+        if i == 0:
+            mesh = _coarsest_near(plc, int(target), backend)
+        else:
+            mesh = mesh_near(plc, int(target), backend=backend)
+        t_mesh = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        sol = fem.solve_laplace(mesh, {1: voltage, 2: 0.0}, permittivity=EPS0_F_PER_CM, order=order, rtol=rtol)
+        t_solve = time.perf_counter() - t1
+        sec = sol.section((section_x, 0.0, 0.0), (1.0, 0.0, 0.0))
+        study.levels.append(
+            CapacitorLevel(
+                n_points=mesh.n_points,
+                n_tets=mesh.n_tets,
+                n_section_tets=sec.n_tets,
+                capacitance=sol.capacitance(),
+                energy=sol.energy(),
+                seconds_mesh=t_mesh,
+                seconds_solve=t_solve,
+                iterations=sol.info.get("iterations"),
+                paper=PAPER_CAPACITOR[i] if i < len(PAPER_CAPACITOR) else None,
+                solution=sol if i < keep_solutions else None,
+            )
+        )
+        if bar is not None:
+            bar.update(1)
     if bar is not None:
         bar.close()
     return study
