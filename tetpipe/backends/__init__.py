@@ -29,6 +29,8 @@ BACKENDS: dict[str, tuple[str, str]] = {
         "install the TetGen program: `apt-get install tetgen` (Debian/Ubuntu), or build it from "
         "https://wias-berlin.de/software/tetgen and put it on PATH or in $TETPIPE_TETGEN",
     ),
+    "tetgen-lib": ("tetpipe.backends.tetgen_lib", "install the TetGen 1.6 Python package: `pip install tetgen`"),
+    "pytetwild": ("tetpipe.backends.pytetwild", "install fTetWild's Python bindings: `pip install pytetwild`"),
 }
 
 
