@@ -49,9 +49,10 @@ def assert_png(path, min_size=(200, 200)):
     assert sorted(p.name for p in path.parent.iterdir()) == [path.name]
 
 
-def test_aspect_histograms_png(tmp_path, raw_and_refined):
+@pytest.mark.parametrize("log", [False, True])
+def test_aspect_histograms_png(tmp_path, raw_and_refined, log):
     raw, refined = raw_and_refined
-    out = plot.aspect_histograms(raw, refined, tmp_path / "aspect.png", title="Kuhn grid")
+    out = plot.aspect_histograms(raw, refined, tmp_path / "aspect.png", title="Kuhn grid", log=log)
     assert out == tmp_path / "aspect.png"
     assert_png(out)
 
@@ -66,7 +67,9 @@ def test_aspect_histograms_accepts_arrays_and_replaces_file(tmp_path, raw_and_re
 
 def test_dihedral_histograms_png(tmp_path, raw_and_refined):
     raw, refined = raw_and_refined
-    out = plot.dihedral_histograms({"raw": raw, "refined": refined}, tmp_path / "d.png", reference=(5.9, 166.7))
+    out = plot.dihedral_histograms(
+        {"raw": raw, "refined": refined}, tmp_path / "d.png", reference=(5.9, 166.7), log=True
+    )
     assert_png(out)
     single = tmp_path / "single"
     single.mkdir()

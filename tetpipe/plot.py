@@ -112,17 +112,22 @@ def _category_x(value: float, edges: FloatArray) -> float:
     return i - 0.5 + float(np.clip(frac, 0.0, 1.0))
 
 
-def _bars(ax: Axes, counts: np.ndarray, labels: list[str], color: str, total: int) -> None:
+def _bars(ax: Axes, counts: np.ndarray, labels: list[str], color: str, total: int, log: bool = False) -> None:
     x = np.arange(len(counts))
     ax.bar(x, counts, width=0.8, color=color, edgecolor="black", linewidth=0.5)
     ax.set_xticks(x, labels, rotation=45, ha="right", rotation_mode="anchor")
     ax.set_xlim(-0.6, len(counts) - 0.4)
     top = max(int(counts.max()), 1)
-    ax.set_ylim(0, top * 1.15)
+    if log:  # the tail (the few bad tets) readable next to millions of good ones
+        ax.set_yscale("log")
+        ax.set_ylim(0.7, top * 4)
+    else:
+        ax.set_ylim(0, top * 1.15)
     for xi, c in zip(x, counts):
         if c:
+            pct = 100 * c / total
             ax.annotate(
-                f"{100 * c / total:.1f}%",
+                f"{pct:.1f}%" if pct >= 0.05 else "<0.1%",
                 (xi, c),
                 xytext=(0, 2),
                 textcoords="offset points",
@@ -130,7 +135,8 @@ def _bars(ax: Axes, counts: np.ndarray, labels: list[str], color: str, total: in
                 va="bottom",
                 fontsize=6.5,
             )
-    _count_axis(ax)
+    if not log:
+        _count_axis(ax)
     ax.grid(axis="y", alpha=0.3)
 
 
@@ -151,6 +157,7 @@ def aspect_histograms(
     title: str | None = None,
     labels: tuple[str, str] = ("raw mesh", "refined mesh"),
     bins: ArrayLike | None = None,
+    log: bool = False,
 ) -> Path:
     """Aspect ratio histograms of a raw and a refined mesh side by side (Figs. 24-27).
 
@@ -166,6 +173,8 @@ def aspect_histograms(
         Panel titles; the number of tets is appended.
     bins : (k+1,) float, optional
         Interval edges; default the paper's 1-2, 2-3, ..., 9-10, >=10.
+    log : bool
+        Logarithmic count axis, so that the tail stays visible.
 
     Returns
     -------
@@ -179,7 +188,7 @@ def aspect_histograms(
     for ax, q, label, color, tag in zip(axes, (raw, refined), labels, (_BAR2, _BAR), "ab"):
         a = _values(q, "aspect_ratio")
         counts = _bin_counts(a, edges)
-        _bars(ax, counts, _interval_labels(edges), color, len(a))
+        _bars(ax, counts, _interval_labels(edges), color, len(a), log)
         le5 = np.count_nonzero(a <= 5) / len(a)
         ax.set_title(f"({tag}) {label}: {len(a):,} tets", fontsize=10)
         ax.set_xlabel("aspect ratio interval (circumradius / (3 \u00d7 inradius); 1 = regular)")
@@ -205,6 +214,7 @@ def dihedral_histograms(
     title: str | None = None,
     reference: tuple[float, float] | None = None,
     bins: ArrayLike | None = None,
+    log: bool = False,
 ) -> Path:
     """Histograms of all dihedral angles in TetGen's ``-V`` bins, bounds marked (Fig. 28).
 
@@ -226,6 +236,8 @@ def dihedral_histograms(
         ``(5.9, 166.7)``.
     bins : (k+1,) float, optional
         Angle bin edges in degrees; default TetGen's 0, 5, 10, 20, ..., 80, 110, ..., 170, 175, 180.
+    log : bool
+        Logarithmic count axis, so that the tail stays visible.
 
     Returns
     -------
@@ -256,7 +268,7 @@ def dihedral_histograms(
     for k, (ax, (name, q)) in enumerate(zip(axes, items)):
         angles = _values(q, "dihedral")
         counts = _bin_counts(angles, edges)
-        _bars(ax, counts, _interval_labels(edges), _BAR, len(angles))
+        _bars(ax, counts, _interval_labels(edges), _BAR, len(angles), log)
         lo, hi = float(angles.min()), float(angles.max())
         ax.axvline(_category_x(lo, edges), color="crimson", lw=1.5, label=f"smallest: {lo:.2f}\u00b0")
         ax.axvline(_category_x(hi, edges), color="darkgreen", lw=1.5, label=f"largest: {hi:.2f}\u00b0")
