@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
 
 import numpy as np
 import pytest
@@ -106,8 +105,21 @@ def test_timeout_kills_tetgen_and_cleans_up(tmp_path, monkeypatch):
     with pytest.raises(BackendTimeout):
         tp.tetrahedralize(box(), max_volume=1e-7, timeout=0.5)
     assert not any(p.name.startswith("tetpipe-tetgen-") for p in tmp_path.iterdir())
-    out = subprocess.run(["pgrep", "-f", "plc.poly"], capture_output=True, text=True)
-    assert out.stdout.strip() == ""
+    assert _processes_in(tmp_path) == []
+
+
+def _processes_in(folder) -> list[int]:
+    """Pids of processes whose working directory lies in `folder` (TetGen runs in its temp dir)."""
+    pids = []
+    for proc in os.listdir("/proc"):
+        if proc.isdigit():
+            try:
+                cwd = os.readlink(f"/proc/{proc}/cwd")
+            except OSError:
+                continue
+            if cwd.startswith(str(folder)):
+                pids.append(int(proc))
+    return pids
 
 
 def test_missing_program_gives_install_hint(monkeypatch):
