@@ -9,6 +9,11 @@ from __future__ import annotations
 __all__ = [
     "TetpipeError",
     "GeometryError",
+    "InputError",
+    "FacetError",
+    "OpenSurfaceError",
+    "ScaleError",
+    "NestedShellError",
     "PolyFormatError",
     "MeshError",
     "OptionError",
@@ -25,6 +30,48 @@ class TetpipeError(Exception):
 
 class GeometryError(TetpipeError, ValueError):
     """A solid, surface or PLC is invalid (open, self-intersecting, overlapping...)."""
+
+
+class _LocatedGeometryError(GeometryError):
+    """A :class:`GeometryError` that also carries the offending ids.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong, where, and how to fix it.
+    points : sequence of int, optional
+        0-based point ids involved (all of them, not only those in the message).
+    facets : sequence of int, optional
+        0-based facet ids involved.
+    """
+
+    def __init__(self, message: str, *, points: object = None, facets: object = None):
+        self.points = [] if points is None else [int(i) for i in points]
+        self.facets = [] if facets is None else [int(i) for i in facets]
+        super().__init__(message)
+
+
+class InputError(_LocatedGeometryError):
+    """The PLC's arrays are unusable: too few points, NaN/inf, facet indices out of range, empty facets."""
+
+
+class FacetError(_LocatedGeometryError):
+    """Degenerate (zero-area, collinear) facets, or the same facet given twice."""
+
+
+class OpenSurfaceError(_LocatedGeometryError):
+    """The surface is not closed: some edges are used by a single facet (``points`` lists them in pairs)."""
+
+
+class ScaleError(_LocatedGeometryError):
+    """Coordinates whose scale defeats floating point or the meshers (thin, offset or tiny geometry)."""
+
+
+class NestedShellError(_LocatedGeometryError):
+    """A closed shell lies inside another with no hole point and no region seed inside it.
+
+    Meshing would silently fill the cavity; ``facets`` lists the inner shell's facets.
+    """
 
 
 class PolyFormatError(TetpipeError, ValueError):
