@@ -1200,6 +1200,78 @@ def _subdivide_level(
     return out, len(ta), nt, nq, blocked
 
 
+def _ear_clip(xy: FloatArray, rel_tol: float = 1e-9) -> IntArray:
+    """Triangulate a simple CCW polygon (k, 2) without zero-area triangles; (k - 2, 3) local ids.
+
+    Greedy ear clipping: among strictly convex corners whose ear holds no other
+    vertex (on its boundary included), cut the one with the largest smallest
+    angle.  Straight (collinear) vertices are never ear tips, so no triangle is flat.
+    """
+    idx = list(range(len(xy)))
+    scale = float(np.ptp(xy, axis=0).max()) or 1.0
+    tol = rel_tol * scale * scale
+    out = []
+    while len(idx) > 3:
+        pts = xy[idx]
+        prv, nxt = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
+        cross = (pts[:, 0] - prv[:, 0]) * (nxt[:, 1] - prv[:, 1]) - (pts[:, 1] - prv[:, 1]) * (nxt[:, 0] - prv[:, 0])
+        best, best_q = -1, -1.0
+        for i in np.flatnonzero(cross > tol).tolist():
+            a, b, c = prv[i], pts[i], nxt[i]
+            others = np.delete(pts, [(i - 1) % len(idx), i, (i + 1) % len(idx)], axis=0)
+            if len(others):
+                d1 = (b[0] - a[0]) * (others[:, 1] - a[1]) - (b[1] - a[1]) * (others[:, 0] - a[0])
+                d2 = (c[0] - b[0]) * (others[:, 1] - b[1]) - (c[1] - b[1]) * (others[:, 0] - b[0])
+                d3 = (a[0] - c[0]) * (others[:, 1] - c[1]) - (a[1] - c[1]) * (others[:, 0] - c[0])
+                if np.any((d1 >= -tol) & (d2 >= -tol) & (d3 >= -tol)):
+                    continue
+            e = np.array([b - a, c - b, a - c])
+            ln = np.linalg.norm(e, axis=1)
+            cosines = [-(e[k] @ e[k - 1]) / (ln[k] * ln[k - 1]) for k in range(3)]
+            q = float(np.arccos(np.clip(max(cosines), -1, 1)))
+            if q > best_q:
+                best, best_q = i, q
+        if best < 0:  # not simple, or all flat: fall back to manifold3d's triangulator
+            from ._triangulate import _triangulate_2d
+
+            rest = _triangulate_2d([xy[idx]])
+            out += [[idx[a], idx[b], idx[c]] for a, b, c in rest.tolist()]
+            return np.asarray(out, dtype=np.int64).reshape(-1, 3)
+        k = len(idx)
+        out.append([idx[(best - 1) % k], idx[best], idx[(best + 1) % k]])
+        del idx[best]
+    out.append(idx)
+    return np.asarray(out, dtype=np.int64).reshape(-1, 3)
+
+
+def _triangulate_hanging(plc: PLC, first_new: int, straight_tol: float) -> tuple[PLC, int]:
+    """Replace each single-polygon facet that carries a straight vertex added by apply() (id >= `first_new`)
+    with one triangle facet per triangle of its triangulation; returns (plc, facets replaced)."""
+    ang, poly = corner_angles(plc)
+    pv = plc.polygon_vertices
+    hang = (np.abs(ang - 180.0) <= straight_tol) & (pv >= first_new)
+    one = np.diff(plc.facet_offsets)[plc.polygon_facets] == 1
+    polys = np.unique(poly[hang])
+    polys = polys[one[polys]]
+    if len(polys) == 0:
+        return plc, 0
+    facets = plc.polygon_facets[polys]
+    normals = polygon_normals(plc.points, pv, plc.polygon_offsets)
+    tris_l, tf_l = [], []
+    for p, f in zip(polys.tolist(), facets.tolist()):
+        ids = plc.polygon(p)
+        u, v = plane_basis(normals[p])
+        xy = np.stack([plc.points[ids] @ u, plc.points[ids] @ v], axis=1)
+        t = _ear_clip(xy)
+        tris_l.append(ids[t])
+        tf_l.append(np.full(len(t), f))
+    tris = np.concatenate(tris_l)
+    tf = np.concatenate(tf_l)
+    remove = np.zeros(plc.n_facets, bool)
+    remove[facets] = True
+    return _replace_facets(plc, remove, [tris], [plc.facet_markers[tf]]), len(polys)
+
+
 def _refine_transitions(plc: PLC, sharp_angle: float, transition_ratio: float, min_edge: float) -> tuple[PLC, int, int]:
     """Recommendation 2: put points along sharp, sparse transition edges; returns (plc, edges, points)."""
     S = _surface(plc)
@@ -1238,6 +1310,7 @@ def apply(
     coincident_tol: float = 1e-8,
     coplanar_tol: float = 1e-9,
     straight_tol: float = 1e-3,
+    conform: Literal["triangulate", "insert"] = "triangulate",
     return_log: bool = False,
 ) -> Any:
     """Apply the paper's three recommendations to a PLC.
@@ -1270,6 +1343,13 @@ def apply(
     min_edge : float, optional
         Shortest edge a split may create; default ``1e-3 x`` bounding-box
         diagonal (10^5 times the near-coincidence tolerance).
+    conform : {'triangulate', 'insert'}
+        What becomes of a neighbouring polygon that received points on its
+        sides (its new vertices are straight, 180 degrees): ``'insert'``
+        keeps it as one polygon with those points; ``'triangulate'`` (the
+        default) replaces it by triangle facets, because TetGen 1.5.0 aborts
+        (assertion in ``sscoutsegment``) on some long facets carrying many
+        collinear points.
     return_log : bool
         Also return an :class:`ApplyLog`.
 
@@ -1314,6 +1394,14 @@ def apply(
         out, ne, npts = _refine_transitions(out, sharp_angle, transition_ratio, min_edge)
         if ne:
             L.add("rec. 2", f"inserted {npts} points along {ne} sharp transition edges")
+    if conform == "triangulate":
+        out, nh = _triangulate_hanging(out, plc.n_points, straight_tol)
+        if nh:
+            L.add("conform", f"triangulated {nh} neighbouring polygons that received edge points")
+    elif conform != "insert":
+        from .errors import OptionError
+
+        raise OptionError(f"`conform` must be 'triangulate' or 'insert', got {conform!r}")
     out = out.replace(name=plc.name)
     L.after = check(out, **ck)
     new_err = {f.kind for f in L.after.errors}
