@@ -181,7 +181,7 @@ def refine_study(
     *,
     target_tets: int = 2_000_000,
     radius_edge: float | None = 1.414,
-    min_dihedral: float | None = None,
+    min_dihedral: float | None = 10.0,
     keep_meshes: bool = False,
     progress: bool | None = None,
     callback: Callable[[StudyLevel], None] | None = None,
@@ -202,7 +202,9 @@ def refine_study(
         `target_tets`, each bound calibrated on the previous level's measured
         mean tet volume (so the finest level lands near `target_tets`).
     radius_edge, min_dihedral
-        Quality bounds applied at every level (TetGen ``-q``).
+        Quality bounds applied at every level (TetGen ``-q1.414/10`` by default:
+        the dihedral bound is what keeps the refined meshes' angles inside the
+        paper's 5.9-166.7 degrees; ``-q1.414`` alone reaches about 6 degrees).
     keep_meshes : bool
         Keep every level's TetMesh in ``RefineStudy.meshes`` (memory!).
     progress : bool, optional
