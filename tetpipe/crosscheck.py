@@ -98,7 +98,6 @@ def exact_input(plc: PLC) -> ExactInput:
     area = 0.5 * np.linalg.norm(cr, axis=1)
     vol6 = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
     side_shell, n_shells = surface_shells(P, tris)
-    t = len(tris)
     # shell volume: back sides count the triangle as is, front sides reversed
     shell_vol = np.bincount(side_shell[:, 1], vol6, n_shells) - np.bincount(side_shell[:, 0], vol6, n_shells)
     # probe each shell just off its fattest triangle, on the side the shell is made of
@@ -148,7 +147,6 @@ def exact_input(plc: PLC) -> ExactInput:
         r_areas[lab] = float(area[on].sum())
     mk = plc.facet_markers[tri_facet]
     m_areas = {int(m): float(area[bnd & (mk == m)].sum()) for m in np.unique(mk[bnd]).tolist()}
-    del t
     return ExactInput(
         volume=float(sum(regions.values())),
         region_volumes=regions,
