@@ -103,9 +103,23 @@ def main(argv: list[str]) -> None:
     head = "| input | variant | PLC points / facets | warnings | mode | tets | min dih | max dih | AR<=5 | Steiner |"
     print(head)
     print("|---" * (head.count("|") - 1) + "|")
+    variants = {
+        "rec. 1 only": dict(subdivide=False, transitions=False),
+        "rec. 2 only": dict(merge=False, subdivide=False),
+        "rec. 3 only": dict(merge=False, transitions=False),
+        "apply() (all)": {},
+    }
     for name, plc in inputs.items():
-        fixed, log = R.apply(plc, return_log=True)
-        for variant, p, rep in (("as given", plc, log.before), ("apply()", fixed, log.after)):
+        before = R.check(plc)
+        runs = [("as given", plc, before)]
+        notes = []
+        for vname, kw in variants.items():
+            fixed, log = R.apply(plc, return_log=True, **kw)
+            if vname != "apply() (all)" and fixed.equals(plc):
+                continue  # this recommendation had nothing to do
+            runs.append((vname, fixed, log.after))
+            notes.append(f"{vname}: " + " ; ".join(w for _, w in log.steps))
+        for variant, p, rep in runs:
             warns = ", ".join(f"{f.kind} {len(f.ids)}" for f in rep.warnings) or "none"
             for quality in (False, True):
                 try:
@@ -117,7 +131,8 @@ def main(argv: list[str]) -> None:
                     row = f"failed: {str(exc).splitlines()[0][:60]} | | | |"
                 mode = "-q1.4" if quality else "-p only"
                 print(f"| {name} | {variant} | {p.n_points} / {p.n_facets} | {warns} | {mode} | {row} |")
-        print(f"<!-- {name}: " + " ; ".join(w for _, w in log.steps) + " -->")
+        for n in notes:
+            print(f"<!-- {name}, {n} -->")
         sys.stdout.flush()
 
 

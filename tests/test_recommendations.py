@@ -355,3 +355,36 @@ def test_apply_on_two_regions_keeps_interface_valid():
     out, log = R.apply(tri_plc, return_log=True)
     assert log.after.errors == () and log.after.volume == pytest.approx(2.0, rel=1e-12)
     assert out.n_facets == 11 and len(out.regions) == 2
+
+
+def test_ear_clip_never_makes_flat_triangles():
+    # a triangle with points on every side: any fan from a corner would make flat triangles
+    xy = np.array([[0, 0], [1, 0], [2, 0], [1.5, 0.5], [1, 1], [0.5, 0.5]], float)
+    t = R._ear_clip(xy)
+    assert len(t) == 4
+    a, b, c = xy[t[:, 0]], xy[t[:, 1]], xy[t[:, 2]]
+    area = 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    assert np.all(area > 1e-6) and area.sum() == pytest.approx(1.0)
+
+
+def test_rec2_refines_the_fold_and_keeps_it_conforming():
+    w = wedge()
+    out, log = R.apply(w, merge=False, subdivide=False, return_log=True)
+    assert "sparse-transition" not in log.after and log.after.errors == ()
+    # the fold edge (0, 3) is now a chain of points, each in both facets beside it
+    on_fold = np.flatnonzero((np.abs(out.points[:, 1]) < 1e-12) & (np.abs(out.points[:, 2]) < 1e-12))
+    assert len(on_fold) > 2
+    assert np.all(np.diff(np.sort(out.points[on_fold, 0])) <= 2.0 * 1.0 + 1e-9)  # spacing <= ratio x width
+    # 'insert' keeps the neighbours as single polygons with straight vertices
+    ins = R.apply(w, merge=False, subdivide=False, conform="insert")
+    assert ins.n_facets == w.n_facets and R.check(ins).errors == ()
+
+
+@pytest.mark.skipif(__import__("shutil").which("tetgen") is None, reason="TetGen not installed")
+def test_apply_output_meshes_with_tetgen():
+    import tetpipe as tp
+
+    out = R.apply(wedge(apex_deg=20.0, length=4.0), max_levels=2)
+    mesh = tp.tetrahedralize(out, backend="tetgen", check=False, quality=False)
+    assert mesh.n_tets > 0
+    assert tp.mesh.signed_volumes(mesh.points, mesh.tets).sum() == pytest.approx(R.check(out).volume, rel=1e-9)

@@ -563,15 +563,34 @@ def _self_intersections(pts: FloatArray, tris: IntArray, tol: float, chunk: int 
 # ---------------------------------------------------------------------------- check
 
 
-def _sharp_edges(S: _Surface, sharp_angle: float, transition_ratio: float) -> tuple[IntArray, FloatArray, FloatArray]:
+def _facet_widths(plc: PLC, facets: IntArray, origin: FloatArray, axis: FloatArray) -> FloatArray:
+    """(k,) largest distance of facet ``facets[i]``'s vertices from the line ``origin[i] + s axis[i]`` (unit axis)."""
+    fo, po = plc.facet_offsets, plc.polygon_offsets
+    p0, p1 = po[fo[facets]], po[fo[facets + 1]]
+    cnt = p1 - p0
+    owner = np.repeat(np.arange(len(facets)), cnt)
+    at = np.repeat(p0, cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    d = plc.points[plc.polygon_vertices[at]] - origin[owner]
+    d -= np.einsum("ij,ij->i", d, axis[owner])[:, None] * axis[owner]
+    out = np.zeros(len(facets))
+    np.maximum.at(out, owner, np.linalg.norm(d, axis=1))
+    return out
+
+
+def _sharp_edges(
+    plc: PLC, S: _Surface, sharp_angle: float, transition_ratio: float
+) -> tuple[IntArray, FloatArray, FloatArray]:
     """Edges between two facets turning by more than `sharp_angle` and longer than `transition_ratio` x their width.
+
+    The width of a facet across an edge is the largest distance of its vertices
+    from the edge's line (how far the facet reaches away from the transition).
 
     Returns
     -------
     edges : (k, 2) int64
     turn : (k,) float64, degrees
     ratio : (k,) float64
-        Edge length over the narrower adjacent triangle's width across it.
+        Edge length over the narrower adjacent facet's width across it.
     """
     two = np.flatnonzero(S.edge_count == 2)
     h0 = S.order[S.group_start[two]]
@@ -584,11 +603,18 @@ def _sharp_edges(S: _Surface, sharp_angle: float, transition_ratio: float) -> tu
     flip = S.he_pos[h0] == S.he_pos[h1]  # inconsistently oriented neighbours: compare like with like
     n1[flip] *= -1
     turn = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n0, n1), -1.0, 1.0)))
-    e = S.edges[two]
-    L = np.linalg.norm(S.points[e[:, 1]] - S.points[e[:, 0]], axis=1)
-    width = np.minimum(S.dbl_area[t0], S.dbl_area[t1]) / np.where(L > 0, L, 1.0)
+    sharp = turn > sharp_angle
+    e = S.edges[two[sharp]]
+    turn, t0, t1 = turn[sharp], t0[sharp], t1[sharp]
+    P = plc.points
+    vec = P[e[:, 1]] - P[e[:, 0]]
+    L = np.linalg.norm(vec, axis=1)
+    ax = _unit(vec)
+    width = np.minimum(
+        _facet_widths(plc, S.tri_facet[t0], P[e[:, 0]], ax), _facet_widths(plc, S.tri_facet[t1], P[e[:, 0]], ax)
+    )
     ratio = L / np.where(width > 0, width, np.inf)
-    sel = (turn > sharp_angle) & (ratio > transition_ratio)
+    sel = ratio > transition_ratio
     return e[sel], turn[sel], ratio[sel]
 
 
@@ -625,7 +651,8 @@ def check(
         Recommendation 2: an edge between two facets whose normals turn by more
         than this (degrees; 90 is a cube's edge) is a sharp transition.  It has
         too few vertices when it is longer than `transition_ratio` times the
-        width (across it) of the narrower triangle beside it.
+        width of the narrower facet beside it (the largest distance of its
+        vertices from the edge's line).
     self_intersections : bool
         Run the (more expensive) triangle-triangle intersection test.
 
@@ -848,7 +875,7 @@ def check(
 
     # --- recommendation 2: sharp transitions with too few vertices
     if t:
-        se, turn, ratio = _sharp_edges(S, sharp_angle, transition_ratio)
+        se, turn, ratio = _sharp_edges(plc, S, sharp_angle, transition_ratio)
         if len(se):
             findings.append(
                 Finding(
@@ -1275,7 +1302,7 @@ def _triangulate_hanging(plc: PLC, first_new: int, straight_tol: float) -> tuple
 def _refine_transitions(plc: PLC, sharp_angle: float, transition_ratio: float, min_edge: float) -> tuple[PLC, int, int]:
     """Recommendation 2: put points along sharp, sparse transition edges; returns (plc, edges, points)."""
     S = _surface(plc)
-    e, _, ratio = _sharp_edges(S, sharp_angle, transition_ratio)
+    e, _, ratio = _sharp_edges(plc, S, sharp_angle, transition_ratio)
     if len(e) == 0:
         return plc, 0, 0
     L = np.linalg.norm(plc.points[e[:, 1]] - plc.points[e[:, 0]], axis=1)
@@ -1390,18 +1417,25 @@ def apply(
             )
         if left:
             L.add("rec. 3", f"{left} non-complying faces left alone (below min_edge {min_edge:.3g}, non-convex or not a single triangle/quad)")
+    if conform not in ("triangulate", "insert"):
+        from .errors import OptionError
+
+        raise OptionError(f"`conform` must be 'triangulate' or 'insert', got {conform!r}")
+
+    def conformed(p: PLC) -> PLC:
+        if conform == "insert":
+            return p
+        p, nh = _triangulate_hanging(p, plc.n_points, straight_tol)
+        if nh:
+            L.add("conform", f"triangulated {nh} neighbouring polygons that received edge points")
+        return p
+
+    out = conformed(out)  # before rec. 2, so that it measures the facets TetGen will see
     if transitions:
         out, ne, npts = _refine_transitions(out, sharp_angle, transition_ratio, min_edge)
         if ne:
             L.add("rec. 2", f"inserted {npts} points along {ne} sharp transition edges")
-    if conform == "triangulate":
-        out, nh = _triangulate_hanging(out, plc.n_points, straight_tol)
-        if nh:
-            L.add("conform", f"triangulated {nh} neighbouring polygons that received edge points")
-    elif conform != "insert":
-        from .errors import OptionError
-
-        raise OptionError(f"`conform` must be 'triangulate' or 'insert', got {conform!r}")
+            out = conformed(out)
     out = out.replace(name=plc.name)
     L.after = check(out, **ck)
     new_err = {f.kind for f in L.after.errors}
