@@ -562,3 +562,34 @@ def _inside_parity(p: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -
     t = np.einsum("ij,ij->i", e2, q) * inv
     hit = ok & (u > 0) & (v > 0) & (u + v < 1) & (t > 0)
     return bool(np.count_nonzero(hit) % 2 == 1)
+
+
+def drop_collinear(points: FloatArray, loops: list[IntArray], tol: float) -> list[IntArray]:
+    """Remove vertices that lie straight between their two loop neighbours in every loop using them.
+
+    Such a vertex only subdivides edges (e.g. the rings along a straight tube);
+    removing it everywhere keeps the PLC conforming and spares TetGen long runs of
+    collinear, cocircular points on thin strips, on which its facet triangulation
+    can stall.
+    """
+    if not loops:
+        return loops
+    flat = np.concatenate(loops)
+    prev = np.concatenate([np.roll(lp, 1) for lp in loops])
+    nxt = np.concatenate([np.roll(lp, -1) for lp in loops])
+    a, v, b = points[prev], points[flat], points[nxt]
+    ab = b - a
+    L2 = np.maximum((ab**2).sum(1), 1e-300)
+    t = ((v - a) * ab).sum(1) / L2
+    d = np.linalg.norm(a + t[:, None] * ab - v, axis=1)
+    straight = (d < tol) & (t > 0) & (t < 1)
+    n = len(points)
+    bad_use = np.bincount(flat[~straight], minlength=n)
+    removable = (bad_use == 0) & (np.bincount(flat, minlength=n) > 0)
+    if not np.any(removable):
+        return loops
+    out = []
+    for lp in loops:
+        keep = lp[~removable[lp]]
+        out.append(keep if len(keep) >= 3 else lp)
+    return out

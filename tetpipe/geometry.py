@@ -338,7 +338,7 @@ class Assembly:
         nondeg = (tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 2] != tris[:, 0])
         tris, tri_part = tris[nondeg], tri_part[nondeg]
 
-        group, normals, origins = _pb.coplanar_groups(upts, tris, tri_part, tol)
+        group, normals, origins = _pb.coplanar_groups(upts, tris, tri_part, 1e-3 * tol)
         ng = len(normals)
         group_part = np.zeros(ng, np.int64)
         group_part[group] = tri_part
@@ -373,6 +373,7 @@ class Assembly:
 
         # no T-junctions: vertices on polygon edges go into those edges
         flat_loops = [lp for f in facets for lp in f.loops]
+        flat_loops = _pb.drop_collinear(allpts, flat_loops, 1e-3 * tol)
         flat_loops = _pb.split_edges(allpts, flat_loops, tol)
         k = 0
         for f in facets:
@@ -598,40 +599,47 @@ def _rounded_rect(x0: float, y0: float, x1: float, y1: float, r: float, n_arc: i
     return np.concatenate(pts)
 
 
-def _ring_mesh(circles: Sequence[FloatArray]) -> tuple[FloatArray, IntArray]:
+def _band(c0: int, c1: int, n: int, flip: bool) -> IntArray:
+    """Triangles of the quad band from circle block `c0` to `c1` (vertex offsets), one diagonal per quad.
+
+    `flip` picks the other diagonal; the two solids sharing a band pass opposite
+    `flip` so both use the same diagonal (coincident faces, identical triangles).
+    """
+    j = np.arange(n)
+    a0, a1 = c0 + j, c0 + (j + 1) % n
+    b0, b1 = c1 + j, c1 + (j + 1) % n
+    if not flip:
+        return np.concatenate([np.stack([a0, a1, b1], 1), np.stack([a0, b1, b0], 1)])
+    return np.concatenate([np.stack([a0, a1, b0], 1), np.stack([a1, b1, b0], 1)])
+
+
+def _ring_mesh(circles: Sequence[FloatArray], ids: Sequence[int]) -> tuple[FloatArray, IntArray]:
     """Closed ring solid from 4 circles (each (n, 3), same angular order): 4 quad bands.
 
-    Band ``j`` joins circle ``j`` to circle ``j + 1`` (cyclically).  Used for the
-    thick-walled sweep and revolve segments of the Klein bottle: consecutive
-    segments share a band vertex for vertex, so their union is exact.
+    Band ``j`` joins circle ``j`` to circle ``j + 1`` (cyclically).  `ids` are
+    global circle numbers: a band's diagonals depend on them only, so two
+    segments sharing a band triangulate it identically and their union is exact.
+    Used for the thick-walled sweep and revolve segments of the Klein bottle.
     """
     n = len(circles[0])
     pts = np.concatenate(circles)
-    j = np.arange(n)
-    tris = []
-    for b in range(4):
-        c0, c1 = b * n, ((b + 1) % 4) * n
-        a0, a1 = c0 + j, c0 + (j + 1) % n
-        b0, b1 = c1 + j, c1 + (j + 1) % n
-        tris.append(np.stack([a0, a1, b1], 1))
-        tris.append(np.stack([a0, b1, b0], 1))
-    t = np.concatenate(tris).astype(np.int64)
+    t = np.concatenate([_band(b * n, ((b + 1) % 4) * n, n, ids[b] > ids[(b + 1) % 4]) for b in range(4)])
+    t = t.astype(np.int64)
     p = pts[t]
     if np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() < 0:
         t = t[:, ::-1]
     return pts, t
 
 
-def _tube_mesh(c0: FloatArray, c1: FloatArray) -> tuple[FloatArray, IntArray]:
-    """Closed solid between two circles (each (n, 3)): one band and two fan caps."""
+def _tube_mesh(c0: FloatArray, c1: FloatArray, ids: Sequence[int]) -> tuple[FloatArray, IntArray]:
+    """Closed solid between two circles (each (n, 3)): one band (see :func:`_ring_mesh`) and two fan caps."""
     n = len(c0)
     pts = np.concatenate([c0, c1, c0.mean(0, keepdims=True), c1.mean(0, keepdims=True)])
     j = np.arange(n)
     a0, a1, b0, b1 = j, (j + 1) % n, n + j, n + (j + 1) % n
     t = np.concatenate(
         [
-            np.stack([a0, a1, b1], 1),
-            np.stack([a0, b1, b0], 1),
+            _band(0, n, n, ids[0] > ids[1]),
             np.stack([np.full(n, 2 * n), a1, a0], 1),
             np.stack([np.full(n, 2 * n + 1), b0, b1], 1),
         ]
@@ -826,3 +834,164 @@ def _union_op() -> Any:
     from manifold3d import OpType
 
     return OpType.Add
+
+
+# ------------------------------------------------------------------ Klein bottle
+def _line(p0: Sequence[float], p1: Sequence[float]) -> tuple[Callable[[FloatArray], FloatArray], Callable[[FloatArray], FloatArray], float]:
+    """Straight piece from `p0` to `p1` as (point(s), tangent(s), length), s in [0, 1]."""
+    a, b = np.asarray(p0, np.float64), np.asarray(p1, np.float64)
+    L = float(np.linalg.norm(b - a))
+    d = (b - a) / L
+    return (lambda s: a + s[:, None] * (b - a)), (lambda s: np.tile(d, (len(s), 1))), L
+
+
+def _arc(c: Sequence[float], r: float, a0: float, a1: float) -> tuple[Callable[[FloatArray], FloatArray], Callable[[FloatArray], FloatArray], float]:
+    """Circular piece about `c` of radius `r` from angle `a0` to `a1` (radians)."""
+    cx, cy = c
+    sg = np.sign(a1 - a0)
+
+    def f(s: FloatArray) -> FloatArray:
+        t = a0 + (a1 - a0) * s
+        return np.c_[cx + r * np.cos(t), cy + r * np.sin(t)]
+
+    def df(s: FloatArray) -> FloatArray:
+        t = a0 + (a1 - a0) * s
+        return sg * np.c_[-np.sin(t), np.cos(t)]
+
+    return f, df, abs(a1 - a0) * r
+
+
+def _samples(pieces: Sequence[tuple[Any, Any, float]], ds: float) -> tuple[FloatArray, FloatArray, IntArray]:
+    """Sample tangent-continuous pieces about every `ds`: points (k, 2), unit tangents (k, 2), piece of each."""
+    pts, tans, which = [], [], []
+    for i, (f, df, L) in enumerate(pieces):
+        k = max(2, int(np.ceil(L / ds)))
+        s = np.linspace(0.0, 1.0, k + 1)
+        if i > 0:
+            s = s[1:]
+        pts.append(f(s))
+        d = df(s)
+        tans.append(d / np.linalg.norm(d, axis=1, keepdims=True))
+        which.append(np.full(len(s), i))
+    return np.concatenate(pts), np.concatenate(tans), np.concatenate(which)
+
+
+@register_model("klein-bottle")
+def klein_bottle(
+    body_radius: float = 1.0,
+    neck_radius: float = 0.25,
+    wall: float = 0.08,
+    height: float = 3.0,
+    shoulder: float = 0.5,
+    reach: float = 2.2,
+    pierce_height: float = 1.0,
+    n_around: int = 16,
+    ds: float = 0.09,
+) -> Assembly:
+    """A thick-walled Klein-bottle-shaped solid: the neck passes back through the body wall.
+
+    The body is a wall of thickness `wall` around a meridian curve revolved about
+    the z axis: the inner neck rising inside the body, the bottom fold (half a
+    torus) and the bulb narrowing to the neck at `height`.  The neck is a swept
+    tube of the same wall leaving the top, arching over to x = `reach`, coming down,
+    turning inward at `pierce_height`, passing through the body wall and turning
+    down into the inner neck.  Where it passes the wall, the neck's channel is cut
+    through it.  Ring solids of consecutive samples share their end faces vertex
+    for vertex, so the union is exact; the result is one valid closed 2-manifold.
+    `n_around` vertices per ring, samples about every `ds` along the curves.
+
+    Parts: ``klein bottle`` (marker 1, region 1).
+    """
+    rn, rb, t, n = neck_radius, body_radius, wall, n_around
+    if n % 2:
+        raise GeometryError("klein-bottle: `n_around` must be even")
+    if not (0 < t < rn < rb and reach > rb + 2 * rn + t):
+        raise GeometryError("klein-bottle: need 0 < wall < neck_radius < body_radius and the neck clear of the body")
+    rho = (rb - rn) / 2  # bottom fold radius
+    r2 = 0.4 * pierce_height  # bend into the inner neck
+    zf = 0.5 * (pierce_height - r2)  # fold centre height
+    za = pierce_height - r2  # top of the inner neck
+    ztop = height
+
+    # the bulb: straight body, shoulder arc, straight slope, neck arc, straight neck.
+    # Lines and arcs only: consecutive facets either lie in one plane exactly or
+    # turn by a clear angle (TetGen treats nearly coplanar facets as coplanar).
+    phi, Rs, Rn = np.pi / 3, shoulder, 0.3 * shoulder / 0.5
+    lam = (rb - rn - (Rs + Rn) * (1 - np.cos(phi))) / np.sin(phi)
+    z2 = ztop - 0.5
+    z1 = z2 - (Rs + Rn) * np.sin(phi) - lam * np.cos(phi)
+    if not (lam > 0 and z1 > pierce_height + rn + t):
+        raise GeometryError("klein-bottle: the shoulder does not fit between the pierce height and the top")
+    b_end = (rb - Rs * (1 - np.cos(phi)), z1 + Rs * np.sin(phi))
+    d_start = (rn + Rn * (1 - np.cos(phi)), z2 - Rn * np.sin(phi))
+    P, T, _ = _samples(
+        [
+            _line((rn, za), (rn, zf)),
+            _arc((rn + rho, zf), rho, np.pi, 2 * np.pi),
+            _line((rb, zf), (rb, z1)),
+            _arc((rb - Rs, z1), Rs, 0.0, phi),
+            _line(b_end, d_start),
+            _arc((rn + Rn, z2), Rn, np.pi + phi, np.pi),
+            _line((rn, z2), (rn, ztop)),
+        ],
+        ds,
+    )
+    N = np.c_[T[:, 1], -T[:, 0]]  # meridian normal (outward on the bulb)
+    ang = 2 * np.pi * np.arange(n) / n
+    cos, sin = np.cos(ang), np.sin(ang)
+
+    def hring(r: float, z: float) -> FloatArray:
+        return np.c_[r * cos, r * sin, np.full(n, z)]
+
+    A = [hring(*(p - 0.5 * t * q)) for p, q in zip(P, N)]
+    B = [hring(*(p + 0.5 * t * q)) for p, q in zip(P, N)]
+    # circle ids: A[k] = 2k, B[k] = 2k + 1; the neck's rings follow
+    m = len(P)
+    pieces = [
+        _manifold(*_ring_mesh([A[k], B[k], B[k + 1], A[k + 1]], [2 * k, 2 * k + 1, 2 * k + 3, 2 * k + 2]))
+        for k in range(m - 1)
+    ]
+
+    # the neck, in the xz plane
+    X, h1, r3, zp = reach, 0.3, 0.4, pierce_height
+    Q, TQ, piece_of = _samples(
+        [
+            _line((0.0, ztop), (0.0, ztop + h1)),
+            _arc((X / 2, ztop + h1), X / 2, np.pi, 0.0),
+            _line((X, ztop + h1), (X, zp + r3)),
+            _arc((X - r3, zp + r3), r3, 0.0, -np.pi / 2),
+            _line((X - r3, zp), (r2, zp)),
+            _arc((r2, zp - r2), r2, np.pi / 2, np.pi),
+        ],
+        ds,
+    )
+    e2 = np.array([0.0, 1.0, 0.0])
+    C3 = np.c_[Q[:, 0], np.zeros(len(Q)), Q[:, 1]]
+    T3 = np.c_[TQ[:, 0], np.zeros(len(Q)), TQ[:, 1]]
+    E1 = np.cross(e2, T3)
+
+    def sring(i: int, r: float) -> FloatArray:
+        return C3[i] + r * (cos[:, None] * E1[i] + sin[:, None] * e2)
+
+    Ri = [sring(i, rn - t / 2) for i in range(len(Q))]
+    Ro = [sring(i, rn + t / 2) for i in range(len(Q))]
+    # the end rings are the body's rings, vertex for vertex (the last one seen from below)
+    Ri[0], Ro[0] = A[-1], B[-1]
+    perm = (n // 2 - np.arange(n)) % n
+    Ri[-1], Ro[-1] = B[0][perm], A[0][perm]
+    nq = len(Q)
+    iid = [2 * m + 2 * i for i in range(nq)]
+    oid = [2 * m + 2 * i + 1 for i in range(nq)]
+    iid[0], oid[0] = 2 * (m - 1), 2 * (m - 1) + 1
+    iid[-1], oid[-1] = 1, 0
+    pieces += [
+        _manifold(*_ring_mesh([Ri[i], Ro[i], Ro[i + 1], Ri[i + 1]], [iid[i], oid[i], oid[i + 1], iid[i + 1]]))
+        for i in range(nq - 1)
+    ]
+    # the body is cut by a cylinder of the neck's mid-wall radius where the neck
+    # passes: its surface lies inside the neck wall, so nothing coincides
+    body = Manifold.batch_boolean(pieces[: m - 1], _union_op())
+    x0, x1 = rb - 3 * t - rn, rb + 3 * t + rn
+    cut = Manifold.cylinder(x1 - x0, rn, rn, 4 * n).rotate([0.0, 90.0, 0.0]).translate([x0, 0.0, zp])
+    solid = Manifold.batch_boolean([body - cut, *pieces[m - 1 :]], _union_op())
+    return Assembly([Part("klein bottle", solid, 1, 1)], name="klein-bottle")
