@@ -81,6 +81,12 @@ class ExactInput:
     diagonal: float
     tris: np.ndarray
     points: np.ndarray
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def valid(self) -> bool:
+        """No validity error was found (then the exact values are a reference)."""
+        return not self.problems
 
 
 def exact_input(plc: PLC) -> ExactInput:
@@ -242,6 +248,7 @@ def _rel(x: float, ref: float) -> float:
 def _measure(
     name: str, mesh: TetMesh, exact: ExactInput, seconds: float, tol: dict[str, Any], hausdorff_samples: int
 ) -> BackendResult:
+    """Measure `mesh`; judge it against `exact` only when the input is valid."""
     from . import quality
 
     r = BackendResult(backend=name, ok=True, mesh=mesh, n_points=mesh.n_points, n_tets=mesh.n_tets, seconds=seconds)
@@ -276,6 +283,8 @@ def _measure(
     t_haus = pick("hausdorff", 1e-9, 2.0 * envelope / exact.diagonal)
     t_mark = pick("marker_area", 1e-9, 0.05)
     r.tolerances = {"volume": t_vol, "hausdorff": t_haus, "marker_area": t_mark, "region_volume": {}}
+    if not exact.valid:  # no reference to judge against: report the numbers only
+        return r
     if not r.volume_error <= t_vol:
         r.failures.append(f"volume error {r.volume_error:.3g} > {t_vol:.3g}")
     for k, e in sorted(r.region_errors.items()):
@@ -311,12 +320,12 @@ class CrossCheck:
 
     @property
     def passed(self) -> bool:
-        """Every backend meshed the input and met its tolerances."""
-        return all(r.passed for r in self.results.values())
+        """The input is valid, and every backend meshed it and met its tolerances."""
+        return self.exact.valid and all(r.passed for r in self.results.values())
 
     @property
     def failures(self) -> list[str]:
-        out = []
+        out = [f"input: {p}" for p in self.exact.problems]
         for name, r in self.results.items():
             if not r.ok:
                 out.append(f"{name}: {r.error}")
@@ -340,6 +349,8 @@ class CrossCheck:
                 "region_volumes": self.exact.region_volumes,
                 "marker_areas": self.exact.marker_areas,
                 "diagonal": self.exact.diagonal,
+                "valid": self.exact.valid,
+                "problems": list(self.exact.problems),
             },
             "results": {k: r.to_dict() for k, r in self.results.items()},
             "region_agreement": self.region_agreement(),
@@ -381,7 +392,10 @@ class CrossCheck:
         row("Leng Q min / mean", lambda r: f"{r.quality['leng_q_min']:.3f} / {r.quality['leng_q_mean']:.3f}")
         w0 = max(len(label) for label, _ in rows)
         ws = [max(len(n), *(len(c[i]) for _, c in rows)) for i, n in enumerate(names)]
-        lines = [f"crosscheck {self.name!r}", " " * w0 + "  " + "  ".join(n.rjust(w) for n, w in zip(names, ws))]
+        head = f"crosscheck {self.name!r}"
+        if not self.exact.valid:
+            head += " -- INVALID INPUT: the 'exact' values are not a reference, errors are not judged"
+        lines = [head, " " * w0 + "  " + "  ".join(n.rjust(w) for n, w in zip(names, ws))]
         for label, cells in rows:
             lines.append(label.ljust(w0) + "  " + "  ".join(c.rjust(w) for c, w in zip(cells, ws)))
         for f in self.failures:
@@ -397,6 +411,7 @@ def crosscheck(
     backend_options: dict[str, dict[str, Any]] | None = None,
     hausdorff_samples: int = 200_000,
     keep_meshes: bool = True,
+    check_input: bool = True,
     **options: Any,
 ) -> CrossCheck:
     """Mesh with each backend and compare each mesh to the exact input.
@@ -417,6 +432,11 @@ def crosscheck(
         Lattice samples per surface for the Hausdorff distance.
     keep_meshes : bool
         Keep each mesh in its result (``result.mesh``).
+    check_input : bool
+        Run :func:`tetpipe.recommendations.check` first; its errors (e.g. a
+        self-intersection) make the input *invalid*: the exact values are then
+        no reference, the backends' numbers are reported but not judged, and
+        :attr:`CrossCheck.passed` is False.
     **options
         Shared options for every backend (``max_volume``, ``timeout``, ...).
 
@@ -440,6 +460,10 @@ def crosscheck(
     if unknown:
         raise OptionError(f"unknown tolerance(s): {', '.join(sorted(unknown))}; known: {', '.join(DEFAULT_TOLERANCES)}")
     exact = exact_input(plc)
+    if check_input:
+        from . import recommendations
+
+        exact.problems = [str(f).split("\n")[0] for f in recommendations.check(plc).errors]
     results: dict[str, BackendResult] = {}
     for name in backends:
         opts = dict(options)
