@@ -50,7 +50,7 @@ DirichletValue = float | Callable[[FloatArray], ArrayLike]
 SolverName = Literal["auto", "direct", "cg"]
 
 #: "auto" uses the sparse direct solver up to this many unknowns, AMG-CG above.
-DIRECT_MAX_DOFS = 20_000
+DIRECT_MAX_DOFS = 2_000
 
 #: local edges of a tet (vertex pairs); P2 dof 4 + e sits at the midpoint of edge e.
 TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]], dtype=np.int64)
@@ -331,7 +331,7 @@ def solve_laplace(
         Relative residual ``||b - A x|| / ||b||`` required of the iterative solver.
     solver : {"auto", "direct", "cg"}
         "direct": SuperLU; "cg": CG preconditioned with pyamg smoothed
-        aggregation; "auto": direct up to :data:`DIRECT_MAX_DOFS` unknowns.
+        aggregation; "auto": direct up to :data:`DIRECT_MAX_DOFS` unknowns (SuperLU fill grows fast in 3D).
     maxiter : int
         Iteration cap for "cg".
 
