@@ -666,9 +666,17 @@ def check(
     >>> from tetpipe.poly import PLC
     >>> pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.]])
     >>> tet = PLC.from_triangles(pts, [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
-    >>> r = check(tet)
-    >>> r.errors, [f.kind for f in r.warnings]
-    ((), ['angle'])
+    >>> check(tet).ok
+    True
+    >>> flat = tet.replace(points=pts * [1, 1, 0.1])  # a flat corner: 5.7-degree angles
+    >>> r = check(flat)
+    >>> r.errors, [f.kind for f in r.warnings], r["angle"].ids.tolist()
+    ((), ['angle'], [1, 3])
+    >>> print(check(tet.replace(polygon_vertices=tet.polygon_vertices[:9], polygon_offsets=[0, 3, 6, 9],
+    ...                         facet_offsets=[0, 1, 2, 3], facet_markers=[0, 0, 0])))  # one face missing
+    check of 'plc': 2 errors, 0 warnings
+      error: open-edge: 3 edges belong to a single facet (the surface is not closed there): (0, 2), (0, 3), (2, 3)
+      error: dangling-facet: 3 facets bound no region (both sides face the outside): 0, 1, 2
     """
     from .validate import validate_plc
 
