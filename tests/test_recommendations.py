@@ -256,6 +256,17 @@ def test_report_str_and_raise():
     assert "open-edge" in str(ei.value) and "dangling" in str(ei.value)
 
 
+def test_report_warn_emits_geometry_warnings():
+    r = R.check(wedge())
+    with pytest.warns(R.GeometryWarning, match="sparse-transition"):
+        r.warn()
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        R.check(cube()).warn()  # a clean cube warns about nothing
+
+
 def test_check_accepts_objects_with_to_plc():
     class Part:
         def to_plc(self, check=True):

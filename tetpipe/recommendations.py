@@ -53,7 +53,18 @@ from ._typing import FloatArray, IntArray
 from .errors import GeometryError
 from .poly import PLC
 
-__all__ = ["Finding", "Report", "ApplyLog", "check", "apply", "triangulate_plc", "ERROR_KINDS", "WARNING_KINDS"]
+__all__ = [
+    "Finding",
+    "Report",
+    "ApplyLog",
+    "GeometryWarning",
+    "check",
+    "apply",
+    "corner_angles",
+    "triangulate_plc",
+    "ERROR_KINDS",
+    "WARNING_KINDS",
+]
 
 log = logging.getLogger(__name__)
 
@@ -75,6 +86,10 @@ WARNING_KINDS = ("inverted-orientation", "inconsistent-orientation", "non-planar
 
 
 # ---------------------------------------------------------------------------- report
+
+
+class GeometryWarning(UserWarning):
+    """A PLC meshes but breaks a recommendation (emitted by :meth:`Report.warn`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,6 +182,13 @@ class Report:
         lines = [head + f"{len(self.errors)} errors, {len(self.warnings)} warnings"]
         lines += [f"  {f}" for f in self.findings]
         return "\n".join(lines)
+
+    def warn(self, stacklevel: int = 2) -> None:
+        """Emit every warning finding as a :class:`GeometryWarning`."""
+        import warnings
+
+        for f in self.warnings:
+            warnings.warn(f"{self.name!r}: {f.kind}: {f.reason}", GeometryWarning, stacklevel=stacklevel + 1)
 
     def raise_for_errors(self) -> None:
         """Raise :class:`~tetpipe.errors.GeometryError` listing the errors, if any."""
