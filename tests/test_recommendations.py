@@ -258,8 +258,10 @@ def test_report_str_and_raise():
 
 def test_report_warn_emits_geometry_warnings():
     r = R.check(wedge())
-    with pytest.warns(R.GeometryWarning, match="sparse-transition"):
+    with pytest.warns(R.GeometryWarning) as got:
         r.warn()
+    text = " ".join(str(w.message) for w in got)
+    assert len(got) == 2 and "angle" in text and "sparse-transition" in text
     import warnings
 
     with warnings.catch_warnings():
