@@ -830,6 +830,21 @@ def pm_motor(
     return Assembly(parts, name="pm-motor")
 
 
+def _union_all(solids: Sequence[Manifold]) -> Manifold:
+    """Union by pairwise ``+`` in a balanced tree.
+
+    Unlike ``batch_boolean``, which may just compose solids whose bounding boxes
+    merely touch, ``+`` merges faces shared exactly (ring segments of a sweep).
+    """
+    items = list(solids)
+    while len(items) > 1:
+        nxt = [items[i] + items[i + 1] for i in range(0, len(items) - 1, 2)]
+        if len(items) % 2:
+            nxt.append(items[-1])
+        items = nxt
+    return items[0]
+
+
 def _union_op() -> Any:
     from manifold3d import OpType
 
@@ -990,8 +1005,120 @@ def klein_bottle(
     ]
     # the body is cut by a cylinder of the neck's mid-wall radius where the neck
     # passes: its surface lies inside the neck wall, so nothing coincides
-    body = Manifold.batch_boolean(pieces[: m - 1], _union_op())
+    body = _union_all(pieces[: m - 1])
     x0, x1 = rb - 3 * t - rn, rb + 3 * t + rn
     cut = Manifold.cylinder(x1 - x0, rn, rn, 4 * n).rotate([0.0, 90.0, 0.0]).translate([x0, 0.0, zp])
-    solid = Manifold.batch_boolean([body - cut, *pieces[m - 1 :]], _union_op())
+    solid = _union_all([body - cut, _union_all(pieces[m - 1 :])])
     return Assembly([Part("klein bottle", solid, 1, 1)], name="klein-bottle")
+
+
+# ------------------------------------------------------------------ turbocompressor
+def _sweep_rod(pieces: Sequence[tuple[Any, Any, float]], radius: float, n: int, ds: float) -> Manifold:
+    """A solid round rod of `radius` along a tangent-continuous path in the xz plane, as one mesh.
+
+    The path must not come back on itself (no self-intersection is resolved).
+    """
+    Q, TQ, _ = _samples(pieces, ds)
+    ang = 2 * np.pi * np.arange(n) / n
+    e2 = np.array([0.0, 1.0, 0.0])
+    C3 = np.c_[Q[:, 0], np.zeros(len(Q)), Q[:, 1]]
+    T3 = np.c_[TQ[:, 0], np.zeros(len(Q)), TQ[:, 1]]
+    E1 = np.cross(e2, T3)
+    k = len(Q)
+    rings = C3[:, None, :] + radius * (np.cos(ang)[None, :, None] * E1[:, None, :] + np.sin(ang)[None, :, None] * e2)
+    pts = np.concatenate([rings.reshape(-1, 3), C3[[0, -1]]])
+    bands = np.concatenate([_band(i * n, (i + 1) * n, n, False) for i in range(k - 1)])
+    j = np.arange(n)
+    caps = np.concatenate(
+        [np.stack([np.full(n, k * n), (j + 1) % n, j], 1), np.stack([np.full(n, k * n + 1), (k - 1) * n + j, (k - 1) * n + (j + 1) % n], 1)]
+    )
+    tris = np.concatenate([bands, caps]).astype(np.int64)
+    p = pts[tris]
+    if np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() < 0:
+        tris = tris[:, ::-1]
+    return _manifold(pts, tris)
+
+
+def _bladed_wheel(
+    hub: FloatArray, n_blades: int, r0: float, r1: float, z0: float, z1: float, thickness: float,
+    tip: FloatArray, n_seg: int, twist: float,
+) -> Manifold:
+    """A hub (revolved `hub` profile, (k, 2) in r, z) with `n_blades` thin radial blades.
+
+    Each blade is a plate ``[r0, r1] x thickness x [z0, z1]`` trimmed by the revolved
+    `tip` envelope and turned by `twist` degrees about its radial axis.
+    """
+    hub_solid = Manifold.revolve(CrossSection([hub]), n_seg)
+    env = Manifold.revolve(CrossSection([tip]), n_seg)
+    plate = Manifold.cube([r1 - r0, thickness, z1 - z0]).translate([r0, -thickness / 2, 0.0])
+    plate = plate.translate([0.0, 0.0, -(z1 - z0) / 2]).rotate([twist, 0.0, 0.0]).translate([0.0, 0.0, (z0 + z1) / 2])
+    blade = plate ^ env
+    blades = [blade.rotate([0.0, 0.0, 360.0 * k / n_blades]) for k in range(n_blades)]
+    return Manifold.batch_boolean([hub_solid, *blades], _union_op())
+
+
+@register_model("turbocompressor")
+def turbocompressor(
+    n_compressor_blades: int = 12,
+    n_turbine_blades: int = 16,
+    blade_thickness: float = 0.08,
+    shaft_radius: float = 0.3,
+    chamber_radii: tuple[float, float] = (0.8, 2.2),
+    pipe_radius: float = 0.28,
+    n_seg: int = 48,
+) -> Assembly:
+    """A small gas-turbine-like device: compressor, combustion chamber, turbine, manifolds.
+
+    Along the z axis: a compressor wheel (hub and twisted blades) in a casing
+    ring, a shaft whose end faces sit on both wheel hubs, an annular combustion
+    chamber around the shaft, and a turbine wheel; an inlet manifold pipe runs
+    from the casing to the chamber and an outlet manifold from the chamber to
+    the turbine.  The pipes are cut by the parts they enter (``resolve="csg"``),
+    so they share an interface with them.  7 parts, as the paper's 7 colour
+    markers; marker = region attribute = position in the list.
+    """
+    n = n_seg
+    ri, ro = chamber_radii
+    # compressor wheel: hub from z = -1 (nose) to 0 (back face on the shaft)
+    hub_c = np.array([[0.0, -1.0], [0.45, -1.0], [0.6, -0.7], [0.85, -0.45], [1.2, -0.25], [1.6, -0.12], [1.6, 0.0], [0.0, 0.0]])
+    tip_c = np.array([[0.0, -1.2], [0.9, -1.2], [1.5, -0.7], [1.8, -0.3], [1.8, 0.05], [0.0, 0.05]])
+    wheel_c = _bladed_wheel(hub_c, n_compressor_blades, 0.2, 1.78, -1.0, -0.05, blade_thickness, tip_c, n, 25.0)
+    casing_prof = _rounded_rect(2.0, -1.3, 2.6, 0.3, 0.15, 3)
+    casing = Manifold.revolve(CrossSection([casing_prof]), n)
+    shaft = Manifold.cylinder(4.0, shaft_radius, shaft_radius, n // 2)
+    chamber_prof = _rounded_rect(ri, 1.0, ro, 3.0, 0.3, 4)
+    chamber = Manifold.revolve(CrossSection([chamber_prof]), n)
+    hub_t = np.array([[0.0, 4.0], [1.3, 4.0], [1.3, 4.15], [0.9, 4.4], [0.5, 4.8], [0.0, 4.8]])
+    tip_t = np.array([[0.0, 3.95], [1.55, 3.95], [1.55, 4.5], [1.0, 4.85], [0.0, 4.85]])
+    wheel_t = _bladed_wheel(hub_t, n_turbine_blades, 0.2, 1.55, 4.02, 4.8, blade_thickness, tip_t, n, -30.0)
+    ds = 0.15
+    inlet = _sweep_rod(
+        [
+            _line((2.3, -0.5), (3.0, -0.5)),
+            _arc((3.0, 0.1), 0.6, -np.pi / 2, 0.0),
+            _line((3.6, 0.1), (3.6, 1.4)),
+            _arc((3.0, 1.4), 0.6, 0.0, np.pi / 2),
+            _line((3.0, 2.0), (1.9, 2.0)),
+        ],
+        pipe_radius, 16, ds,
+    ).rotate([0.0, 0.0, 90.0])
+    outlet = _sweep_rod(
+        [
+            _line((1.5, 2.7), (1.5, 3.3)),
+            _arc((2.1, 3.3), 0.6, np.pi, np.pi / 2),
+            _line((2.1, 3.9), (2.3, 3.9)),
+            _arc((2.3, 4.5), 0.6, -np.pi / 2, 0.0),
+            _line((2.9, 4.5), (2.9, 5.0)),
+        ],
+        pipe_radius, 16, ds,
+    ).rotate([0.0, 0.0, -90.0])
+    parts = [
+        Part("casing", casing, 1, 1),
+        Part("compressor wheel", wheel_c, 2, 2),
+        Part("shaft", shaft, 3, 3),
+        Part("combustion chamber", chamber, 4, 4),
+        Part("turbine wheel", wheel_t, 5, 5),
+        Part("inlet manifold", inlet, 6, 6),
+        Part("outlet manifold", outlet, 7, 7),
+    ]
+    return Assembly(parts, name="turbocompressor", resolve="csg")
