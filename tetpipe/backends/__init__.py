@@ -31,6 +31,7 @@ BACKENDS: dict[str, tuple[str, str]] = {
     ),
     "tetgen-lib": ("tetpipe.backends.tetgen_lib", "install the TetGen 1.6 Python package: `pip install tetgen`"),
     "pytetwild": ("tetpipe.backends.pytetwild", "install fTetWild's Python bindings: `pip install pytetwild`"),
+    "gmsh": ("tetpipe.backends.gmsh", "install Gmsh's Python API: `pip install gmsh`"),
 }
 
 

@@ -1,0 +1,504 @@
+"""``gmsh``: Gmsh's 3D Delaunay or HXT mesher, with the PLC handed over as discrete entities.
+
+No CAD kernel is involved (no OCC round trip).  The PLC becomes a Gmsh model
+directly:
+
+1. Its facets are triangulated (:func:`tetpipe._triangulate.triangulate_plc`) and
+   the triangle surface is split into *cells* exactly as TetGen sees them:
+   shells of triangle sides (:func:`tetpipe.backends.pytetwild.surface_shells`)
+   grouped by their generalized winding-number signature (a probe just off each
+   shell); the all-zero signature is the outside.  A cell holding a hole point is
+   a hole, one holding a region seed gets its attribute, other enclosed cells get
+   attribute 0 -- TetGen's ``-A`` meaning.
+2. Triangles with the same facet marker, the same cell on each side and the same
+   plane, connected through shared edges, form one discrete surface
+   (``gmsh.model.addDiscreteEntity(2)``, nodes and triangles set directly).
+   ``createTopology`` builds the discrete curves and points; with
+   ``surface="remesh"`` (default) ``createGeometry`` gives every (planar) surface
+   its exact planar parametrization, so Gmsh can remesh it to the requested
+   size: new boundary nodes lie on the input facets' planes to round-off;
+   ``surface="keep"`` keeps the input triangles as they are.
+3. Every meshed cell becomes one volume: a surface loop per shell, the cell's
+   outer shell first (positive enclosed volume), its cavities after.  Hole
+   cells and the outside get no volume.  A facet with the same cell on both
+   sides is embedded in that cell's volume.  Physical groups name the regions
+   (``"region <attribute>"``, dim 3) and facet markers (``"marker <m>"``, dim 2).
+4. Gmsh meshes in 3D (``Mesh.Algorithm3D``: 1 Delaunay, 10 HXT) without
+   touching the surface mesh; the tets of each volume get their cell's
+   attribute, the triangles of each surface their facet marker.
+
+Shared options: ``max_volume`` becomes the mesh size ``(6 sqrt(2) V)^(1/3)`` (the
+edge of the regular tet of that volume), per-region volume bounds become
+``Constant`` size fields on their volumes (combined with ``Min``).
+``radius_edge``/``min_dihedral`` have no Gmsh counterpart and are ignored with a
+warning.  Gmsh runs in a child process by default (:mod:`~tetpipe.backends._isolate`:
+Gmsh can abort on bad input).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from typing import Any
+
+import numpy as np
+
+from .. import poly
+from ..errors import BackendError, BackendUnavailable, OptionError
+from ..mesh import TetMesh
+from . import _isolate
+
+__all__ = ["tetrahedralize", "available", "version", "ALGORITHMS", "surface_cells"]
+
+NAME = "gmsh"
+
+#: option value -> Gmsh's ``Mesh.Algorithm3D``
+ALGORITHMS = {"delaunay": 1, "hxt": 10}
+
+
+def available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("gmsh") is not None
+
+
+def version() -> str:
+    try:
+        from importlib.metadata import version as _v
+
+        return f"gmsh {_v('gmsh')}"
+    except Exception:
+        return "unknown"
+
+
+def edge_length_for_volume(volume: float) -> float:
+    """Edge of the regular tetrahedron of `volume`: ``V = a^3 / (6 sqrt 2)``."""
+    return float((6.0 * math.sqrt(2.0) * float(volume)) ** (1.0 / 3.0))
+
+
+# ============================================================================ cells of the PLC
+def surface_cells(
+    plc: poly.PLC, tris: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The cells of the PLC's triangulated surface and what each one is.
+
+    Parameters
+    ----------
+    plc : PLC
+    tris : (t, 3) int64
+        The triangulated facets.
+
+    Returns
+    -------
+    side_shell : (t, 2) int64
+        Shell of each triangle's front (normal side) and back side.
+    shell_cell : (s,) int64
+        Cell of each shell.
+    shell_outer : (s,) bool
+        The shell bounds its cell from outside (encloses it).
+    cell_label : (c,) int64
+        -1 outside, -2 hole, else the region attribute (0 when unseeded).
+    cell_region : (c,) int64
+        Row of the region list whose seed lies in the cell (the last one, as in TetGen), or -1.
+    """
+    from .pytetwild import surface_shells, winding_signatures
+
+    pts = plc.points
+    side_shell, n_shells = surface_shells(pts, tris)
+    a, b, c = pts[tris[:, 0]], pts[tris[:, 1]], pts[tris[:, 2]]
+    cr = np.cross(b - a, c - a)
+    area2 = np.linalg.norm(cr, axis=1)
+    det = np.einsum("ij,ij->i", a, np.cross(b, c))
+    # volume enclosed by each shell with its sides turned away from its cell: the
+    # front side faces the cell (normal into it), so it counts reversed
+    vol = np.zeros(n_shells)
+    np.add.at(vol, side_shell[:, 0], -det)
+    np.add.at(vol, side_shell[:, 1], det)
+    shell_outer = vol > 0
+    # one probe per shell, just off the centroid of its largest triangle side
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    diag = float(np.linalg.norm(hi - lo))
+    sides = np.r_[side_shell[:, 0], side_shell[:, 1]]
+    t = len(tris)
+    order = np.lexsort((-np.r_[area2, area2], sides))
+    first = order[np.r_[True, sides[order][1:] != sides[order][:-1]]]
+    ti = first % t
+    sign = np.where(first < t, 1.0, -1.0)  # front side: along the normal
+    unit = cr[ti] / np.maximum(area2[ti], 1e-300)[:, None]
+    eps = np.minimum(1e-6 * diag, 0.05 * np.sqrt(area2[ti]))
+    probe = (a[ti] + b[ti] + c[ti]) / 3.0 + (sign * eps)[:, None] * unit
+    shell_of_probe = sides[first]
+    sig = winding_signatures(probe, pts, tris, side_shell, n_shells)
+    uniq, inv = np.unique(sig, axis=0, return_inverse=True)
+    shell_cell = np.zeros(n_shells, np.int64)
+    shell_cell[shell_of_probe] = inv.reshape(-1)
+    n_cells = len(uniq)
+    label = np.zeros(n_cells, np.int64)
+    label[~np.any(uniq != 0, axis=1)] = -1
+    seeded = np.full(n_cells, -1, np.int64)
+
+    def match(x: np.ndarray) -> np.ndarray:
+        if len(x) == 0:
+            return np.zeros(0, np.int64)
+        sp = winding_signatures(x, pts, tris, side_shell, n_shells)
+        eq = np.all(sp[:, None, :] == uniq[None, :, :], axis=2)
+        return np.where(eq.any(axis=1), np.argmax(eq, axis=1), -1)
+
+    for row, (cid, attr) in enumerate(zip(match(plc.regions[:, :3]), plc.regions[:, 3])):
+        if cid >= 0 and label[cid] != -1:
+            label[cid] = int(attr)
+            seeded[cid] = row
+    for cid in match(plc.holes):
+        if cid >= 0 and label[cid] != -1:
+            label[cid] = -2
+    return side_shell, shell_cell, shell_outer, label, seeded
+
+
+def _surface_groups(
+    plc: poly.PLC, tris: np.ndarray, tri_facet: np.ndarray, side_shell: np.ndarray
+) -> tuple[np.ndarray, int]:
+    """Discrete surface of each triangle: same marker, shells and plane, connected by edges."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    pts = plc.points
+    t = len(tris)
+    cr = np.cross(pts[tris[:, 1]] - pts[tris[:, 0]], pts[tris[:, 2]] - pts[tris[:, 0]])
+    nf = np.zeros((plc.n_facets, 3))
+    np.add.at(nf, tri_facet, cr)
+    nf /= np.maximum(np.linalg.norm(nf, axis=1, keepdims=True), 1e-300)
+    cen = np.zeros((plc.n_facets, 3))
+    cnt = np.bincount(tri_facet, minlength=plc.n_facets).astype(float)
+    np.add.at(cen, tri_facet, pts[tris].mean(axis=1))
+    cen /= np.maximum(cnt, 1)[:, None]
+    diag = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    d = np.einsum("ij,ij->i", nf, cen) / diag
+    plane = np.rint(np.c_[nf, d] * 1e7).astype(np.int64)
+    key = np.c_[plc.facet_markers[tri_facet], side_shell, plane[tri_facet]]
+    _, kid = np.unique(key, axis=0, return_inverse=True)
+    kid = kid.reshape(-1)
+    # triangles sharing an edge with the same key are joined
+    e = np.sort(tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    owner = np.repeat(np.arange(t), 3)
+    order = np.lexsort((kid[owner], e[:, 1], e[:, 0]))
+    es, ow = e[order], owner[order]
+    same = np.all(es[1:] == es[:-1], axis=1) & (kid[ow[1:]] == kid[ow[:-1]])
+    g = coo_matrix((np.ones(int(same.sum())), (ow[:-1][same], ow[1:][same])), shape=(t, t))
+    n, comp = connected_components(g, directed=False)
+    return comp.astype(np.int64), int(n)
+
+
+# ============================================================================ the kernel (child side)
+def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Build the discrete model, mesh it in 3D, return nodes, tets per volume and triangles per surface."""
+    import resource
+
+    import gmsh
+
+    _isolate.failure_hook(options)
+    points = np.asarray(arrays["points"], np.float64)
+    tris = np.asarray(arrays["tris"], np.int64)
+    tri_surf = np.asarray(arrays["tri_surf"], np.int64)
+    surf_cells = np.asarray(arrays["surf_cells"], np.int64)  # (S, 2) meshed-cell index or -1
+    surf_marker = np.asarray(arrays["surf_marker"], np.int64)
+    cell_loops = [np.asarray(arrays[f"loop_{i}"], np.int64) for i in range(int(options["n_loops"]))]
+    loop_cell = np.asarray(arrays["loop_cell"], np.int64)
+    cell_size = np.asarray(arrays["cell_size"], np.float64)  # <= 0: none
+    cell_attr = np.asarray(arrays["cell_attr"], np.int64)
+    n_surf = len(surf_marker)
+    own = not gmsh.isInitialized()
+    if own:
+        gmsh.initialize(readConfigFiles=False)
+    t0 = time.perf_counter()
+    try:
+        gmsh.option.setNumber("General.Terminal", 1 if options["verbose"] else 0)
+        model = f"tetpipe-{id(arrays)}"
+        gmsh.model.add(model)
+        gmsh.model.setCurrent(model)
+        order = np.argsort(tri_surf, kind="stable")
+        starts = np.searchsorted(tri_surf[order], np.arange(n_surf + 1))
+        for s in range(n_surf):
+            gmsh.model.addDiscreteEntity(2, s + 1)
+        used = np.unique(tris)
+        gmsh.model.mesh.addNodes(2, 1, used + 1, points[used].ravel())
+        for s in range(n_surf):
+            ts = tris[order[starts[s] : starts[s + 1]]]
+            gmsh.model.mesh.addElementsByType(s + 1, 2, [], (ts + 1).ravel())
+        gmsh.model.mesh.createTopology()
+        # createTopology may split a surface (pieces joined only at a vertex): map every
+        # surface entity back to its group through one of its triangles
+        lookup = {tuple(sorted(r)): i for i, r in enumerate((tris + 1).tolist())}
+        ent_group: dict[int, int] = {}
+        for _, tag in gmsh.model.getEntities(2):
+            _, enodes = gmsh.model.mesh.getElementsByType(2, tag)
+            if len(enodes):
+                ent_group[tag] = int(tri_surf[lookup[tuple(sorted(int(x) for x in enodes[:3]))]])
+        if options["surface"] == "remesh":
+            gmsh.model.mesh.createGeometry()
+        group_ents: dict[int, list[int]] = {}
+        for tag, g in ent_group.items():
+            group_ents.setdefault(g, []).append(tag)
+        n_cells = len(cell_attr)
+        vols: list[int] = []
+        for c in range(n_cells):
+            loops = []
+            for li in np.flatnonzero(loop_cell == c):
+                ents = [e for g in cell_loops[li].tolist() for e in group_ents.get(g, [])]
+                loops.append(gmsh.model.geo.addSurfaceLoop(ents))
+            vols.append(gmsh.model.geo.addVolume(loops))
+        gmsh.model.geo.synchronize()
+        # facets inside one cell (the same cell on both sides): embedded
+        for g in np.flatnonzero(surf_cells[:, 0] == surf_cells[:, 1]).tolist():
+            c = int(surf_cells[g, 0])
+            if c >= 0 and group_ents.get(g):
+                gmsh.model.mesh.embed(2, group_ents[g], 3, vols[c])
+        # physical groups: regions (dim 3) and facet markers (dim 2)
+        for k, a in enumerate(np.unique(cell_attr).tolist()):
+            tag = gmsh.model.addPhysicalGroup(3, [vols[c] for c in np.flatnonzero(cell_attr == a)], k + 1)
+            gmsh.model.setPhysicalName(3, tag, f"region {a}")
+        for k, m in enumerate(np.unique(surf_marker).tolist()):
+            ents = [e for g in np.flatnonzero(surf_marker == m).tolist() for e in group_ents.get(g, [])]
+            if ents:
+                tag = gmsh.model.addPhysicalGroup(2, ents, k + 1)
+                gmsh.model.setPhysicalName(2, tag, f"marker {m}")
+        gmsh.option.setNumber("Mesh.Algorithm3D", int(options["algorithm3d"]))
+        gmsh.option.setNumber("General.NumThreads", int(options["num_threads"]))
+        gmsh.option.setNumber("Mesh.MaxNumThreads3D", int(options["num_threads"]))
+        gmsh.option.setNumber("Mesh.Optimize", 1 if options["optimize"] else 0)
+        gmsh.option.setNumber("Mesh.OptimizeNetgen", 1 if options["optimize_netgen"] else 0)
+        gmsh.option.setNumber("Mesh.SaveAll", 0)
+        if options["size"] > 0:
+            gmsh.option.setNumber("Mesh.MeshSizeMax", float(options["size"]))
+        sized = np.flatnonzero(cell_size > 0)
+        if len(sized):
+            fields = []
+            for c in sized.tolist():
+                f = gmsh.model.mesh.field.add("Constant")
+                gmsh.model.mesh.field.setNumbers(f, "VolumesList", [vols[c]])
+                gmsh.model.mesh.field.setNumber(f, "VIn", float(cell_size[c]))
+                gmsh.model.mesh.field.setNumber(f, "VOut", 1e22)
+                gmsh.model.mesh.field.setNumber(f, "IncludeBoundary", 1)
+                fields.append(f)
+            fmin = gmsh.model.mesh.field.add("Min")
+            gmsh.model.mesh.field.setNumbers(fmin, "FieldsList", fields)
+            gmsh.model.mesh.field.setAsBackgroundMesh(fmin)
+        for name, value in options["gmsh_options"].items():
+            if isinstance(value, str):
+                gmsh.option.setString(name, value)
+            else:
+                gmsh.option.setNumber(name, float(value))
+        t_model = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        gmsh.model.mesh.generate(3)
+        t_gen = time.perf_counter() - t1
+        t2 = time.perf_counter()
+        ntags, xyz, _ = gmsh.model.mesh.getNodes()
+        ntags = np.asarray(ntags, np.int64)
+        idx = np.full(int(ntags.max()) + 1 if len(ntags) else 1, -1, np.int64)
+        idx[ntags] = np.arange(len(ntags))
+        out_pts = np.asarray(xyz, np.float64).reshape(-1, 3)
+        tet_parts, cell_parts = [], []
+        for c, v in enumerate(vols):
+            _, en = gmsh.model.mesh.getElementsByType(4, v)
+            tt = idx[np.asarray(en, np.int64)].reshape(-1, 4)
+            tet_parts.append(tt)
+            cell_parts.append(np.full(len(tt), c, np.int32))
+        face_parts, fsurf_parts = [], []
+        for tag, g in ent_group.items():
+            _, en = gmsh.model.mesh.getElementsByType(2, tag)
+            ff = idx[np.asarray(en, np.int64)].reshape(-1, 3)
+            face_parts.append(ff)
+            fsurf_parts.append(np.full(len(ff), g, np.int32))
+        gmsh.model.remove()
+    finally:
+        if own:
+            gmsh.finalize()
+    out = {
+        "points": out_pts,
+        "tets": np.concatenate(tet_parts) if tet_parts else np.zeros((0, 4), np.int64),
+        "tet_cell": np.concatenate(cell_parts) if cell_parts else np.zeros(0, np.int32),
+        "faces": np.concatenate(face_parts) if face_parts else np.zeros((0, 3), np.int64),
+        "face_surf": np.concatenate(fsurf_parts) if fsurf_parts else np.zeros(0, np.int32),
+    }
+    info = {
+        "seconds_backend": t_gen,
+        "seconds_model": t_model,
+        "seconds_extract": time.perf_counter() - t2,
+        "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "n_surfaces": n_surf,
+        "n_volumes": len(vols),
+    }
+    return out, info
+
+
+# ============================================================================ the backend
+def tetrahedralize(
+    plc: poly.PLC,
+    *,
+    max_volume: float | None = None,
+    radius_edge: float | None = None,
+    min_dihedral: float | None = None,
+    timeout: float | None = None,
+    isolate: bool = True,
+    algorithm: str = "hxt",
+    num_threads: int = 0,
+    mesh_size: float | None = None,
+    surface: str = "remesh",
+    optimize: bool = True,
+    optimize_netgen: bool = False,
+    gmsh_options: dict[str, float | str] | None = None,
+    verbose: bool = False,
+    _test_hook: str | None = None,
+    **unknown: Any,
+) -> TetMesh:
+    """Mesh `plc` with Gmsh (HXT or Delaunay) from discrete entities.
+
+    Parameters
+    ----------
+    plc : PLC
+    max_volume : float, optional
+        Mapped to the mesh size ``(6 sqrt(2) max_volume)^(1/3)`` (``Mesh.MeshSizeMax``).
+        Per-region bounds (the PLC's region list) become size fields on their volumes.
+    radius_edge, min_dihedral : float, optional
+        No Gmsh counterpart: ignored with a warning.
+    timeout : float, optional
+        Seconds before the worker is killed (needs ``isolate=True``).
+    isolate : bool
+        Run Gmsh in a child process (default); ``False`` runs it in this process.
+    algorithm : {"hxt", "delaunay"}
+        Gmsh's 3D algorithm (``Mesh.Algorithm3D`` 10 or 1).
+    num_threads : int
+        Threads (``General.NumThreads``, ``Mesh.MaxNumThreads3D``); 0: Gmsh's default.
+    mesh_size : float, optional
+        Explicit mesh size, instead of the one derived from `max_volume`.
+    surface : {"remesh", "keep"}
+        Remesh the facets to the mesh size (new nodes on the facet planes), or
+        keep the input triangles (only sensible for a surface already fine).
+    optimize, optimize_netgen : bool
+        Gmsh's tet optimizer (``Mesh.Optimize``) and the Netgen one (``Mesh.OptimizeNetgen``).
+    gmsh_options : dict, optional
+        Further raw Gmsh options (``{"Mesh.OptimizeThreshold": 0.4}``), set last.
+    verbose : bool
+        Let Gmsh print its log (to the worker's log, ``info["output"]``).
+
+    Returns
+    -------
+    TetMesh
+        Regions and markers with TetGen's meaning; ``info``: backend, version,
+        options, ``mesh_size``, ``seconds_backend`` (Gmsh's ``generate`` alone),
+        ``seconds_model``, ``seconds_prepare``, ``peak_memory_mb`` (the Gmsh
+        process), ``n_surfaces``, ``n_volumes``.
+    """
+    if unknown:
+        raise OptionError(f"unknown option(s) for the gmsh backend: {', '.join(sorted(unknown))}")
+    if not available():
+        raise BackendUnavailable("gmsh is not installed: pip install gmsh", backend=NAME)
+    if timeout is not None and not isolate:
+        raise OptionError("`timeout` needs isolate=True (an in-process native call cannot be interrupted)")
+    if algorithm not in ALGORITHMS:
+        raise OptionError(f"`algorithm` must be one of {', '.join(map(repr, ALGORITHMS))}, got {algorithm!r}")
+    if surface not in ("remesh", "keep"):
+        raise OptionError(f"`surface` must be 'remesh' or 'keep', got {surface!r}")
+    if int(num_threads) < 0:
+        raise OptionError(f"`num_threads` must be >= 0, got {num_threads!r}")
+    if mesh_size is not None and not float(mesh_size) > 0:
+        raise OptionError(f"`mesh_size` must be positive, got {mesh_size!r}")
+    ignored = [n for n, v in (("radius_edge", radius_edge), ("min_dihedral", min_dihedral)) if v is not None]
+    if ignored:
+        warnings.warn(
+            f"gmsh has no {' / '.join(ignored)} bound (its optimizer works on the gamma quality); ignored",
+            stacklevel=3,
+        )
+    from .._triangulate import triangulate_plc
+    from .tetgen import default_timeout
+
+    t0 = time.perf_counter()
+    tris, tri_facet = triangulate_plc(plc)
+    if len(tris) < 4:
+        raise BackendError(f"the PLC's facets give only {len(tris)} triangles; a closed surface needs 4", "", NAME)
+    side_shell, shell_cell, shell_outer, cell_label, seeded = surface_cells(plc, tris)
+    meshed = np.flatnonzero(cell_label >= 0)
+    if len(meshed) == 0:
+        raise BackendError(
+            "no cell of the PLC is enclosed and not a hole (an open surface, or holes covering every cell?)", "", NAME
+        )
+    new_cell = np.full(len(cell_label), -1, np.int64)
+    new_cell[meshed] = np.arange(len(meshed))
+    tri_cells = new_cell[shell_cell[side_shell]]  # (t, 2) meshed-cell index or -1
+    keep = (tri_cells >= 0).any(axis=1)
+    tris_k, facet_k, shells_k = tris[keep], tri_facet[keep], side_shell[keep]
+    tri_surf, n_surf = _surface_groups(plc, tris_k, facet_k, shells_k)
+    first = np.zeros(n_surf, np.int64)
+    first[tri_surf[::-1]] = np.arange(len(tri_surf))[::-1]
+    surf_marker = plc.facet_markers[facet_k[first]].astype(np.int64)
+    surf_shells = shells_k[first]
+    surf_cells = tri_cells[keep][first]
+    # loops: for every meshed cell, one per shell bounding it, the outer shell first
+    arrays: dict[str, np.ndarray] = {"points": plc.points, "tris": tris_k, "tri_surf": tri_surf}
+    loop_cell, n_loops = [], 0
+    for c in meshed.tolist():
+        shells = np.flatnonzero(shell_cell == c)
+        shells = shells[np.argsort(~shell_outer[shells], kind="stable")]
+        for s in shells.tolist():
+            ss = np.flatnonzero(((surf_shells == s).any(axis=1)) & (surf_shells[:, 0] != surf_shells[:, 1]))
+            if len(ss):
+                arrays[f"loop_{n_loops}"] = ss
+                loop_cell.append(new_cell[c])
+                n_loops += 1
+    attr = cell_label[meshed]
+    size = float(mesh_size) if mesh_size is not None else (edge_length_for_volume(max_volume) if max_volume else 0.0)
+    cell_size = np.zeros(len(meshed))
+    for c_i, c in enumerate(meshed.tolist()):
+        if seeded[c] >= 0 and plc.regions[seeded[c], 4] > 0:
+            cell_size[c_i] = edge_length_for_volume(float(plc.regions[seeded[c], 4]))
+    arrays.update(
+        surf_cells=surf_cells,
+        surf_marker=surf_marker,
+        loop_cell=np.asarray(loop_cell, np.int64),
+        cell_size=cell_size,
+        cell_attr=attr,
+    )
+    opts: dict[str, Any] = {
+        "n_loops": n_loops,
+        "algorithm3d": ALGORITHMS[algorithm],
+        "num_threads": int(num_threads),
+        "surface": surface,
+        "size": size,
+        "optimize": bool(optimize),
+        "optimize_netgen": bool(optimize_netgen),
+        "gmsh_options": dict(gmsh_options or {}),
+        "verbose": bool(verbose),
+    }
+    if _test_hook is not None:
+        opts["_test_hook"] = _test_hook
+    t_prep = time.perf_counter() - t0
+    if timeout is None and isolate:
+        est_v = max_volume if max_volume else (size**3 / 8.5 if size else None)
+        timeout = 3 * default_timeout(plc, est_v)
+    out, info = _isolate.call(f"{__name__}:_kernel", arrays, opts, backend=NAME, isolate=isolate, timeout=timeout)
+    if len(out["tets"]) == 0:
+        raise BackendError("Gmsh returned no tetrahedra", info.get("output", ""), NAME)
+    pts, tets, faces = out["points"], out["tets"], out["faces"]
+    used = np.zeros(len(pts), bool)
+    used[tets.reshape(-1)] = True
+    new = np.cumsum(used) - 1
+    fkeep = used[faces].all(axis=1)
+    mesh = TetMesh(
+        points=pts[used],
+        tets=new[tets],
+        tet_regions=attr[out["tet_cell"]].astype(np.int32),
+        faces=new[faces[fkeep]],
+        face_markers=surf_marker[out["face_surf"][fkeep]].astype(np.int32),
+    ).oriented()
+    info_opts = {k: v for k, v in opts.items() if k not in ("n_loops", "_test_hook")}
+    info_opts["algorithm"] = algorithm
+    mesh.info.update(
+        info,
+        backend=NAME,
+        version=version(),
+        options=info_opts,
+        mesh_size=size or None,
+        seconds_prepare=t_prep,
+    )
+    return mesh
