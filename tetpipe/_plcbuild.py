@@ -147,9 +147,7 @@ def coplanar_groups(
     return group, normals, a[best]
 
 
-def group_loops(
-    points: FloatArray, tris: IntArray, group: IntArray, normals: FloatArray
-) -> list[list[IntArray]]:
+def group_loops(points: FloatArray, tris: IntArray, group: IntArray, normals: FloatArray) -> list[list[IntArray]]:
     """Boundary loops of each coplanar group, outer loops counter-clockwise about the normal.
 
     Returns
@@ -273,13 +271,12 @@ def _hole_point(loop2d: FloatArray) -> FloatArray:
     if len(tri) == 0:
         return poly.mean(axis=0)
     p = poly[tri]
-    ar = np.abs(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    d1, d2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    ar = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
     return p[int(np.argmax(ar))].mean(axis=0)
 
 
-def loops_to_facet_holes(
-    points: FloatArray, loops: list[IntArray], normal: FloatArray
-) -> list[FloatArray]:
+def loops_to_facet_holes(points: FloatArray, loops: list[IntArray], normal: FloatArray) -> list[FloatArray]:
     """Facet-hole points (3D) for the clockwise (hole) loops of a planar facet."""
     if len(loops) < 2:
         return []

@@ -530,7 +530,9 @@ def check_surface(points: FloatArray, faces: IntArray, label: str = "surface") -
         raise GeometryError(f"{label}: face {bad} refers to a point outside [0, {len(points)})")
     rep = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
     if np.any(rep):
-        raise GeometryError(f"{label}: {int(rep.sum())} degenerate faces repeat a vertex (first: face {int(np.flatnonzero(rep)[0])})")
+        raise GeometryError(
+            f"{label}: {int(rep.sum())} degenerate faces repeat a vertex (first: face {int(np.flatnonzero(rep)[0])})"
+        )
     u = faces.reshape(-1)
     v = faces[:, [1, 2, 0]].reshape(-1)
     fid = np.repeat(np.arange(len(faces)), 3)
@@ -699,10 +701,23 @@ def c_magnet(
     outer = _rounded_rect(0, 0, W, H, outer_radius, n_arc)
     inner = _rounded_rect(t, t, W - t, H - t, inner_radius, n_arc)
     prof = CrossSection([outer]) - CrossSection([inner])
-    cut = CrossSection([np.array([[W - 1.5 * t, (H - gap) / 2], [W + t, (H - gap) / 2], [W + t, (H + gap) / 2], [W - 1.5 * t, (H + gap) / 2]])])
+    cut = CrossSection(
+        [
+            np.array(
+                [
+                    [W - 1.5 * t, (H - gap) / 2],
+                    [W + t, (H - gap) / 2],
+                    [W + t, (H + gap) / 2],
+                    [W - 1.5 * t, (H + gap) / 2],
+                ]
+            )
+        ]
+    )
     core = _extrude(prof - cut, D)
     c = coil_thickness
-    ring = CrossSection([_rounded_rect(-c, -c, t + c, D + c, c, n_arc)]) - CrossSection([_rounded_rect(0, 0, t, D, 0, 1)])
+    ring = CrossSection([_rounded_rect(-c, -c, t + c, D + c, c, n_arc)]) - CrossSection(
+        [_rounded_rect(0, 0, t, D, 0, 1)]
+    )
     # profile in (x, z), extruded along y: rotate the z-extrusion by +90 deg about x
     coil = Manifold.extrude(ring, coil_height).rotate([90.0, 0.0, 0.0]).translate([0.0, (H + coil_height) / 2, 0.0])
     return Assembly([Part("core", core, 1, 1), Part("coil", coil, 2, 2)], name="c-magnet")
@@ -792,7 +807,10 @@ def pm_motor(
     yoke = disc(rotor_yoke) - disc(shaft_radius)
     poles = [_sector(rotor_yoke, rotor_outer, p * pitch - kp, p * pitch + kp, n) for p in range(n_poles)]
     rotor = CrossSection.batch_boolean([yoke, *poles], _union_op())
-    mags = [_sector(rotor_yoke, magnet_outer, p * pitch + pitch // 2 - km, p * pitch + pitch // 2 + km, n) for p in range(n_poles)]
+    mags = [
+        _sector(rotor_yoke, magnet_outer, p * pitch + pitch // 2 - km, p * pitch + pitch // 2 + km, n)
+        for p in range(n_poles)
+    ]
     shaft = disc(shaft_radius)
     # stator: outer circle and a bore outline of tooth arcs and slot outlines, built
     # vertex by vertex so the tooth arcs are exactly the air gap's outline
@@ -852,7 +870,9 @@ def _union_op() -> Any:
 
 
 # ------------------------------------------------------------------ Klein bottle
-def _line(p0: Sequence[float], p1: Sequence[float]) -> tuple[Callable[[FloatArray], FloatArray], Callable[[FloatArray], FloatArray], float]:
+def _line(
+    p0: Sequence[float], p1: Sequence[float]
+) -> tuple[Callable[[FloatArray], FloatArray], Callable[[FloatArray], FloatArray], float]:
     """Straight piece from `p0` to `p1` as (point(s), tangent(s), length), s in [0, 1]."""
     a, b = np.asarray(p0, np.float64), np.asarray(p1, np.float64)
     L = float(np.linalg.norm(b - a))
@@ -860,7 +880,9 @@ def _line(p0: Sequence[float], p1: Sequence[float]) -> tuple[Callable[[FloatArra
     return (lambda s: a + s[:, None] * (b - a)), (lambda s: np.tile(d, (len(s), 1))), L
 
 
-def _arc(c: Sequence[float], r: float, a0: float, a1: float) -> tuple[Callable[[FloatArray], FloatArray], Callable[[FloatArray], FloatArray], float]:
+def _arc(
+    c: Sequence[float], r: float, a0: float, a1: float
+) -> tuple[Callable[[FloatArray], FloatArray], Callable[[FloatArray], FloatArray], float]:
     """Circular piece about `c` of radius `r` from angle `a0` to `a1` (radians)."""
     cx, cy = c
     sg = np.sign(a1 - a0)
@@ -1030,7 +1052,10 @@ def _sweep_rod(pieces: Sequence[tuple[Any, Any, float]], radius: float, n: int, 
     bands = np.concatenate([_band(i * n, (i + 1) * n, n, False) for i in range(k - 1)])
     j = np.arange(n)
     caps = np.concatenate(
-        [np.stack([np.full(n, k * n), (j + 1) % n, j], 1), np.stack([np.full(n, k * n + 1), (k - 1) * n + j, (k - 1) * n + (j + 1) % n], 1)]
+        [
+            np.stack([np.full(n, k * n), (j + 1) % n, j], 1),
+            np.stack([np.full(n, k * n + 1), (k - 1) * n + j, (k - 1) * n + (j + 1) % n], 1),
+        ]
     )
     tris = np.concatenate([bands, caps]).astype(np.int64)
     p = pts[tris]
@@ -1040,8 +1065,16 @@ def _sweep_rod(pieces: Sequence[tuple[Any, Any, float]], radius: float, n: int, 
 
 
 def _bladed_wheel(
-    hub: FloatArray, n_blades: int, r0: float, r1: float, z0: float, z1: float, thickness: float,
-    tip: FloatArray, n_seg: int, twist: float,
+    hub: FloatArray,
+    n_blades: int,
+    r0: float,
+    r1: float,
+    z0: float,
+    z1: float,
+    thickness: float,
+    tip: FloatArray,
+    n_seg: int,
+    twist: float,
 ) -> Manifold:
     """A hub (revolved `hub` profile, (k, 2) in r, z) with `n_blades` thin radial blades.
 
@@ -1080,7 +1113,9 @@ def turbocompressor(
     n = n_seg
     ri, ro = chamber_radii
     # compressor wheel: hub from z = -1 (nose) to 0 (back face on the shaft)
-    hub_c = np.array([[0.0, -1.0], [0.45, -1.0], [0.6, -0.7], [0.85, -0.45], [1.2, -0.25], [1.6, -0.12], [1.6, 0.0], [0.0, 0.0]])
+    hub_c = np.array(
+        [[0.0, -1.0], [0.45, -1.0], [0.6, -0.7], [0.85, -0.45], [1.2, -0.25], [1.6, -0.12], [1.6, 0.0], [0.0, 0.0]]
+    )
     tip_c = np.array([[0.0, -1.2], [0.9, -1.2], [1.5, -0.7], [1.8, -0.3], [1.8, 0.05], [0.0, 0.05]])
     wheel_c = _bladed_wheel(hub_c, n_compressor_blades, 0.2, 1.78, -1.0, -0.05, blade_thickness, tip_c, n, 25.0)
     casing_prof = _rounded_rect(2.0, -1.3, 2.6, 0.3, 0.15, 3)
@@ -1100,7 +1135,9 @@ def turbocompressor(
             _arc((3.0, 1.4), 0.6, 0.0, np.pi / 2),
             _line((3.0, 2.0), (1.9, 2.0)),
         ],
-        pipe_radius, 16, ds,
+        pipe_radius,
+        16,
+        ds,
     ).rotate([0.0, 0.0, 90.0])
     outlet = _sweep_rod(
         [
@@ -1110,7 +1147,9 @@ def turbocompressor(
             _arc((2.3, 4.5), 0.6, -np.pi / 2, 0.0),
             _line((2.9, 4.5), (2.9, 5.0)),
         ],
-        pipe_radius, 16, ds,
+        pipe_radius,
+        16,
+        ds,
     ).rotate([0.0, 0.0, -90.0])
     parts = [
         Part("casing", casing, 1, 1),
