@@ -1,0 +1,1072 @@
+"""Blender as a source of solids, and tetpipe models back into Blender.
+
+The paper's integration (section "Application of the Integration Strategy") is a
+Python script inside Blender that walks the object, mesh and material datablocks
+of every solid in a scene and writes ONE ``.poly`` for the group, with a facet
+marker per material.  This module does both directions through Blender as a
+Python module (``bpy``, the optional extra ``tetpipe[blender]``; imported only
+when a function here is called):
+
+* :func:`from_blend` opens a ``.blend`` headless and returns an
+  :class:`~tetpipe.geometry.Assembly`, one :class:`~tetpipe.geometry.Part` per
+  mesh object (cameras, lights and other object types are ignored).  Each
+  object's *evaluated* mesh is taken (modifiers applied, e.g. a Subdivision
+  Surface, the paper's third recommendation done in Blender) with its
+  ``matrix_world`` applied in float64.  Open or non-manifold objects raise
+  :class:`~tetpipe.errors.GeometryError` naming the object and a Blender vertex.
+* :func:`read_blend` / :func:`from_scene` return the :class:`BlendScene` behind
+  it: per object the world points, Blender's own faces (quads and n-gons kept
+  as polygons) and their triangulation, markers and region attributes.
+  :meth:`BlendScene.to_plc` is the paper's ``.poly`` layout (one facet per
+  Blender face, a marker per material, a hole point per hole object, a region
+  seed per solid); :meth:`BlendScene.to_assembly` builds the Parts.
+* :func:`export_scene` runs INSIDE Blender (Text Editor, or
+  ``blender --background --python script.py``) and writes that ``.poly`` for
+  the open scene in one call.
+* :func:`to_blend` writes an Assembly into a ``.blend`` (one object per part,
+  a material per marker) so tetpipe models can be edited in Blender.  Blender
+  stores coordinates as float32; the float64 coordinates ride along in integer
+  point attributes and are used again for every vertex Blender did not move, so
+  a round trip keeps part volumes to round-off.
+
+Markers and region attributes
+-----------------------------
+``marker_by`` picks the default numbering, custom properties override it:
+
+* ``"material"`` (the paper): materials numbered 1, 2, ... in order of first
+  use (objects in name order, then their slots); every face gets its
+  material's number as facet marker, every object its main material's number
+  (the one most of its faces use) as marker and region attribute.  Objects
+  without a material share one number.
+* ``"object"``: objects numbered 1, 2, ... in name order.
+* ``"property"``: every object (or its main material) must carry the custom
+  property ``tetpipe_marker``.
+
+Custom properties (Object Properties > Custom Properties in Blender):
+``tetpipe_marker`` and ``tetpipe_region`` (int) on an object win over
+everything; on a material they win over the ``"material"`` numbering
+(``tetpipe_marker = -417148`` reproduces the paper's colour codes).
+``tetpipe_max_volume`` (float) on an object sets its region volume bound,
+``tetpipe_hole`` (bool) makes it a volume hole (the paper's Part 3).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+import warnings
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from ._typing import FloatArray, Int32Array, IntArray
+from .errors import GeometryError, OpenSurfaceError, OptionError
+from .poly import PLC, write_poly
+
+if TYPE_CHECKING:
+    from .geometry import Assembly
+
+__all__ = [
+    "BlendObject",
+    "BlendScene",
+    "from_blend",
+    "read_blend",
+    "from_scene",
+    "export_scene",
+    "to_blend",
+    "MarkerBy",
+    "PROP_MARKER",
+    "PROP_REGION",
+    "PROP_MAX_VOLUME",
+    "PROP_HOLE",
+]
+
+MarkerBy = Literal["material", "object", "property"]
+
+#: custom property names read on objects and materials
+PROP_MARKER = "tetpipe_marker"
+PROP_REGION = "tetpipe_region"
+PROP_MAX_VOLUME = "tetpipe_max_volume"
+PROP_HOLE = "tetpipe_hole"
+#: scene custom property holding the Assembly's name, interface markers and air box (JSON)
+PROP_ASSEMBLY = "tetpipe_assembly"
+#: point attributes (INT32_2D) holding the float64 bits of x, y, z
+CO64 = ("tetpipe_co64_x", "tetpipe_co64_y", "tetpipe_co64_z")
+
+#: a polygon is planar when its vertices lie within this fraction of the
+#: object's bounding-box diagonal from its (Newell) plane
+PLANAR_TOL = 1e-9
+
+_INSTALL_HINT = (
+    "reading and writing Blender scenes needs Blender as a Python module: "
+    "`pip install tetpipe[blender]` (bpy; its wheels exist for one Python version per "
+    "Blender release, bpy 4.2 to 5.0 for Python 3.11), or run inside Blender"
+)
+
+
+# ---------------------------------------------------------------------------- bpy access
+def _bpy() -> Any:
+    try:
+        import bpy
+    except ImportError:
+        raise OptionError(_INSTALL_HINT) from None
+    return bpy
+
+
+@contextlib.contextmanager
+def _captured() -> Iterator[list[str]]:
+    """Send what Blender writes to fds 1 and 2 into a list (one string) instead of the terminal.
+
+    bpy operators log to the process's stdout ("Read blend: ..."); library code
+    does not print, so it is captured, and put into error messages instead.
+    """
+    out: list[str] = []
+    try:
+        import ctypes
+
+        libc: Any = ctypes.CDLL(None)
+        saved = (os.dup(1), os.dup(2))
+    except (OSError, AttributeError):  # pragma: no cover - no fds (embedded interpreter)
+        yield out
+        return
+    with tempfile.TemporaryFile() as tmp:
+        try:
+            libc.fflush(None)
+            os.dup2(tmp.fileno(), 1)
+            os.dup2(tmp.fileno(), 2)
+            yield out
+        finally:
+            libc.fflush(None)
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+            tmp.seek(0)
+            out.append(tmp.read().decode("utf-8", "replace"))
+
+
+def _blender_says(out: list[str]) -> str:
+    text = "".join(out).strip()
+    return f"\n--- Blender output ---\n{text[-2000:]}" if text else ""
+
+
+# ---------------------------------------------------------------------------- data
+def _ro(a: Any, dtype: Any) -> np.ndarray:
+    arr = np.array(a, dtype=dtype, copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class BlendObject:
+    """One Blender mesh object as tetpipe reads it (world coordinates, evaluated mesh).
+
+    Parameters
+    ----------
+    name : str
+        The object's name (unique in a .blend).
+    points : (n, 3) float64
+        World coordinates of the vertices used by faces.
+    polygon_vertices : (s,) int64
+        Blender's faces (triangles, quads, n-gons), concatenated, ids into `points`,
+        counter-clockwise seen from outside.
+    polygon_offsets : (p + 1,) int64
+        Start of each face in `polygon_vertices`.
+    triangles : (t, 3) int64
+        Blender's triangulation of the faces (``Mesh.loop_triangles``).
+    triangle_polygons : (t,) int64
+        Face of each triangle.
+    polygon_markers : (p,) int32
+        Facet marker of each face (its material's, see the module notes).
+    marker : int
+        Marker of the object (its main material's, or its own).
+    region_attribute : int
+    max_volume : float or None
+    hole : bool
+    material : str or None
+        Name of the main material.
+    vertex_ids : (n,) int64
+        Index of each point in Blender's evaluated mesh (for messages).
+    """
+
+    name: str
+    points: FloatArray
+    polygon_vertices: IntArray
+    polygon_offsets: IntArray
+    triangles: IntArray
+    triangle_polygons: IntArray
+    polygon_markers: Int32Array
+    marker: int
+    region_attribute: int
+    max_volume: float | None = None
+    hole: bool = False
+    material: str | None = None
+    vertex_ids: IntArray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        s(self, "points", _ro(self.points, np.float64).reshape(-1, 3))
+        for k in ("polygon_vertices", "polygon_offsets", "triangle_polygons", "vertex_ids"):
+            s(self, k, _ro(getattr(self, k), np.int64).reshape(-1))
+        s(self, "triangles", _ro(self.triangles, np.int64).reshape(-1, 3))
+        s(self, "polygon_markers", _ro(self.polygon_markers, np.int32).reshape(-1))
+
+    @property
+    def n_polygons(self) -> int:
+        return len(self.polygon_offsets) - 1
+
+    @property
+    def polygon_sizes(self) -> IntArray:
+        """(p,) int64: vertices per face."""
+        return np.diff(self.polygon_offsets)
+
+    @property
+    def volume(self) -> float:
+        """Enclosed volume (Eq. 1 summed over the triangles)."""
+        p = self.points[self.triangles]
+        return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+
+    def planar(self) -> np.ndarray:
+        """(p,) bool: faces whose vertices lie in one plane (within :data:`PLANAR_TOL` x diagonal)."""
+        return _planar(self.points, self.polygon_vertices, self.polygon_offsets)
+
+    def __repr__(self) -> str:
+        kind = "hole" if self.hole else f"region={self.region_attribute}"
+        return (
+            f"BlendObject({self.name!r}, points={len(self.points)}, faces={self.n_polygons}, "
+            f"marker={self.marker}, {kind})"
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class BlendScene:
+    """The mesh objects of a Blender scene, read by :func:`read_blend` or :func:`from_scene`.
+
+    Parameters
+    ----------
+    objects : tuple of BlendObject
+    name : str
+        The Assembly's name (stored by :func:`to_blend`, else the file stem or scene name).
+    interface_markers : dict
+        ``{(name_a, name_b): marker}`` stored by :func:`to_blend`.
+    air : dict or None
+        The air box stored by :func:`to_blend` (``margin``, ``attribute``, ``marker``, ``max_volume``).
+    """
+
+    objects: tuple[BlendObject, ...]
+    name: str = "blend"
+    interface_markers: dict[tuple[str, str], int] = field(default_factory=dict)
+    air: dict[str, Any] | None = None
+
+    def __getitem__(self, name: str) -> BlendObject:
+        for o in self.objects:
+            if o.name == name:
+                return o
+        raise KeyError(name)
+
+    def markers(self) -> dict[str, int]:
+        """Marker of every object, by name."""
+        return {o.name: o.marker for o in self.objects}
+
+    def to_assembly(self) -> Assembly:
+        """One :class:`~tetpipe.geometry.Part` per object, from Blender's triangulation of its faces.
+
+        The Part's solid is a ``manifold3d.Manifold`` of the triangles;
+        :meth:`~tetpipe.geometry.Assembly.to_plc` merges coplanar triangles back
+        into polygon facets (a Blender quad that is planar comes back as one
+        facet) and makes touching objects conform.  An object whose faces use
+        several materials becomes one Part with its main material's marker (a
+        :class:`UserWarning` says so); :meth:`to_plc` keeps the marker per face.
+
+        Raises
+        ------
+        GeometryError
+            Naming the object: inward or inconsistent orientation (from
+            :func:`~tetpipe.geometry.from_surface`), or two objects overlapping.
+        """
+        from .geometry import Air, Assembly, from_surface
+
+        parts = []
+        for o in self.objects:
+            used = np.unique(o.polygon_markers)
+            if len(used) > 1:
+                warnings.warn(
+                    f"object {o.name!r}: its faces use {len(used)} markers ({', '.join(map(str, used.tolist()))}); "
+                    f"the Part keeps one, {o.marker} (main material {o.material!r}); BlendScene.to_plc() keeps all",
+                    UserWarning,
+                    stacklevel=2,
+                )
+            try:
+                parts.append(
+                    from_surface(
+                        (np.array(o.points), np.array(o.triangles)),  # writable copies for manifold3d
+                        o.name,
+                        marker=o.marker,
+                        region_attribute=o.region_attribute,
+                        max_volume=o.max_volume,
+                        hole=o.hole,
+                    )
+                )
+            except GeometryError as exc:
+                raise GeometryError(f"Blender object {exc}") from None
+        names = {p.name for p in parts}
+        im = {k: v for k, v in self.interface_markers.items() if k[0] in names and k[1] in names}
+        air = None
+        if self.air is not None and len(parts) == len(self.objects):
+            a = self.air
+            air = Air(tuple(float(x) for x in a["margin"]), int(a["attribute"]), int(a["marker"]), a.get("max_volume"))
+        return Assembly(parts, self.name, None, im, air)
+
+    def to_plc(self, nonplanar: Literal["triangulate", "keep"] = "triangulate") -> PLC:
+        """The paper's ``.poly`` content: one facet per Blender face, a marker per material.
+
+        Points are listed object after object (as the paper's script did; no
+        vertices are merged, so objects should not touch: for touching objects
+        use ``to_assembly().to_plc()``, which conforms them).
+
+        Parameters
+        ----------
+        nonplanar : {"triangulate", "keep"}
+            A non-planar face (e.g. after a Subdivision Surface) is not a valid
+            TetGen facet: ``"triangulate"`` replaces it by Blender's triangles of
+            it (same markers), ``"keep"`` writes it as it is, like the paper.
+
+        Returns
+        -------
+        PLC
+            Facets, facet markers, a hole point per hole object (Part 3), and a
+            region seed ``x, y, z, attribute, max_volume`` per solid (Part 4).
+        """
+        if nonplanar not in ("triangulate", "keep"):
+            raise OptionError(f"`nonplanar` must be 'triangulate' or 'keep', got {nonplanar!r}")
+        pts, pvs, sizes, marks = [], [], [], []
+        off = 0
+        for o in self.objects:
+            pv, po, tris, tp = o.polygon_vertices, o.polygon_offsets, o.triangles, o.triangle_polygons
+            sz = np.diff(po)
+            keep = np.ones(o.n_polygons, bool) if nonplanar == "keep" else (o.planar() | (sz == 3))
+            # pieces: the kept faces whole, the others as their triangles, in face order
+            kp = np.flatnonzero(keep)
+            tt = np.flatnonzero(~keep[tp])
+            key = np.concatenate([kp, tp[tt]])
+            sub = np.concatenate([np.full(len(kp), -1), tt])
+            order = np.lexsort((sub, key))
+            piece_sizes = np.concatenate([sz[kp], np.full(len(tt), 3)])[order]
+            kept_rows = pv[_ranges(po[kp], sz[kp])]
+            starts = np.concatenate([[0], np.cumsum(sz[kp])])
+            piece_start = np.concatenate([starts[:-1], starts[-1] + 3 * np.arange(len(tt))])[order]
+            flat = np.concatenate([kept_rows, tris[tt].reshape(-1)])
+            pvs.append(flat[_ranges(piece_start, piece_sizes)] + off)
+            sizes.append(piece_sizes)
+            marks.append(o.polygon_markers[key[order]])
+            pts.append(o.points)
+            off += len(o.points)
+        allpts = np.concatenate(pts)
+        size = np.concatenate(sizes)
+        seeds = _seeds(self.objects)
+        holes = [s for o, s in zip(self.objects, seeds) if o.hole]
+        regions = [
+            [*s, o.region_attribute, -1.0 if o.max_volume is None else float(o.max_volume)]
+            for o, s in zip(self.objects, seeds)
+            if not o.hole
+        ]
+        return PLC(
+            points=allpts,
+            polygon_vertices=np.concatenate(pvs),
+            polygon_offsets=np.concatenate([[0], np.cumsum(size)]),
+            facet_offsets=np.arange(len(size) + 1),
+            facet_markers=np.concatenate(marks),
+            holes=np.asarray(holes, np.float64).reshape(-1, 3),
+            regions=np.asarray(regions, np.float64).reshape(-1, 5),
+            name=self.name,
+        )
+
+    def __repr__(self) -> str:
+        return f"BlendScene({self.name!r}, objects={[o.name for o in self.objects]})"
+
+
+# ---------------------------------------------------------------------------- kernels
+def _ranges(starts: IntArray, sizes: IntArray) -> IntArray:
+    """Concatenated ``arange(s, s + k)`` for each (s, k), vectorized."""
+    sizes = np.asarray(sizes, np.int64)
+    tot = int(sizes.sum())
+    if tot == 0:
+        return np.zeros(0, np.int64)
+    first = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    return np.repeat(np.asarray(starts, np.int64) - first, sizes) + np.arange(tot)
+
+
+def _next_in_polygon(po: IntArray) -> IntArray:
+    """For each position of a flat polygon list, the position of the next vertex (cyclic)."""
+    sz = np.diff(po)
+    nxt = np.arange(po[-1]) + 1
+    nxt[po[1:][sz > 0] - 1] = po[:-1][sz > 0]
+    return nxt
+
+
+def _planar(points: FloatArray, pv: IntArray, po: IntArray) -> np.ndarray:
+    """(p,) bool: polygon vertices within PLANAR_TOL x diagonal of the Newell plane."""
+    n = len(po) - 1
+    if n == 0:
+        return np.zeros(0, bool)
+    sz = np.diff(po)
+    diag = float(np.linalg.norm(np.ptp(points, axis=0))) if len(points) else 0.0
+    a = points[pv]
+    b = points[pv[_next_in_polygon(po)]]
+    # Newell's normal: sum over edges of (a - b) x (a + b), per polygon
+    cr = np.cross(a - b, a + b)
+    start = po[:-1]
+    ok = sz > 0
+    normal = np.zeros((n, 3))
+    normal[ok] = np.add.reduceat(cr, start[ok], axis=0)
+    cent = np.zeros((n, 3))
+    cent[ok] = np.add.reduceat(a, start[ok], axis=0) / sz[ok, None]
+    length = np.linalg.norm(normal, axis=1)
+    unit = normal / np.where(length > 0, length, 1.0)[:, None]
+    poly = np.repeat(np.arange(n), sz)
+    dist = np.abs(np.einsum("ij,ij->i", a - cent[poly], unit[poly]))
+    worst = np.zeros(n)
+    np.maximum.at(worst, poly, dist)
+    return (worst <= PLANAR_TOL * diag) & (length > 0)
+
+
+def _check_closed(name: str, points: FloatArray, pv: IntArray, po: IntArray) -> None:
+    """Raise naming object `name` unless its faces form a closed, manifold, consistently wound surface."""
+    if len(po) < 2:
+        raise GeometryError(f"Blender object {name!r} has no faces (a solid needs a closed surface)")
+    u = pv
+    v = pv[_next_in_polygon(po)]
+    lo, hi = np.minimum(u, v), np.maximum(u, v)
+    m = int(max(points.shape[0], pv.max() + 1))
+    key = lo * m + hi
+    uk, cnt = np.unique(key, return_counts=True)
+
+    def where(k: int) -> str:
+        a, b = divmod(int(k), m)
+        xa = ", ".join(f"{x:.6g}" for x in points[a])
+        return f"vertices {a} and {b}, at ({xa})"
+
+    if np.any(cnt == 1):
+        bad = uk[cnt == 1]
+        pairs = np.stack(np.divmod(bad, m), 1)
+        raise OpenSurfaceError(
+            f"Blender object {name!r} is not closed: {len(bad)} edges belong to one face only "
+            f"(first: the edge between {where(bad[0])}); close it in Blender "
+            "(Select > Select All by Trait > Non Manifold, then Face > Fill)",
+            points=pairs.reshape(-1),
+        )
+    if np.any(cnt > 2):
+        bad = uk[cnt > 2]
+        raise GeometryError(
+            f"Blender object {name!r} is not manifold: {len(bad)} edges are shared by more than two faces "
+            f"(first: the edge between {where(bad[0])}); split it into separate objects or remove the inner faces"
+        )
+    dk, dcnt = np.unique(u * m + v, return_counts=True)
+    if np.any(dcnt > 1):
+        a, b = divmod(int(dk[dcnt > 1][0]), m)
+        raise GeometryError(
+            f"Blender object {name!r} has inconsistent face orientation: two faces run along the edge "
+            f"between vertices {a} and {b} in the same direction; in Edit Mode use Mesh > Normals > "
+            "Recalculate Outside"
+        )
+
+
+def _ray_hits(o: FloatArray, d: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -> FloatArray:
+    """Parameters t > 0 of the hits of the ray ``o + t d`` with triangles (a, b, c) (Moller-Trumbore)."""
+    e1, e2 = b - a, c - a
+    p = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    ok = np.abs(det) > 1e-300
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = o - a
+    uu = np.einsum("ij,ij->i", s, p) * inv
+    q = np.cross(s, e1)
+    vv = (q @ d) * inv
+    t = np.einsum("ij,ij->i", q, e2) * inv
+    hit = ok & (uu >= 0) & (vv >= 0) & (uu + vv <= 1) & (t > 0)
+    return t[hit]
+
+
+def _winding(p: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -> float:
+    """Generalized winding number of point `p` (Van Oosterom & Strackee 1983 solid angles)."""
+    x, y, z = a - p, b - p, c - p
+    lx, ly, lz = (np.linalg.norm(w, axis=1) for w in (x, y, z))
+    num = np.einsum("ij,ij->i", x, np.cross(y, z))
+    den = lx * ly * lz + np.einsum("ij,ij->i", x, y) * lz + np.einsum("ij,ij->i", y, z) * lx + np.einsum("ij,ij->i", z, x) * ly
+    return float(np.arctan2(num, den).sum() / (2.0 * np.pi))
+
+
+def _seeds(objects: Sequence[BlendObject], n_try: int = 16) -> list[FloatArray]:
+    """A point strictly inside each object and outside every other one.
+
+    From the centroids of an object's largest triangles a ray goes inward; the
+    midpoint between the start and the first hit with ANY object's surface lies
+    in the cell just behind that triangle, which is the object's own (so a seed
+    never lands in a nested object).  The widest such chord wins, after a
+    winding-number check.
+    """
+    tri_all = [o.points[o.triangles] for o in objects]
+    A = np.concatenate([t[:, 0] for t in tri_all])
+    B = np.concatenate([t[:, 1] for t in tri_all])
+    C = np.concatenate([t[:, 2] for t in tri_all])
+    out = []
+    for o, t in zip(objects, tri_all):
+        a, b, c = t[:, 0], t[:, 1], t[:, 2]
+        cr = np.cross(b - a, c - a)
+        area2 = np.linalg.norm(cr, axis=1)
+        best, best_len = None, -1.0
+        for ti in np.argsort(-area2)[:n_try]:
+            if area2[ti] <= 0:
+                continue
+            nrm = cr[ti] / area2[ti]
+            start = (a[ti] + b[ti] + c[ti]) / 3.0
+            hits = _ray_hits(start, -nrm, A, B, C)
+            hits = hits[hits > 1e-9 * math.sqrt(area2[ti])]
+            if len(hits) == 0:
+                continue
+            tmin = float(hits.min())
+            if tmin > best_len:
+                p = start - nrm * (0.5 * tmin)
+                if _winding(p, a, b, c) > 0.5:
+                    best, best_len = p, tmin
+        if best is None:
+            raise GeometryError(f"Blender object {o.name!r}: no point inside it found (is it closed and outward oriented?)")
+        out.append(best)
+    return out
+
+
+# ---------------------------------------------------------------------------- reading
+def _prop(idblock: Any, key: str) -> Any:
+    if idblock is None:
+        return None
+    try:
+        return idblock.get(key)
+    except (AttributeError, TypeError):  # pragma: no cover - not an ID with custom properties
+        return None
+
+
+def _as_int(value: Any, what: str) -> int:
+    try:
+        iv = int(value)
+    except (TypeError, ValueError):
+        raise GeometryError(f"{what} must be an integer, got {value!r}") from None
+    if iv != value and not isinstance(value, bool):
+        raise GeometryError(f"{what} must be an integer, got {value!r}")
+    return iv
+
+
+def _exact_coordinates(me: Any, co: FloatArray) -> FloatArray:
+    """Replace float32 coordinates by the float64 ones stored by :func:`to_blend`, per vertex,
+    where the float64 value still rounds to what Blender holds (the vertex was not moved)."""
+    attrs = [me.attributes.get(k) for k in CO64]
+    if any(a is None or a.domain != "POINT" or a.data_type != "INT32_2D" for a in attrs):
+        return co
+    n = len(co)
+    exact = np.zeros((n, 3))
+    for j, a in enumerate(attrs):
+        raw = np.zeros(2 * n, np.int32)
+        a.data.foreach_get("value", raw)
+        exact[:, j] = raw.view(np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        same = np.all(exact.astype(np.float32) == co.astype(np.float32), axis=1) & np.all(np.isfinite(exact), axis=1)
+    out = co.copy()
+    out[same] = exact[same]
+    return out
+
+
+def _read_object(ob: Any, depsgraph: Any) -> dict[str, Any]:
+    """Arrays of one object's evaluated mesh, in world coordinates, unused vertices dropped."""
+    ev = ob.evaluated_get(depsgraph)
+    me = ev.to_mesh()
+    try:
+        n = len(me.vertices)
+        co = np.zeros(3 * n)
+        me.vertices.foreach_get("co", co)
+        co = _exact_coordinates(me, co.reshape(n, 3))
+        npoly = len(me.polygons)
+        ls = np.zeros(npoly, np.int64)
+        lt = np.zeros(npoly, np.int64)
+        mi = np.zeros(npoly, np.int64)
+        me.polygons.foreach_get("loop_start", ls)
+        me.polygons.foreach_get("loop_total", lt)
+        me.polygons.foreach_get("material_index", mi)
+        lv = np.zeros(len(me.loops), np.int64)
+        me.loops.foreach_get("vertex_index", lv)
+        me.calc_loop_triangles()
+        nt = len(me.loop_triangles)
+        tv = np.zeros(3 * nt, np.int64)
+        tp = np.zeros(nt, np.int64)
+        me.loop_triangles.foreach_get("vertices", tv)
+        me.loop_triangles.foreach_get("polygon_index", tp)
+    finally:
+        ev.to_mesh_clear()
+    po = np.concatenate([[0], np.cumsum(lt)])
+    pv = lv[_ranges(ls, lt)]
+    tris = tv.reshape(-1, 3)
+    M = np.array([list(r) for r in ob.matrix_world], dtype=np.float64)
+    L = M[:3, :3]
+    det = float(np.linalg.det(L))
+    scale = float(np.abs(L).max()) if L.size else 0.0
+    if not math.isfinite(det) or abs(det) <= 1e-12 * max(scale, 1e-300) ** 3:
+        raise GeometryError(f"Blender object {ob.name!r}: its transform is singular (a scale of 0?); apply a non-zero scale")
+    pts = co @ L.T + M[:3, 3]
+    if det < 0:
+        # a mirroring transform turns the faces inside out: keep them outward
+        sz = np.diff(po)
+        rev = np.repeat(po[:-1] + po[1:] - 1, sz) - np.arange(len(pv))
+        pv = pv[rev]
+        tris = tris[:, ::-1]
+    _check_closed(ob.name, pts, pv, po)
+    used = np.zeros(n, bool)
+    used[pv] = True
+    remap = np.cumsum(used) - 1
+    return {
+        "points": pts[used],
+        "vertex_ids": np.flatnonzero(used),
+        "polygon_vertices": remap[pv],
+        "polygon_offsets": po,
+        "triangles": remap[tris],
+        "triangle_polygons": tp,
+        "material_index": mi,
+    }
+
+
+def _walk(bpy: Any, objects: str | Sequence[str] | None, marker_by: str, where: str) -> list[BlendObject]:
+    """The paper's four loops over datablocks: objects -> mesh (evaluated) -> materials -> markers."""
+    if marker_by not in ("material", "object", "property"):
+        raise OptionError(f"`marker_by` must be 'material', 'object' or 'property', got {marker_by!r}")
+    scene = bpy.context.scene
+    if scene is None:
+        raise GeometryError(f"{where}: no scene")
+    in_scene = {o.name for o in scene.objects}
+    meshes = [o for o in bpy.data.objects if o.type == "MESH" and o.name in in_scene]
+    if objects is None:
+        obs = meshes
+    else:
+        names = [objects] if isinstance(objects, str) else list(objects)
+        obs = []
+        for nm in names:
+            ob = bpy.data.objects.get(nm)
+            if ob is None or ob.name not in in_scene:
+                have = ", ".join(repr(o.name) for o in meshes) or "none"
+                raise GeometryError(f"{where}: no object {nm!r} in scene {scene.name!r} (mesh objects: {have})")
+            if ob.type != "MESH":
+                raise GeometryError(f"{where}: object {nm!r} is a {ob.type}, not a MESH")
+            obs.append(ob)
+    if not obs:
+        raise GeometryError(f"{where}: scene {scene.name!r} has no mesh objects (cameras, lights and other types are ignored)")
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    data = [_read_object(ob, depsgraph) for ob in obs]
+
+    # materials in order of first use: objects in order, then their used slots
+    slots = [[s.material for s in ob.material_slots] for ob in obs]
+    face_mat: list[list[Any]] = []
+    mat_index: dict[Any, int] = {}
+    for sl, d in zip(slots, data):
+        mi = np.clip(d["material_index"], 0, max(len(sl) - 1, 0))
+        mats = [sl[i] if sl else None for i in range(max(len(sl), 1))]
+        face_mat.append(mats)
+        for i in np.unique(mi):
+            key = None if mats[i] is None else mats[i].name
+            mat_index.setdefault(key, len(mat_index) + 1)
+        d["material_index"] = mi
+
+    def mat_marker(mat: Any) -> int | None:
+        v = _prop(mat, PROP_MARKER)
+        if v is not None:
+            return _as_int(v, f"material {mat.name!r}: custom property {PROP_MARKER!r}")
+        if marker_by == "material":
+            return mat_index[None if mat is None else mat.name]
+        return None
+
+    out = []
+    for k, (ob, d, mats) in enumerate(zip(obs, data, face_mat)):
+        mi = d["material_index"]
+        main = mats[int(np.bincount(mi, minlength=len(mats)).argmax())] if len(mi) else mats[0]
+        om = _prop(ob, PROP_MARKER)
+        if om is not None:
+            marker = _as_int(om, f"object {ob.name!r}: custom property {PROP_MARKER!r}")
+        elif marker_by == "object":
+            marker = k + 1
+        else:
+            mm = mat_marker(main)
+            if mm is None:
+                raise GeometryError(
+                    f"{where}: object {ob.name!r} has no custom property {PROP_MARKER!r} (nor has its material "
+                    f"{None if main is None else main.name!r}), which marker_by='property' needs"
+                )
+            marker = mm
+        if om is not None or marker_by == "object":
+            face_markers = np.full(len(mi), marker, np.int32)
+        else:
+            per_slot = [mat_marker(m) for m in mats]
+            face_markers = np.array([marker if v is None else v for v in per_slot], np.int64)[mi].astype(np.int32)
+        orr = _prop(ob, PROP_REGION)
+        mr = _prop(main, PROP_REGION) if marker_by != "object" else None
+        if orr is not None:
+            region = _as_int(orr, f"object {ob.name!r}: custom property {PROP_REGION!r}")
+        elif mr is not None:
+            region = _as_int(mr, f"material {main.name!r}: custom property {PROP_REGION!r}")
+        elif marker_by == "object":
+            region = k + 1
+        elif marker_by == "material":
+            region = mat_index[None if main is None else main.name]
+        else:
+            region = marker
+        mv = _prop(ob, PROP_MAX_VOLUME)
+        if mv is not None:
+            try:
+                mv = float(mv)
+            except (TypeError, ValueError):
+                raise GeometryError(f"object {ob.name!r}: custom property {PROP_MAX_VOLUME!r} must be a number, got {mv!r}") from None
+            if not (mv > 0 and math.isfinite(mv)):
+                mv = None
+        out.append(
+            BlendObject(
+                name=ob.name,
+                points=d["points"],
+                polygon_vertices=d["polygon_vertices"],
+                polygon_offsets=d["polygon_offsets"],
+                triangles=d["triangles"],
+                triangle_polygons=d["triangle_polygons"],
+                polygon_markers=face_markers,
+                marker=marker,
+                region_attribute=region,
+                max_volume=mv,
+                hole=bool(_prop(ob, PROP_HOLE) or False),
+                material=None if main is None else main.name,
+                vertex_ids=d["vertex_ids"],
+            )
+        )
+    return out
+
+
+def _scene(bpy: Any, obs: list[BlendObject], default_name: str) -> BlendScene:
+    """A BlendScene of `obs` with the name, part order, interface markers and air box :func:`to_blend` stored."""
+    raw = _prop(bpy.context.scene, PROP_ASSEMBLY)
+    if not raw:
+        return BlendScene(tuple(obs), default_name)
+    try:
+        meta = json.loads(str(raw))
+        im = {(str(a), str(b)): int(m) for a, b, m in meta.get("interface_markers", [])}
+        order = {str(n): i for i, n in enumerate(meta.get("parts", []))}
+        name, air = str(meta.get("name", default_name)), meta.get("air")
+    except (ValueError, TypeError, AttributeError) as exc:
+        warnings.warn(f"scene property {PROP_ASSEMBLY!r} is unreadable ({exc}); ignored", UserWarning, stacklevel=3)
+        return BlendScene(tuple(obs), default_name)
+    # the Assembly's part order (default interface markers depend on it); new objects after
+    obs = sorted(obs, key=lambda o: (order.get(o.name, len(order)), o.name))
+    return BlendScene(tuple(obs), name, im, air)
+
+
+def from_scene(objects: str | Sequence[str] | None = None, marker_by: MarkerBy = "material") -> BlendScene:
+    """The mesh objects of the scene open in this Blender (or bpy module), as a :class:`BlendScene`.
+
+    Parameters
+    ----------
+    objects : str or sequence of str, optional
+        Object names; default every mesh object of the active scene (in name
+        order; cameras, lights, curves... are ignored).
+    marker_by : {"material", "object", "property"}
+        Default numbering of markers and region attributes (see the module notes).
+
+    Raises
+    ------
+    GeometryError
+        An object is open, non-manifold, inconsistently oriented or not a mesh,
+        named in the message; or the scene has no mesh object.
+    """
+    bpy = _bpy()
+    scene = bpy.context.scene
+    label = getattr(scene, "name", "scene")
+    return _scene(bpy, _walk(bpy, objects, marker_by, f"scene {label!r}"), label)
+
+
+def read_blend(path: str | os.PathLike[str], objects: str | Sequence[str] | None = None, marker_by: MarkerBy = "material") -> BlendScene:
+    """Open a ``.blend`` file headless and read its mesh objects (see :func:`from_scene`).
+
+    The bpy module's current file is replaced by `path` (scripts in the file
+    are not run).  Inside an interactive Blender, use :func:`from_scene` on the
+    open file instead.
+
+    Raises
+    ------
+    GeometryError
+        No such file, not a .blend file, or any error of :func:`from_scene`.
+    """
+    bpy = _bpy()
+    p = Path(path)
+    if not p.is_file():
+        raise GeometryError(f"{p}: no such file")
+    if not bpy.app.background:
+        raise OptionError(
+            "read_blend/from_blend would replace the file open in this Blender; "
+            "use tetpipe.blender.from_scene() on the open scene instead"
+        )
+    with _captured() as out:
+        try:
+            bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False, use_scripts=False)
+            ok = None
+        except RuntimeError as exc:
+            ok = str(exc).strip()
+    if ok is not None:
+        raise GeometryError(f"{p}: Blender cannot read it as a .blend file ({ok}){_blender_says(out)}")
+    return _scene(bpy, _walk(bpy, objects, marker_by, str(p)), p.stem)
+
+
+def from_blend(path: str | os.PathLike[str], objects: str | Sequence[str] | None = None, marker_by: MarkerBy = "material") -> Assembly:
+    """An :class:`~tetpipe.geometry.Assembly` from the mesh objects of a ``.blend`` file.
+
+    Parameters
+    ----------
+    path : path
+        The ``.blend`` file (read headless through the ``bpy`` module).
+    objects : str or sequence of str, optional
+        Object names; default every mesh object of the active scene.
+    marker_by : {"material", "object", "property"}
+        Where markers and region attributes come from (see the module notes;
+        the custom properties ``tetpipe_marker``, ``tetpipe_region``,
+        ``tetpipe_max_volume`` and ``tetpipe_hole`` override).
+
+    Returns
+    -------
+    Assembly
+        One Part per object, named after it, from its evaluated mesh
+        (modifiers applied) in world coordinates.
+
+    Raises
+    ------
+    GeometryError
+        Naming the object: open, non-manifold, inconsistently or inward
+        oriented, overlapping another; or a bad file.
+    OptionError
+        bpy is not installed (install hint).
+
+    Examples
+    --------
+    >>> import tetpipe as tp
+    >>> asm = tp.blender.from_blend("scene.blend")  # doctest: +SKIP
+    >>> mesh = tp.tetrahedralize(asm, backend="tetgen")  # doctest: +SKIP
+    """
+    return read_blend(path, objects, marker_by).to_assembly()
+
+
+# ---------------------------------------------------------------------------- inside Blender
+def export_scene(
+    path: str | os.PathLike[str],
+    objects: str | Sequence[str] | None = None,
+    marker_by: MarkerBy = "material",
+    *,
+    nonplanar: Literal["triangulate", "keep"] = "triangulate",
+    conforming: bool = False,
+) -> Path:
+    """Write the open Blender scene's solids as ONE TetGen ``.poly``, like the paper's script.
+
+    Run it inside Blender (Text Editor: ``import tetpipe.blender as tb;
+    tb.export_scene("/tmp/scene.poly")``, or ``blender --background file.blend
+    --python script.py``) or after opening a file with the bpy module.
+
+    Parameters
+    ----------
+    path : path
+        The ``.poly`` to write.
+    objects, marker_by
+        As for :func:`from_scene`.
+    nonplanar : {"triangulate", "keep"}
+        What to do with non-planar faces (see :meth:`BlendScene.to_plc`);
+        ``"keep"`` writes every face as it is, exactly like the paper.
+    conforming : bool
+        Go through :meth:`~tetpipe.geometry.Assembly.to_plc` instead (touching
+        objects share their interface facets; coplanar faces merged).
+
+    Returns
+    -------
+    Path
+        `path`: Part 1 the points, Part 2 one facet per face with its
+        material's marker, Part 3 a hole point per ``tetpipe_hole`` object,
+        Part 4 a region seed per solid.
+    """
+    scene = from_scene(objects, marker_by)
+    plc = scene.to_assembly().to_plc() if conforming else scene.to_plc(nonplanar)
+    return write_poly(plc, path, markers=True)
+
+
+# ---------------------------------------------------------------------------- writing
+#: display colours of the materials written by to_blend (RGBA, linear)
+_PALETTE = np.array(
+    [
+        [0.80, 0.10, 0.10],
+        [0.10, 0.55, 0.15],
+        [0.10, 0.25, 0.80],
+        [0.85, 0.60, 0.05],
+        [0.55, 0.15, 0.70],
+        [0.05, 0.65, 0.70],
+        [0.60, 0.35, 0.20],
+        [0.50, 0.50, 0.50],
+    ]
+)
+
+
+def _coplanar_quads(points: FloatArray, tris: IntArray) -> list[list[int]]:
+    """Faces for Blender: pairs of coplanar triangles forming a convex quad joined, the rest kept.
+
+    Coplanarity is decided in float64 (the pair's fourth vertex within 1e-12 x
+    diagonal of the other triangle's plane), so reading the quad back with
+    either diagonal encloses the same volume.
+    """
+    t = np.asarray(tris, np.int64)
+    nt = len(t)
+    if nt == 0:
+        return []
+    diag = float(np.linalg.norm(np.ptp(points, axis=0)))
+    p = points[t]
+    nrm = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    ln = np.linalg.norm(nrm, axis=1)
+    unit = nrm / np.where(ln > 0, ln, 1.0)[:, None]
+    # directed edges (u -> v) of triangle i at corner j; opposite vertex w
+    u = t.reshape(-1)
+    v = t[:, [1, 2, 0]].reshape(-1)
+    w = t[:, [2, 0, 1]].reshape(-1)
+    tid = np.repeat(np.arange(nt), 3)
+    n = len(points)
+    fwd = u * n + v
+    order = np.argsort(fwd)
+    rev = v * n + u
+    pos = np.searchsorted(fwd[order], rev)
+    pos = np.minimum(pos, len(fwd) - 1)
+    twin = np.where(fwd[order][pos] == rev, order[pos], -1)
+    cand = np.flatnonzero((twin >= 0) & (tid < tid[np.maximum(twin, 0)]))
+    a, b = tid[cand], tid[twin[cand]]
+    w1, w2 = w[cand], w[twin[cand]]
+    uu, vv = u[cand], v[cand]
+    dist = np.abs(np.einsum("ij,ij->i", points[w2] - points[uu], unit[a]))
+    flat = (ln[a] > 0) & (ln[b] > 0) & (dist <= 1e-12 * diag) & (np.einsum("ij,ij->i", unit[a], unit[b]) > 0)
+    # convex: u and v strictly on either side of the other diagonal w1 -> w2
+    d = points[w2] - points[w1]
+    su = np.einsum("ij,ij->i", np.cross(d, points[uu] - points[w1]), unit[a])
+    sv = np.einsum("ij,ij->i", np.cross(d, points[vv] - points[w1]), unit[a])
+    tol2 = 1e-9 * ln[a]
+    ok = flat & (su * sv < 0) & (np.abs(su) > tol2) & (np.abs(sv) > tol2)
+    taken = np.zeros(nt, bool)
+    faces: list[list[int]] = []
+    for k in np.flatnonzero(ok).tolist():  # greedy matching over candidate pairs only
+        i, j = int(a[k]), int(b[k])
+        if taken[i] or taken[j]:
+            continue
+        taken[i] = taken[j] = True
+        faces.append([int(uu[k]), int(w2[k]), int(vv[k]), int(w1[k])])
+    faces.extend(t[~taken].tolist())
+    return faces
+
+
+def to_blend(assembly: Assembly, path: str | os.PathLike[str], *, quads: bool = True) -> Path:
+    """Write an Assembly into a ``.blend``: one mesh object per part, a material per marker.
+
+    Works with the bpy module and inside a running Blender (the open file is
+    not touched: the new scene is written with ``bpy.data.libraries.write``
+    and removed again).
+
+    Parameters
+    ----------
+    assembly : Assembly
+    path : path
+        The ``.blend`` to write.
+    quads : bool
+        Join coplanar triangle pairs into quads (easier to edit in Blender).
+
+    Returns
+    -------
+    Path
+        `path`.  Each object carries the custom properties ``tetpipe_marker``,
+        ``tetpipe_region`` (and ``tetpipe_max_volume``, ``tetpipe_hole``), each
+        material ``tetpipe_marker``; hole parts display as wire.  The scene
+        keeps the name, interface markers and air box; the float64 coordinates
+        ride along as point attributes, so :func:`from_blend` gives back the
+        same part volumes.
+
+    Examples
+    --------
+    >>> import tetpipe as tp
+    >>> tp.blender.to_blend(tp.geometry.MODELS["c-magnet"](), "c.blend")  # doctest: +SKIP
+    """
+    bpy = _bpy()
+    out = Path(path).resolve()
+    made: dict[str, list[Any]] = {"objects": [], "meshes": [], "materials": [], "scenes": []}
+    try:
+        scene = bpy.data.scenes.new(assembly.name)
+        made["scenes"].append(scene)
+        mats: dict[int, Any] = {}
+        for p in assembly.parts:
+            mat = mats.get(p.marker)
+            if mat is None:
+                mat = bpy.data.materials.new(f"marker {p.marker}")
+                made["materials"].append(mat)
+                mat[PROP_MARKER] = int(p.marker)
+                mat.diffuse_color = (*_PALETTE[len(mats) % len(_PALETTE)], 1.0)
+                mats[p.marker] = mat
+            pts, tris = p.surface()
+            faces = _coplanar_quads(pts, tris) if quads else tris.tolist()
+            me = bpy.data.meshes.new(p.name)
+            made["meshes"].append(me)
+            me.from_pydata(pts.tolist(), [], faces)
+            me.update()
+            if len(me.vertices) == len(pts):
+                for j, key in enumerate(CO64):
+                    attr = me.attributes.new(key, "INT32_2D", "POINT")
+                    attr.data.foreach_set("value", np.ascontiguousarray(pts[:, j]).view(np.int32))
+            me.materials.append(mat)
+            ob = bpy.data.objects.new(p.name, me)
+            made["objects"].append(ob)
+            ob[PROP_MARKER] = int(p.marker)
+            ob[PROP_REGION] = int(p.region_attribute)
+            if p.max_volume is not None:
+                ob[PROP_MAX_VOLUME] = float(p.max_volume)
+            if p.hole:
+                ob[PROP_HOLE] = True
+                ob.display_type = "WIRE"
+            scene.collection.objects.link(ob)
+        seen = set()
+        pairs = []
+        for (a, b), m in assembly.interface_markers.items():
+            if (b, a) not in seen:
+                seen.add((a, b))
+                pairs.append([a, b, int(m)])
+        air = None
+        if assembly.air is not None:
+            air = {
+                "margin": list(assembly.air.margin),
+                "attribute": assembly.air.attribute,
+                "marker": assembly.air.marker,
+                "max_volume": assembly.air.max_volume,
+            }
+        scene[PROP_ASSEMBLY] = json.dumps(
+            {
+                "format": 1,
+                "name": assembly.name,
+                "parts": [p.name for p in assembly.parts],
+                "interface_markers": pairs,
+                "air": air,
+            }
+        )
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with _captured() as said:
+            try:
+                bpy.data.libraries.write(str(out), {scene}, fake_user=False)
+                err = None
+            except (OSError, RuntimeError) as exc:
+                err = str(exc)
+        if err is not None:
+            raise GeometryError(f"{out}: Blender cannot write the file ({err}){_blender_says(said)}")
+    finally:
+        for kind in ("scenes", "objects", "meshes", "materials"):
+            coll = getattr(bpy.data, kind)
+            for idb in made[kind]:
+                with contextlib.suppress(ReferenceError, RuntimeError):
+                    coll.remove(idb)
+    return out
