@@ -705,10 +705,10 @@ def c_magnet(
         [
             np.array(
                 [
-                    [W - 1.5 * t, (H - gap) / 2],
+                    [W - t, (H - gap) / 2],
                     [W + t, (H - gap) / 2],
                     [W + t, (H + gap) / 2],
-                    [W - 1.5 * t, (H + gap) / 2],
+                    [W - t, (H + gap) / 2],
                 ]
             )
         ]
