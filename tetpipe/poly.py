@@ -291,6 +291,7 @@ class PLC:
 # Writers use repr precision ('%.17g') so a round trip is exact, and write to a
 # temporary file that is renamed into place.
 
+import math  # noqa: E402
 import os  # noqa: E402
 import re  # noqa: E402
 import warnings  # noqa: E402
@@ -318,6 +319,7 @@ __all__ += [
 ]
 
 _MAX_COUNT = 10**10  # a declared count beyond this is surely garbage
+_INT_LIMIT = 2**62  # integer tokens beyond this are garbage (and would overflow int64 arithmetic)
 
 
 class NodeData(NamedTuple):
@@ -398,6 +400,7 @@ class _Lines:
 
 
 def _int(tok: str, path: str, line: int, what: str) -> int:
+    """An integer token (``7``, ``7.0``, ``7e0``); anything else, NaN, inf or > 2**62 is an error."""
     try:
         v = int(tok)
     except ValueError:
@@ -405,9 +408,18 @@ def _int(tok: str, path: str, line: int, what: str) -> int:
             f = float(tok)
         except ValueError:
             raise PolyFormatError(f"expected an integer ({what}), got {tok!r}", path, line) from None
-        if f != int(f):
+        if not math.isfinite(f) or f != math.floor(f):
             raise PolyFormatError(f"expected an integer ({what}), got {tok!r}", path, line) from None
         v = int(f)
+    if abs(v) >= _INT_LIMIT:
+        raise PolyFormatError(f"{what} {tok} is out of range (|value| < 2**62)", path, line)
+    return v
+
+
+def _int32(tok: str, path: str, line: int, what: str) -> int:
+    v = _int(tok, path, line, what)
+    if not -(2**31) <= v < 2**31:
+        raise PolyFormatError(f"{what} must be a 32-bit integer, got {tok}", path, line)
     return v
 
 
@@ -419,24 +431,58 @@ def _count(tok: str, path: str, line: int, what: str) -> int:
 
 
 def _float_rows(rows: list[tuple[int, list[str]]], width: int, path: str, what: str) -> FloatArray:
-    """Parse equal-width rows of numbers; errors name the offending line."""
+    """Parse equal-width rows of finite numbers; errors name the offending line."""
     if not rows:
         return np.zeros((0, width))
     for line, toks in rows:
         if len(toks) < width:
             raise PolyFormatError(f"expected {width} numbers on a {what} line, got {len(toks)}", path, line)
     flat = [t for _, toks in rows for t in toks[:width]]
+    arr: np.ndarray | None
     try:
         arr = np.array(flat, dtype=np.float64)
-    except ValueError:
+    except (ValueError, OverflowError):
+        arr = None
+    if arr is None or not np.isfinite(arr).all():
+        # token by token, to name the line (and to accept what Python's float() reads, e.g. "1_0")
+        vals = []
         for line, toks in rows:
             for t in toks[:width]:
                 try:
-                    float(t)
+                    x = float(t)
                 except ValueError:
                     raise PolyFormatError(f"expected a number on a {what} line, got {t!r}", path, line) from None
-        raise  # pragma: no cover
+                if not math.isfinite(x):
+                    raise PolyFormatError(f"expected finite numbers on a {what} line, got {t!r}", path, line)
+                vals.append(x)
+        arr = np.array(vals, dtype=np.float64)
     return arr.reshape(len(rows), width)
+
+
+def _check_int_column(vals: np.ndarray, path: str, what: str, line_of: Any, lo: int = -(2**31), hi: int = 2**31) -> None:
+    """Raise unless the finite float array `vals` (rows, k) holds integers in [lo, hi)."""
+    bad = (vals != np.floor(vals)) | (vals < lo) | (vals >= hi)
+    if bad.any():
+        k = int(np.flatnonzero(bad.reshape(len(vals), -1).any(axis=1))[0])
+        v = vals.reshape(len(vals), -1)[k][bad.reshape(len(vals), -1)[k]][0]
+        raise PolyFormatError(f"{what} must be an integer in [{lo}, {hi}), got {v:g}", path, line_of(k))
+
+
+def _check_numbering(idx: np.ndarray, path: str, what: str, line_of: Any) -> int:
+    """The first index (0 or 1) of a numbered table; raise unless it is consecutive from there."""
+    n = len(idx)
+    if n == 0:
+        return 0
+    if idx[0] not in (0.0, 1.0):
+        raise PolyFormatError(f"{what} numbering must start at 0 or 1, got {idx[0]:g}", path, line_of(0))
+    first = int(idx[0])
+    expect = np.arange(first, first + n, dtype=idx.dtype)
+    if not np.array_equal(idx, expect):
+        k = int(np.flatnonzero(idx != expect)[0])
+        raise PolyFormatError(
+            f"{what} numbers must be consecutive from {first}: expected {first + k}, got {idx[k]:g}", path, line_of(k)
+        )
+    return first
 
 
 def _node_header(lines: _Lines, path: str) -> tuple[int, int, int, int, int]:
@@ -456,15 +502,11 @@ def _node_body(lines: _Lines, n: int, nattr: int, nmark: int, path: str) -> Node
     rows = lines.take(n, "node")
     width = 4 + nattr + nmark
     arr = _float_rows(rows, width, path, "node")
-    idx = arr[:, 0]
-    first = int(idx[0]) if n else 0
-    expect = np.arange(first, first + n, dtype=np.float64)
-    if n and not np.array_equal(idx, expect):
-        k = int(np.flatnonzero(idx != expect)[0])
-        raise PolyFormatError(
-            f"node numbers must be consecutive from {first}: expected {first + k}, got {idx[k]:g}", path, rows[k][0]
-        )
-    markers = arr[:, 4 + nattr].astype(np.int32) if nmark else None
+    first = _check_numbering(arr[:, 0], path, "node", lambda k: rows[k][0])
+    markers = None
+    if nmark:
+        _check_int_column(arr[:, 4 + nattr], path, "a node's boundary marker", lambda k: rows[k][0])
+        markers = arr[:, 4 + nattr].astype(np.int32)
     return NodeData(np.ascontiguousarray(arr[:, 1:4]), np.ascontiguousarray(arr[:, 4 : 4 + nattr]), markers, first)
 
 
@@ -475,6 +517,13 @@ def read_node(path: str | os.PathLike[str]) -> NodeData:
     -------
     NodeData
         ``points (n, 3)``, ``attributes (n, a)``, ``markers (n,)`` or None, ``first_index``.
+
+    Raises
+    ------
+    PolyFormatError
+        Naming the file and line: malformed header, too few or too many rows,
+        non-numeric or non-finite numbers, numbering not consecutive from 0 or 1,
+        non-integer markers.
     """
     path = str(path)
     raw = _read_bytes(path)
@@ -482,7 +531,14 @@ def read_node(path: str | os.PathLike[str]) -> NodeData:
     n, _, nattr, nmark, _ = _node_header(lines, path)
     width = 4 + nattr + nmark
     arr = _fast_table(raw, lines.first_tokens, n, width, np.float64)
-    if arr is None or not np.array_equal(arr[:, 0], np.arange(arr[0, 0], arr[0, 0] + n)):
+    ok = (
+        arr is not None
+        and bool(np.isfinite(arr).all())
+        and arr[0, 0] in (0.0, 1.0)
+        and np.array_equal(arr[:, 0], np.arange(arr[0, 0], arr[0, 0] + n))
+        and (not nmark or _is_int_column(arr[:, 4 + nattr]))
+    )
+    if not ok or arr is None:
         # slow path: exact diagnostics with line numbers
         lines = _Lines(_strip_comments(raw), path)
         _node_header(lines, path)
@@ -492,6 +548,10 @@ def read_node(path: str | os.PathLike[str]) -> NodeData:
     first = int(arr[0, 0])
     markers = arr[:, 4 + nattr].astype(np.int32) if nmark else None
     return NodeData(np.ascontiguousarray(arr[:, 1:4]), np.ascontiguousarray(arr[:, 4 : 4 + nattr]), markers, first)
+
+
+def _is_int_column(vals: np.ndarray, lo: int = -(2**31), hi: int = 2**31) -> bool:
+    return not bool(np.any((vals != np.floor(vals)) | (vals < lo) | (vals >= hi)))
 
 
 def _head(data: bytes, size: int = 65536) -> bytes:
@@ -512,10 +572,13 @@ def _fast_table(data: bytes, n_head: int, rows: int, width: int, dtype: Any) -> 
     `width` numbers.  Works on the raw bytes (no copy) when the only comments
     are TetGen's trailing ``# Generated by ...`` line; returns None whenever the
     file is anything but well formed, so that the caller takes the slow path.
+    Integers that do not fit int64 (numpy saturates them silently) give None.
     """
     if rows < _FAST_MIN_ROWS or n_head <= 0:
         return None
     total = n_head + rows * width
+    if 2 * total - 1 > len(data):  # each number takes a digit and a separator: the data cannot be there
+        return None
     for attempt in (data, None):
         if attempt is None:
             if b"#" not in data:
@@ -527,24 +590,40 @@ def _fast_table(data: bytes, n_head: int, rows: int, width: int, dtype: Any) -> 
                 arr = np.fromstring(attempt, dtype=dtype, sep=" ", count=total)
             except (ValueError, DeprecationWarning, OverflowError):
                 continue
-        if arr.size == total and _tail_matches(attempt, arr[-width:]):
+        if arr.size != total:
+            continue
+        if dtype == np.int64 and (arr.max() == _I64.max or arr.min() == _I64.min):
+            return None
+        if _tail_matches(attempt, arr[-2 * width :].reshape(2, width)):
             return arr[n_head:].reshape(rows, width)
     return None
 
 
-def _tail_matches(data: bytes, last_row: np.ndarray) -> bool:
-    """True if the last non-comment line of `data` is exactly `last_row` (nothing follows)."""
+_I64 = np.iinfo(np.int64)
+
+
+def _tail_matches(data: bytes, last_rows: np.ndarray) -> bool:
+    """True if the last non-comment lines of `data` are exactly `last_rows` (nothing follows).
+
+    Two rows, so that a duplicated last line is not taken for the last row.
+    """
     tail = data[-16384:]
+    want = list(last_rows)
     for raw in reversed(tail.split(b"\n")):
         toks = raw.split(b"#", 1)[0].split()
-        if toks:
-            if len(toks) != len(last_row):
-                return False
-            try:
-                vals = np.array([float(t) for t in toks])
-            except ValueError:
-                return False
-            return bool(np.array_equal(vals, last_row.astype(np.float64)))
+        if not toks:
+            continue
+        row = want.pop()
+        if len(toks) != len(row):
+            return False
+        try:
+            vals = np.array([float(t) for t in toks])
+        except ValueError:
+            return False
+        if not np.array_equal(vals, row.astype(np.float64)):
+            return False
+        if not want:
+            return True
     return False
 
 
@@ -554,12 +633,12 @@ def _expect_end(lines: _Lines, path: str, what: str) -> None:
         raise PolyFormatError(f"unexpected data after the last {what}: {' '.join(toks[:6])!r}", path, line)
 
 
-def _read_table(path: str | os.PathLike[str], kind: str, width_of: Any) -> tuple[np.ndarray, int, int]:
+def _read_table(path: str | os.PathLike[str], kind: str, width_of: Any) -> tuple[np.ndarray, int, Any]:
     """Read a TetGen table file (.ele/.face/.edge/.neigh): header then rows.
 
     `width_of(header_ints, path, line)` gives ``(n_rows, columns after the index)``.
-    Returns the (rows, 1 + columns) array (index column first), the first index
-    and the number of rows.
+    Returns the (rows, 1 + columns) array of finite numbers (index column first),
+    the first index (0 or 1) and ``line_of(k)``, the line number of row `k`.
     """
     path = str(path)
     raw = _read_bytes(path)
@@ -572,33 +651,39 @@ def _read_table(path: str | os.PathLike[str], kind: str, width_of: Any) -> tuple
         arr = _fast_table(raw, len(toks), rows, 1 + cols, np.int64)
         if arr is None:
             arr = _fast_table(raw, len(toks), rows, 1 + cols, np.float64)
+            if arr is not None and not np.isfinite(arr).all():
+                arr = None
+        if arr is not None and not (arr[0, 0] in (0, 1) and np.array_equal(arr[:, 0], np.arange(arr[0, 0], arr[0, 0] + rows))):
+            arr = None
+    row_lines: list[int] | None = None
     if arr is None:
         lines = _Lines(_strip_comments(raw), path)
         lines.next("header")
         rws = lines.take(rows, kind)
         arr = _float_rows(rws, 1 + cols, path, kind)
         _expect_end(lines, path, kind)
-    first = int(arr[0, 0]) if rows else 0
-    if rows and not np.array_equal(arr[:, 0], np.arange(first, first + rows)):
-        k = int(np.flatnonzero(arr[:, 0] != np.arange(first, first + rows))[0])
-        lines = _Lines(_strip_comments(raw), path)
-        lines.next("header")
-        ln = lines.take(rows, kind)[k][0]
-        raise PolyFormatError(
-            f"{kind} numbers must be consecutive from {first}: expected {first + k}, got {arr[k, 0]:g}", path, ln
-        )
-    return arr, first, rows
+        row_lines = [ln for ln, _ in rws]
+
+    def line_of(k: int) -> int:
+        nonlocal row_lines
+        if row_lines is None:  # fast path: find the line only when an error needs it
+            entries = _Lines(_strip_comments(raw), path).entries
+            row_lines = [ln for ln, _ in entries[1 : 1 + rows]]
+        return row_lines[k]
+
+    first = _check_numbering(arr[:, 0], path, kind, line_of)
+    return arr, first, line_of
 
 
-def _to_ids(vals: np.ndarray, base: int, n_nodes: int | None, path: str, kind: str) -> IntArray:
-    ids = vals - base if vals.dtype.kind in "iu" else vals.astype(np.int64) - base
-    if vals.dtype.kind == "f" and not np.array_equal(ids + base, vals):
-        raise PolyFormatError(f"{kind} vertex ids must be integers", path)
+def _to_ids(vals: np.ndarray, base: int, n_nodes: int | None, path: str, kind: str, line_of: Any) -> IntArray:
+    if vals.dtype.kind == "f":
+        _check_int_column(vals, path, f"a {kind}'s vertex id", line_of, -(2**53), 2**53)
+        vals = vals.astype(np.int64)
+    ids = vals - base
     if ids.size and (ids.min() < 0 or (n_nodes is not None and ids.max() >= n_nodes)):
         bad = int(np.flatnonzero((ids < 0) | ((ids >= n_nodes) if n_nodes is not None else False))[0] // ids.shape[1])
-        raise PolyFormatError(
-            f"{kind} {bad + base} refers to a node outside [{base}, {base + (n_nodes or 0) - 1}]", path
-        )
+        hi = f"{base + n_nodes - 1}" if n_nodes is not None else "..."
+        raise PolyFormatError(f"{kind} {bad + base} refers to a node outside [{base}, {hi}]", path, line_of(bad))
     return ids
 
 
@@ -612,29 +697,22 @@ def read_ele(path: str | os.PathLike[str], node_base: int | None = None, n_nodes
     n_nodes : int, optional
         Number of nodes, to check the ids.
     """
+    k = 4
 
     def width(h: list[int], path: str, line: int) -> tuple[int, int]:
+        nonlocal k
         if len(h) < 2:
             raise PolyFormatError("expected '<# of tetrahedra> <nodes per tet> [<# of attributes>]'", path, line)
         if h[1] not in (4, 10):
             raise PolyFormatError(f"nodes per tetrahedron must be 4 or 10, got {h[1]}", path, line)
+        k = h[1]
         return h[0], h[1] + (h[2] if len(h) > 2 else 0)
 
     path = str(path)
-    arr, first, _ = _read_table(path, "tetrahedron", width)
-    k = 10 if arr.shape[1] >= 11 and _header_k(path) == 10 else 4
+    arr, first, line_of = _read_table(path, "tetrahedron", width)
     base = first if node_base is None else node_base
-    ids = _to_ids(arr[:, 1 : 1 + k], base, n_nodes, path, "tetrahedron")
+    ids = _to_ids(arr[:, 1 : 1 + k], base, n_nodes, path, "tetrahedron", line_of)
     return TableData(ids, arr[:, 1 + k :].astype(np.float64), first)
-
-
-def _header_k(path: str) -> int:
-    with open(path, "rb") as fh:
-        for raw in fh:
-            toks = raw.split(b"#", 1)[0].split()
-            if toks:
-                return int(toks[1]) if len(toks) > 1 else 4
-    return 4
 
 
 def read_face(path: str | os.PathLike[str], node_base: int | None = None, n_nodes: int | None = None) -> TableData:
@@ -652,9 +730,10 @@ def read_face(path: str | os.PathLike[str], node_base: int | None = None, n_node
         return h[0], 3 + mark
 
     path = str(path)
-    arr, first, _ = _read_table(path, "face", width)
+    arr, first, line_of = _read_table(path, "face", width)
     base = first if node_base is None else node_base
-    ids = _to_ids(arr[:, 1:4], base, n_nodes, path, "face")
+    ids = _to_ids(arr[:, 1:4], base, n_nodes, path, "face", line_of)
+    _check_int_column(arr[:, 4:], path, "a face's boundary marker", line_of)
     return TableData(ids, arr[:, 4:].astype(np.float64), first)
 
 
@@ -664,12 +743,16 @@ def read_edge(path: str | os.PathLike[str], node_base: int | None = None, n_node
     def width(h: list[int], path: str, line: int) -> tuple[int, int]:
         if not h:
             raise PolyFormatError("expected '<# of edges> <boundary marker (0 or 1)>'", path, line)
-        return h[0], 2 + (h[1] if len(h) > 1 else 0)
+        mark = h[1] if len(h) > 1 else 0
+        if mark not in (0, 1):
+            raise PolyFormatError(f"boundary-marker flag must be 0 or 1, got {mark}", path, line)
+        return h[0], 2 + mark
 
     path = str(path)
-    arr, first, _ = _read_table(path, "edge", width)
+    arr, first, line_of = _read_table(path, "edge", width)
     base = first if node_base is None else node_base
-    ids = _to_ids(arr[:, 1:3], base, n_nodes, path, "edge")
+    ids = _to_ids(arr[:, 1:3], base, n_nodes, path, "edge", line_of)
+    _check_int_column(arr[:, 3:], path, "an edge's boundary marker", line_of)
     return TableData(ids, arr[:, 3:].astype(np.float64), first)
 
 
@@ -682,9 +765,14 @@ def read_neigh(path: str | os.PathLike[str], base: int | None = None) -> TableDa
         return h[0], 4
 
     path = str(path)
-    arr, first, _ = _read_table(path, "neighbour", width)
+    arr, first, line_of = _read_table(path, "neighbour", width)
     b = first if base is None else base
-    raw = arr[:, 1:5].astype(np.int64)
+    vals = arr[:, 1:5]
+    if vals.dtype.kind == "f":
+        _check_int_column(vals, path, "a neighbour id", line_of, -1, 2**53)
+    raw = vals.astype(np.int64)
+    if raw.size and raw.min() < -1:
+        raise PolyFormatError("a neighbour id must be -1 (none) or a tetrahedron number", path, line_of(int(np.flatnonzero((raw < -1).any(axis=1))[0])))
     # TetGen writes -1 for "no neighbour" whatever the base
     ids = np.where(raw < 0, -1, raw - b)
     return TableData(ids, np.zeros((len(ids), 0)), first)
@@ -896,12 +984,14 @@ def _read_plc(path: str | os.PathLike[str], smesh: bool) -> PLC:
         if smesh:
             line, toks = lines.next(f"facet {f + base}: '<# of corners> <corner 1> ...'")
             k = _count(toks[0], path, line, "number of corners")
+            if k == 0:
+                raise PolyFormatError(f"facet {f + base} has no corners", path, line)
             if len(toks) < 1 + k:
                 raise PolyFormatError(f"facet {f + base} declares {k} corners but lists {len(toks) - 1}", path, line)
             if fmark:
                 if len(toks) < 2 + k:
                     raise PolyFormatError(f"facet {f + base} is missing its boundary marker", path, line)
-                markers[f] = _int(toks[1 + k], path, line, "boundary marker")
+                markers[f] = _int32(toks[1 + k], path, line, "boundary marker")
             poly_rows.append((line, toks[: 1 + k]))
             npoly[f] = 1
             continue
@@ -909,7 +999,7 @@ def _read_plc(path: str | os.PathLike[str], smesh: bool) -> PLC:
         p = _count(toks[0], path, line, "number of polygons")
         h = _count(toks[1], path, line, "number of facet holes") if len(toks) > 1 else 0
         if fmark and len(toks) > 2:
-            markers[f] = _int(toks[2], path, line, "boundary marker")
+            markers[f] = _int32(toks[2], path, line, "boundary marker")
         if p == 0:
             raise PolyFormatError(f"facet {f + base} has no polygon", path, line)
         npoly[f] = p
@@ -928,11 +1018,8 @@ def _read_plc(path: str | os.PathLike[str], smesh: bool) -> PLC:
     flat = [t for _, toks in poly_rows for t in toks[1:]]
     try:
         pv = np.array(flat, dtype=np.int64)
-    except (ValueError, OverflowError):
-        for line, toks in poly_rows:
-            for t in toks[1:]:
-                _int(t, path, line, "vertex index")
-        raise  # pragma: no cover
+    except (ValueError, OverflowError):  # token by token: names the line, reads "7.0" and "7e0" too
+        pv = np.array([_int(t, path, line, "vertex index") for line, toks in poly_rows for t in toks[1:]], np.int64)
     pv -= base
     if len(pv) and (pv.min() < 0 or pv.max() >= n):
         bad = int(np.flatnonzero((pv < 0) | (pv >= n))[0])
