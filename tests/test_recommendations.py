@@ -401,3 +401,51 @@ def test_apply_output_meshes_with_tetgen():
     mesh = tp.tetrahedralize(out, backend="tetgen", check=False, quality=False)
     assert mesh.n_tets > 0
     assert tp.mesh.signed_volumes(mesh.points, mesh.tets).sum() == pytest.approx(R.check(out).volume, rel=1e-9)
+
+
+def random_box(seed: int, size=(3.0, 1.0, 1.0), n_edge=3, n_face=6) -> PLC:
+    """A box whose faces are Delaunay triangulations of random points (shared edge points conform)."""
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(seed)
+    L = np.asarray(size)
+    corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], float)
+    pts = list(corners * L)
+    edge_pts = {}
+    for a in range(8):
+        for b in range(a + 1, 8):
+            if np.sum(corners[a] != corners[b]) == 1:
+                t = np.sort(rng.uniform(0.05, 0.95, n_edge))
+                edge_pts[(a, b)] = list(range(len(pts), len(pts) + n_edge))
+                pts += list((corners[a] + t[:, None] * (corners[b] - corners[a])) * L)
+    tris = []
+    for axis in range(3):
+        for side in (0, 1):
+            cs = [c for c in range(8) if corners[c, axis] == side]
+            ids = cs + [i for (a, b), e in edge_pts.items() if a in cs and b in cs for i in e]
+            other = [d for d in range(3) if d != axis]
+            inner = rng.uniform(0.1, 0.9, (n_face, 2))
+            new = np.zeros((n_face, 3))
+            new[:, axis] = side
+            new[:, other] = inner
+            ids += list(range(len(pts), len(pts) + n_face))
+            pts += list(new * L)
+            P = np.asarray(pts)
+            tri = np.asarray(ids)[Delaunay(P[ids][:, other]).simplices]
+            n = np.cross(P[tri[:, 1]] - P[tri[:, 0]], P[tri[:, 2]] - P[tri[:, 0]])
+            outward = (n[:, axis] > 0) == (side == 1)
+            tri[~outward] = tri[~outward][:, ::-1]
+            tris.append(tri)
+    return PLC.from_triangles(np.asarray(pts), np.concatenate(tris))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_apply_on_random_triangulated_boxes_keeps_volume_and_validity(seed):
+    box = random_box(seed)
+    before = R.check(box)
+    assert before.errors == () and before.volume == pytest.approx(3.0, rel=1e-12), str(before)
+    out, log = R.apply(box, return_log=True, max_levels=2)
+    assert log.after.errors == ()
+    assert log.after.volume == pytest.approx(before.volume, rel=1e-9)
+    assert "inconsistent-orientation" not in log.after and "inverted-orientation" not in log.after
+    assert out.n_facets != box.n_facets  # something was merged or split

@@ -436,14 +436,20 @@ def _candidate_pairs(lo: FloatArray, hi: FloatArray, tol: float) -> IntArray:
     off = np.arange(total) - np.repeat(np.cumsum(npart) - npart, npart)
     f2 = first + 1 + off
     i, j = tri[first], tri[f2]
-    # report each pair once: in the cell holding the low corner of the two boxes' overlap
-    corner = np.floor((np.maximum(lo[i], lo[j]) - gmin) / h).astype(np.int64)
-    cc = np.stack([ix, iy, iz], axis=1)[o][first]
-    over = np.all(corner == cc, axis=1)
-    i, j = i[over], j[over]
-    over = np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
+    del f2, off
+    # per axis, to keep temporaries one-dimensional: boxes overlap, and the pair is reported only
+    # in the cell holding the low corner of the overlap (so each pair once, without np.unique)
+    cs = (ix[o], iy[o], iz[o])
+    keep = np.ones(len(i), bool)
+    for ax in range(3):
+        lc, hc = np.ascontiguousarray(lo[:, ax]), np.ascontiguousarray(hi[:, ax])
+        lo_i, lo_j = lc[i], lc[j]
+        keep &= (lo_i <= hc[j]) & (lo_j <= hc[i])
+        corner = np.floor((np.maximum(lo_i, lo_j) - gmin[ax]) / h).astype(np.int64)
+        keep &= corner == cs[ax][first]
+    i, j = i[keep], j[keep]
     i, j = np.minimum(i, j), np.maximum(i, j)
-    return np.stack([i[over], j[over]], axis=1)
+    return np.stack([i, j], axis=1)
 
 
 def _seg_tri(P, Q, ps, qs, A, B, C, tol):
