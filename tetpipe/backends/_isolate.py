@@ -142,6 +142,17 @@ def _kill(proc: subprocess.Popen[bytes]) -> None:
         pass
 
 
+def _grow_pipes(*fds: int) -> None:
+    """Ask Linux for 1 MiB pipe buffers (default 64 KiB): fewer context switches per array."""
+    try:
+        import fcntl
+
+        for fd in fds:
+            fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, 1 << 20)
+    except (ImportError, AttributeError, OSError):
+        pass
+
+
 def _signal_name(rc: int) -> str:
     try:
         return signal.Signals(-rc).name
@@ -208,6 +219,7 @@ def call(
     t0 = time.perf_counter()
     p2c_r, p2c_w = os.pipe()
     c2p_r, c2p_w = os.pipe()
+    _grow_pipes(p2c_w, c2p_w)
     with tempfile.TemporaryDirectory(prefix=f"tetpipe-{backend}-") as tmp:
         log_path = Path(tmp) / "output.log"
         with open(log_path, "wb") as log:
