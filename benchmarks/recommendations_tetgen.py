@@ -124,9 +124,7 @@ def main(argv: list[str]) -> None:
             for quality in (False, True):
                 try:
                     s = mesh_stats(p, quality)
-                    row = (
-                        f"{s['tets']} | {s['min_dih']:.2f} | {s['max_dih']:.2f} | {s['ar_le_5']:.3f} | {s['steiner']}"
-                    )
+                    row = f"{s['tets']} | {s['min_dih']:.2f} | {s['max_dih']:.2f} | {s['ar_le_5']:.3f} | {s['steiner']}"
                 except tp.TetpipeError as exc:
                     row = f"failed: {str(exc).splitlines()[0][:60]} | | | |"
                 mode = "-q1.4" if quality else "-p only"

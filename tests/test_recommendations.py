@@ -317,7 +317,9 @@ def test_apply_does_not_merge_non_coplanar_or_bad_quads():
     out = R.apply(p, subdivide=False, transitions=False)
     assert out.n_facets == 6 and R.check(out).ok
     # a tetrahedron has no coplanar pair
-    tet = PLC.from_triangles(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]), [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
+    tet = PLC.from_triangles(
+        np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]), [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]]
+    )
     assert R.apply(tet, subdivide=False, transitions=False).n_facets == 4
 
 

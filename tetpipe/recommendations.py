@@ -761,7 +761,9 @@ def check(
         if repeat.any():
             why.append(f"{int(repeat.sum())} repeating a vertex")
         findings.append(
-            Finding("degenerate-facet", "error", bad, f"{len(bad)} degenerate facets ({', '.join(why)}): {_ids_text(bad)}")
+            Finding(
+                "degenerate-facet", "error", bad, f"{len(bad)} degenerate facets ({', '.join(why)}): {_ids_text(bad)}"
+            )
         )
 
     # --- topology
@@ -1141,7 +1143,10 @@ def _merge_pairs(plc: PLC, min_angle: float, max_angle: float, coplanar_tol: flo
     remove[fids[t0[q]]] = True
     remove[fids[t1[q]]] = True
     out = _replace_facets(plc, remove, [quad[q]], [plc.facet_markers[fids[t0[q]]]])
-    L.add("rec. 1", f"merged {2 * len(q)} coplanar triangles into {len(q)} quads with angles in [{min_angle:g}, {max_angle:g}]")
+    L.add(
+        "rec. 1",
+        f"merged {2 * len(q)} coplanar triangles into {len(q)} quads with angles in [{min_angle:g}, {max_angle:g}]",
+    )
     return out
 
 
@@ -1426,8 +1431,14 @@ def apply(
         If the input has validity errors (fix those first; see :func:`check`).
     """
     plc = _as_plc(obj)
-    ck = dict(min_angle=min_angle, max_angle=max_angle, coincident_tol=coincident_tol, straight_tol=straight_tol,
-              sharp_angle=sharp_angle, transition_ratio=transition_ratio)
+    ck = dict(
+        min_angle=min_angle,
+        max_angle=max_angle,
+        coincident_tol=coincident_tol,
+        straight_tol=straight_tol,
+        sharp_angle=sharp_angle,
+        transition_ratio=transition_ratio,
+    )
     L = ApplyLog(before=check(plc, **ck))
     L.before.raise_for_errors()
     diag = L.before.stats["diagonal"]
@@ -1436,7 +1447,9 @@ def apply(
     if min_edge <= 10 * coincident_tol * diag:
         from .errors import OptionError
 
-        raise OptionError(f"`min_edge` ({min_edge:g}) must be well above the near-coincidence tolerance ({coincident_tol * diag:g})")
+        raise OptionError(
+            f"`min_edge` ({min_edge:g}) must be well above the near-coincidence tolerance ({coincident_tol * diag:g})"
+        )
     out = plc
     if merge:
         out = _merge_pairs(out, min_angle, max_angle, coplanar_tol, L)
@@ -1452,7 +1465,10 @@ def apply(
                 f"{nt} triangles and {nq} quads into four",
             )
         if left:
-            L.add("rec. 3", f"{left} non-complying faces left alone (below min_edge {min_edge:.3g}, non-convex or not a single triangle/quad)")
+            L.add(
+                "rec. 3",
+                f"{left} non-complying faces left alone (below min_edge {min_edge:.3g}, non-convex or not a single triangle/quad)",
+            )
     if conform not in ("triangulate", "insert"):
         from .errors import OptionError
 
@@ -1476,7 +1492,9 @@ def apply(
     L.after = check(out, **ck)
     new_err = {f.kind for f in L.after.errors}
     if new_err:  # never hand back something less valid than what came in
-        raise GeometryError(f"apply() produced an invalid PLC ({', '.join(sorted(new_err))}); this is a bug:\n{L.after}")
+        raise GeometryError(
+            f"apply() produced an invalid PLC ({', '.join(sorted(new_err))}); this is a bug:\n{L.after}"
+        )
     v0, v1 = L.before.volume, L.after.volume
     L.add("volume", f"{v0:.12g} -> {v1:.12g} (relative change {abs(v1 - v0) / max(abs(v0), 1e-300):.2g})")
     return (out, L) if return_log else out
