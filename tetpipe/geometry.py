@@ -922,8 +922,8 @@ def klein_bottle(
     shoulder: float = 0.5,
     reach: float = 2.2,
     pierce_height: float = 1.0,
-    n_around: int = 16,
-    ds: float = 0.09,
+    n_around: int = 20,
+    ds: float = 0.08,
 ) -> Assembly:
     """A thick-walled Klein-bottle-shaped solid: the neck passes back through the body wall.
 
