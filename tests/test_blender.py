@@ -5,6 +5,7 @@ and tetpipe models written to .blend and read back unchanged."""
 from __future__ import annotations
 
 import math
+import sys
 import warnings
 
 import numpy as np
@@ -326,6 +327,14 @@ def test_vertices_moved_in_blender_are_honoured(tmp_path):
         v.co.z = 3.0  # the user stretches the cube to height 3
     back = tb.from_blend(save(tmp_path, "edited.blend"))
     assert back["cube"].volume == pytest.approx(12.0, rel=1e-12)
+
+
+def test_without_bpy_the_error_says_how_to_install(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "bpy", None)  # what `import bpy` sees where it is not installed
+    with pytest.raises(tp.OptionError, match=r"pip install tetpipe\[blender\]"):
+        tb.from_blend(tmp_path / "any.blend")
+    with pytest.raises(tp.OptionError, match="bpy"):
+        tb.to_blend(tp.geometry.MODELS["cube"](), tmp_path / "cube.blend")
 
 
 def test_bad_files(tmp_path):

@@ -56,6 +56,7 @@ import contextlib
 import json
 import math
 import os
+import sys
 import tempfile
 import warnings
 from collections.abc import Iterator, Sequence
@@ -112,11 +113,23 @@ _INSTALL_HINT = (
 
 # ---------------------------------------------------------------------------- bpy access
 def _bpy() -> Any:
-    try:
-        import bpy
-    except ImportError:
-        raise OptionError(_INSTALL_HINT) from None
-    return bpy
+    """The bpy module, imported on first use with its start-up chatter captured.
+
+    (bpy 5.0 wheels are built against numpy 1.x; under numpy 2 its audio module
+    prints an import traceback and stays off, which tetpipe does not need.)
+    """
+    mod = sys.modules.get("bpy")
+    if mod is not None:
+        return mod
+    err: ImportError | None = None
+    with _captured():
+        try:
+            import bpy  # noqa: F401
+        except ImportError as exc:
+            err = exc
+    if err is not None:
+        raise OptionError(f"{_INSTALL_HINT} ({err})") from None
+    return sys.modules["bpy"]
 
 
 @contextlib.contextmanager
@@ -137,18 +150,25 @@ def _captured() -> Iterator[list[str]]:
         return
     with tempfile.TemporaryFile() as tmp:
         try:
-            libc.fflush(None)
+            _flush(libc)
             os.dup2(tmp.fileno(), 1)
             os.dup2(tmp.fileno(), 2)
             yield out
         finally:
-            libc.fflush(None)
+            _flush(libc)
             os.dup2(saved[0], 1)
             os.dup2(saved[1], 2)
             os.close(saved[0])
             os.close(saved[1])
             tmp.seek(0)
             out.append(tmp.read().decode("utf-8", "replace"))
+
+
+def _flush(libc: Any) -> None:
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(AttributeError, OSError, ValueError):
+            stream.flush()
+    libc.fflush(None)
 
 
 def _blender_says(out: list[str]) -> str:
