@@ -309,3 +309,34 @@ def test_from_surface_names_the_defect(defect, message):
 def test_from_surface_missing_file(tmp_path):
     with pytest.raises(tp.GeometryError, match="no such file"):
         from_surface(tmp_path / "nope.stl")
+
+
+def _pair_cases():
+    box = Manifold.cube([2, 2, 2])
+    sph = Manifold.sphere(0.6, 32).translate([1, 1, 1])
+    return {
+        "stacked": [Manifold.cube([1, 1.5, 1]).translate([0.3, 0.2, 2])],
+        "cylinder-on-box": [Manifold.cylinder(1.0, 0.7, 0.7, 32).translate([1, 1, 2])],
+        "ball-in-pocket": [sph],  # the box gets the pocket below: a curved interface of many planes
+        "edge-only": [box.translate([2, 2, 0])],
+        "side-by-side": [Manifold.cube([1, 1, 1]).translate([2, 0.5, 0.5])],
+    }
+
+
+@requires_tetgen
+@pytest.mark.parametrize("case", sorted(_pair_cases()))
+def test_touching_pairs_conform(case):
+    other = _pair_cases()[case][0]
+    box = Manifold.cube([2, 2, 2])
+    if case == "ball-in-pocket":
+        box = box - other
+    a, b = Part("a", box, 1, 1), Part("b", other, 2, 2)
+    asm = Assembly([a, b])
+    mesh = _mesh(asm.to_plc())
+    want, got = asm.region_volumes(), mesh.region_volumes()
+    assert sorted(got) == [1, 2]
+    for k in want:
+        assert got[k] == pytest.approx(want[k], rel=1e-9)
+    faces, ra, rb = tet_face_pairs(mesh)
+    common = 0.5 * (a.solid.surface_area() + b.solid.surface_area() - (a.solid + b.solid).surface_area())
+    assert tri_area(mesh.points, faces[ra != rb]).sum() == pytest.approx(common, rel=1e-9, abs=1e-12)
