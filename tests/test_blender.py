@@ -272,6 +272,20 @@ def test_export_scene_writes_the_papers_poly(tmp_path):
     assert asm["Bar"].marker == 1  # numbered among the objects read: steel comes first
 
 
+@requires_tetgen
+def test_export_scene_conforming_for_touching_objects(tmp_path):
+    box("Left", 1.0, (0, 0, 0), "steel")
+    box("Right", 1.0, (1, 0, 0), "copper")  # shares the face x = 0.5 with Left
+    out = tb.export_scene(tmp_path / "touching.poly", conforming=True)
+    plc = tp.poly.read_poly(out)
+    assert plc.n_facets == 11  # 5 + 5 outer faces and ONE interface facet
+    mesh = tp.tetrahedralize(plc, backend="tetgen")
+    assert mesh.region_volumes() == pytest.approx({1: 1.0, 2: 1.0}, rel=REL)
+    areas = mesh.marker_areas()
+    assert areas[1] == pytest.approx(5.0, rel=REL) and areas[2] == pytest.approx(5.0, rel=REL)
+    assert areas[3] == pytest.approx(1.0, rel=REL)  # the Assembly's interface marker
+
+
 # ---------------------------------------------------------------------------- tetpipe -> Blender
 def _round_trip_model() -> str:
     return "turbocompressor" if "turbocompressor" in tp.geometry.MODELS else "c-magnet"
@@ -294,6 +308,10 @@ def test_model_round_trip_through_blend(tmp_path, model):
     assert back.markers() == asm.markers()
     assert back.region_volumes() == pytest.approx(asm.region_volumes(), rel=1e-9)
     assert (back.air is None) == (asm.air is None)
+    if asm.air is not None:
+        assert back.air == asm.air
+        one = tb.from_blend(path, objects=[asm.parts[0].name])
+        assert one.air is None  # the air box was sized around every part
 
     # in Blender the part surfaces are quads where triangles pairs are coplanar
     bpy.ops.wm.open_mainfile(filepath=str(path))

@@ -145,7 +145,7 @@ def _captured() -> Iterator[list[str]]:
 
         libc: Any = ctypes.CDLL(None)
         saved = (os.dup(1), os.dup(2))
-    except (OSError, AttributeError):  # pragma: no cover - no fds (embedded interpreter)
+    except (OSError, AttributeError, TypeError):  # pragma: no cover - no fds, or no C library handle
         yield out
         return
     with tempfile.TemporaryFile() as tmp:
@@ -338,7 +338,7 @@ class BlendScene:
         names = {p.name for p in parts}
         im = {k: v for k, v in self.interface_markers.items() if k[0] in names and k[1] in names}
         air = None
-        if self.air is not None and len(parts) == len(self.objects):
+        if self.air is not None:
             a = self.air
             air = Air(tuple(float(x) for x in a["margin"]), int(a["attribute"]), int(a["marker"]), a.get("max_volume"))
         return Assembly(parts, self.name, None, im, air)
@@ -782,6 +782,8 @@ def _scene(bpy: Any, obs: list[BlendObject], default_name: str) -> BlendScene:
         return BlendScene(tuple(obs), default_name)
     # the Assembly's part order (default interface markers depend on it); new objects after
     obs = sorted(obs, key=lambda o: (order.get(o.name, len(order)), o.name))
+    if air is not None and not set(order) <= {o.name for o in obs}:
+        air = None  # the box was sized around every part; a subset gets none
     return BlendScene(tuple(obs), name, im, air)
 
 
@@ -871,7 +873,8 @@ def from_blend(path: str | os.PathLike[str], objects: str | Sequence[str] | None
     Examples
     --------
     >>> import tetpipe as tp
-    >>> asm = tp.blender.from_blend("scene.blend")  # doctest: +SKIP
+    >>> from tetpipe import blender
+    >>> asm = blender.from_blend("scene.blend")  # doctest: +SKIP
     >>> mesh = tp.tetrahedralize(asm, backend="tetgen")  # doctest: +SKIP
     """
     return read_blend(path, objects, marker_by).to_assembly()
@@ -1013,7 +1016,8 @@ def to_blend(assembly: Assembly, path: str | os.PathLike[str], *, quads: bool = 
     Examples
     --------
     >>> import tetpipe as tp
-    >>> tp.blender.to_blend(tp.geometry.MODELS["c-magnet"](), "c.blend")  # doctest: +SKIP
+    >>> from tetpipe import blender
+    >>> blender.to_blend(tp.geometry.MODELS["c-magnet"](), "c.blend")  # doctest: +SKIP
     """
     bpy = _bpy()
     out = Path(path).resolve()
