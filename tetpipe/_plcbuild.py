@@ -16,6 +16,7 @@ From triangle surfaces of disjoint solids to one conforming PLC:
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -444,6 +445,17 @@ def _lift(
     return o + (q[0] * e1 + q[1] * e2) / s
 
 
+def _csr(loops: list[IntArray]) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+    """Loops as flat ids with, per flat position, the positions of the next and previous vertex."""
+    sizes = np.fromiter(map(len, loops), np.int64, len(loops))
+    flat = np.concatenate(loops).astype(np.int64)
+    offs = np.concatenate([[0], np.cumsum(sizes)])
+    loop_id = np.repeat(np.arange(len(loops)), sizes)
+    start, size = offs[loop_id], sizes[loop_id]
+    pos = np.arange(len(flat)) - start
+    return flat, offs, start + (pos + 1) % size, start + (pos - 1) % size
+
+
 def split_edges(points: FloatArray, loops: list[IntArray], tol: float) -> list[IntArray]:
     """Insert into every loop edge the loop vertices lying strictly inside it (no T-junctions).
 
@@ -456,20 +468,21 @@ def split_edges(points: FloatArray, loops: list[IntArray], tol: float) -> list[I
     """
     if not loops:
         return loops
-    sizes = np.array([len(lp) for lp in loops])
-    flat = np.concatenate(loops)
-    nxt = np.concatenate([np.roll(lp, -1) for lp in loops])
+    flat, offs, nx, _ = _csr(loops)
+    nxt = flat[nx]
     used = np.unique(flat)
     tree = cKDTree(points[used])
     pa, pb = points[flat], points[nxt]
     mid = 0.5 * (pa + pb)
-    half = 0.5 * np.linalg.norm(pb - pa, axis=1)
-    cand = tree.query_ball_point(mid, half + tol)
-    lens = np.fromiter((len(c) for c in cand), np.int64, len(cand))
-    if lens.sum() == 0:
+    rad = 0.5 * np.linalg.norm(pb - pa, axis=1) + tol
+    # the two end points are always in the ball: look closer only where there is more
+    more = np.flatnonzero(tree.query_ball_point(mid, rad, return_length=True) > 2)
+    if len(more) == 0:
         return loops
-    e_idx = np.repeat(np.arange(len(flat)), lens)
-    v = used[np.concatenate([np.asarray(c, np.int64) for c in cand if len(c)])]
+    cand = tree.query_ball_point(mid[more], rad[more])
+    lens = np.fromiter(map(len, cand), np.int64, len(cand))
+    e_idx = np.repeat(more, lens)
+    v = used[np.fromiter(itertools.chain.from_iterable(cand), np.int64, int(lens.sum()))]
     keep = (v != flat[e_idx]) & (v != nxt[e_idx])
     e_idx, v = e_idx[keep], v[keep]
     ab = pb[e_idx] - pa[e_idx]
@@ -490,9 +503,8 @@ def split_edges(points: FloatArray, loops: list[IntArray], tol: float) -> list[I
     mask = np.ones(len(new_flat), bool)
     mask[starts] = False
     new_flat[mask] = v
-    bounds = np.cumsum(np.concatenate([[0], sizes])).astype(np.int64)
-    new_bounds = bounds + np.concatenate([[0], np.cumsum(np.add.reduceat(ins_count, bounds[:-1]))])
-    return [new_flat[new_bounds[i] : new_bounds[i + 1]] for i in range(len(loops))]
+    new_offs = offs + np.concatenate([[0], np.cumsum(np.add.reduceat(ins_count, offs[:-1]))])
+    return [new_flat[new_offs[i] : new_offs[i + 1]] for i in range(len(loops))]
 
 
 def seed_inside(points: FloatArray, tris: IntArray, n_try: int = 16) -> FloatArray:
@@ -571,22 +583,21 @@ def drop_collinear(points: FloatArray, loops: list[IntArray], tol: float) -> lis
     """
     if not loops:
         return loops
-    flat = np.concatenate(loops)
-    prev = np.concatenate([np.roll(lp, 1) for lp in loops])
-    nxt = np.concatenate([np.roll(lp, -1) for lp in loops])
-    a, v, b = points[prev], points[flat], points[nxt]
+    flat, offs, nx, pv = _csr(loops)
+    a, v, b = points[flat[pv]], points[flat], points[flat[nx]]
     ab = b - a
     L2 = np.maximum((ab**2).sum(1), 1e-300)
     t = ((v - a) * ab).sum(1) / L2
     d = np.linalg.norm(a + t[:, None] * ab - v, axis=1)
     straight = (d < tol) & (t > 0) & (t < 1)
     n = len(points)
-    bad_use = np.bincount(flat[~straight], minlength=n)
-    removable = (bad_use == 0) & (np.bincount(flat, minlength=n) > 0)
-    if not np.any(removable):
+    removable = np.bincount(flat[~straight], minlength=n) == 0
+    drop = removable[flat]
+    if not np.any(drop):
         return loops
-    out = []
-    for lp in loops:
-        keep = lp[~removable[lp]]
-        out.append(keep if len(keep) >= 3 else lp)
-    return out
+    left = np.add.reduceat((~drop).astype(np.int64), offs[:-1])
+    # a loop that would keep fewer than 3 vertices keeps all of them
+    keep = ~drop | (np.repeat(left, np.diff(offs)) < 3)
+    new_flat = flat[keep]
+    new_offs = np.concatenate([[0], np.cumsum(np.add.reduceat(keep.astype(np.int64), offs[:-1]))])
+    return [new_flat[new_offs[i] : new_offs[i + 1]] for i in range(len(loops))]

@@ -372,32 +372,31 @@ class Assembly:
             air_loops = list(quads + n0)
 
         # no T-junctions: vertices on polygon edges go into those edges
-        flat_loops = [lp for f in facets for lp in f.loops]
+        flat_loops = [lp for f in facets for lp in f.loops] + air_loops
         flat_loops = _pb.drop_collinear(allpts, flat_loops, 1e-3 * tol)
         flat_loops = _pb.split_edges(allpts, flat_loops, tol)
-        k = 0
-        for f in facets:
-            f.loops = flat_loops[k : k + len(f.loops)]
-            k += len(f.loops)
 
-        markers = []
-        for f in facets:
-            if len(f.owners) == 1:
-                markers.append(self.parts[f.owners[0]].marker)
-            else:
-                markers.append(self.interface_marker(names[f.owners[0]], names[f.owners[1]]))
-        all_facets = [f.loops for f in facets] + [[q] for q in air_loops]
-        if self.air is not None:
-            markers += [self.air.marker] * 6
-        fh = [(i, tuple(h)) for i, f in enumerate(facets) for h in f.hole_points]
+        part_marker = np.array([p.marker for p in self.parts], np.int32)
+        markers = np.array(
+            [
+                part_marker[f.owners[0]]
+                if len(f.owners) == 1
+                else self.interface_marker(names[f.owners[0]], names[f.owners[1]])
+                for f in facets
+            ]
+            + [self.air.marker if self.air is not None else 0] * len(air_loops),
+            np.int32,
+        )
+        loops_per_facet = np.array([len(f.loops) for f in facets] + [1] * len(air_loops), np.int64)
+        fh_facet = np.repeat(np.arange(len(facets)), [len(f.hole_points) for f in facets])
+        fh_pts = np.array([h for f in facets for h in f.hole_points], np.float64).reshape(-1, 3)
 
-        # keep used points only
+        # flat storage; keep used points only
+        sizes = np.fromiter(map(len, flat_loops), np.int64, len(flat_loops))
+        pv = np.concatenate(flat_loops).astype(np.int64)
         used = np.zeros(len(allpts), bool)
-        for pl in all_facets:
-            for lp in pl:
-                used[lp] = True
+        used[pv] = True
         remap = np.cumsum(used) - 1
-        all_facets = [[remap[lp] for lp in pl] for pl in all_facets]
 
         regions, holes = [], []
         for p, (sp, st) in zip(self.parts, surfs):
@@ -412,11 +411,14 @@ class Assembly:
             seed = lo + 0.5 * m
             mv = -1.0 if self.air.max_volume is None else float(self.air.max_volume)
             regions.append([*seed, self.air.attribute, mv])
-        return PLC.from_facets(
-            allpts[used],
-            all_facets,
-            np.asarray(markers, np.int32),
-            facet_holes=fh,
+        return PLC(
+            points=allpts[used],
+            polygon_vertices=remap[pv],
+            polygon_offsets=np.concatenate([[0], np.cumsum(sizes)]),
+            facet_offsets=np.concatenate([[0], np.cumsum(loops_per_facet)]),
+            facet_markers=markers,
+            facet_holes=fh_pts,
+            facet_hole_facets=fh_facet,
             holes=np.asarray(holes, np.float64).reshape(-1, 3),
             regions=np.asarray(regions, np.float64).reshape(-1, 5),
             name=self.name,
