@@ -174,6 +174,32 @@ def test_subdivision_surface_modifier_is_applied(tmp_path):
     assert "non-planar-facet" in tp.recommendations.check(kept).kinds
 
 
+@requires_tetgen
+def test_ngons_stay_polygon_facets(tmp_path):
+    n, r, h = 16, 1.0, 2.0
+    me = bpy.data.meshes.new("Rod")
+    bm = bmesh.new()
+    bmesh.ops.create_cone(bm, cap_ends=True, cap_tris=False, segments=n, radius1=r, radius2=r, depth=h)
+    bm.to_mesh(me)
+    bm.free()
+    bpy.context.scene.collection.objects.link(bpy.data.objects.new("Rod", me))
+    path = save(tmp_path)
+    # the prism's volume from the float32 coordinates Blender holds: cap area (shoelace) x height
+    co = np.array([v.co[:] for v in me.vertices])
+    top = co[co[:, 2] > 0]
+    top = top[np.argsort(np.arctan2(top[:, 1], top[:, 0]))]
+    x, y = top[:, 0], top[:, 1]
+    prism = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) * np.ptp(co[:, 2])
+    assert prism == pytest.approx(0.5 * n * r * r * math.sin(2 * math.pi / n) * h, rel=1e-6)
+
+    scene = tb.read_blend(path)
+    assert sorted(scene["Rod"].polygon_sizes.tolist()) == [4] * n + [n, n]
+    for plc in (scene.to_plc(), scene.to_assembly().to_plc()):  # the paper's layout, and the Assembly's
+        assert sorted(plc.polygon_sizes.tolist()) == [4] * n + [n, n]
+        mesh = tp.tetrahedralize(plc, backend="tetgen")
+        assert mesh.volume() == pytest.approx(prism, rel=REL)
+
+
 def test_camera_and_light_are_ignored(tmp_path):
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     lamp = bpy.data.objects.new("Light", bpy.data.lights.new("Light", "POINT"))
