@@ -503,7 +503,10 @@ def from_surface(
         faces = np.asarray(faces_in, np.int64)
         label = name or "surface"
     check_surface(points, faces, label)
-    mesh = Mesh64(vert_properties=np.ascontiguousarray(points), tri_verts=np.ascontiguousarray(faces, np.uint64))
+    # fresh, writable, contiguous copies: manifold3d refuses read-only buffers
+    mesh = Mesh64(
+        vert_properties=np.array(points, np.float64, order="C"), tri_verts=np.array(faces, np.uint64, order="C")
+    )
     solid = Manifold(mesh)
     st = solid.status()
     if st != Error.NoError:
