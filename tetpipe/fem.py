@@ -107,29 +107,52 @@ def _basis_values(order: int, bary: FloatArray) -> FloatArray:
     return v
 
 
-def _barycentric_gradients(points: FloatArray, tets: IntArray) -> tuple[FloatArray, FloatArray]:
-    """Gradients of the barycentric coordinates and volumes.
+def _gradients_cm(points: FloatArray, tets: IntArray) -> tuple[FloatArray, FloatArray]:
+    """Gradients of the barycentric coordinates, component-major, and volumes.
 
     Returns
     -------
-    grads : (m, 4, 3) float64
-        ``grads[t, k]`` is grad(lam_k) on tet t (constant).
+    grads : (3, 4, m) float64
+        ``grads[x, k, t]`` is component x of grad(lam_k) on tet t (constant).
     vol : (m,) float64
         Signed volume (positive for a positively oriented tet).
     """
-    p = points[tets]
-    e1, e2, e3 = (p[:, k] - p[:, 0] for k in (1, 2, 3))
+    tt = np.ascontiguousarray(tets.T)
+    # one contiguous (4, m) array per coordinate: 1-D kernels, no (m, 3) temporaries
+    x = [np.ascontiguousarray(points[:, k])[tt] for k in range(3)]
+    e = [[x[k][i] - x[k][0] for k in range(3)] for i in (1, 2, 3)]
+
+    def cross(a: list, b: list) -> list:
+        return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
     # grad lam_1 = (e2 x e3) / det etc., det = e1 . (e2 x e3) = 6 vol
-    c1, c2, c3 = np.cross(e2, e3), np.cross(e3, e1), np.cross(e1, e2)
-    det = np.einsum("ij,ij->i", e1, c1)
-    g = np.empty((len(tets), 4, 3))
+    c = [cross(e[1], e[2]), cross(e[2], e[0]), cross(e[0], e[1])]
+    det = e[0][0] * c[0][0] + e[0][1] * c[0][1] + e[0][2] * c[0][2]
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / det
-    g[:, 1] = c1 * inv[:, None]
-    g[:, 2] = c2 * inv[:, None]
-    g[:, 3] = c3 * inv[:, None]
-    g[:, 0] = -(g[:, 1] + g[:, 2] + g[:, 3])
+    g = np.empty((3, 4, len(tets)))
+    for k in range(3):
+        for i in range(3):
+            np.multiply(c[i][k], inv, out=g[k, i + 1])
+        np.add(g[k, 1], g[k, 2], out=g[k, 0])
+        g[k, 0] += g[k, 3]
+        np.negative(g[k, 0], out=g[k, 0])
     return g, det / 6.0
+
+
+def _barycentric_gradients(points: FloatArray, tets: IntArray) -> tuple[FloatArray, FloatArray]:
+    """(m, 4, 3) gradients of the barycentric coordinates (a view) and (m,) volumes."""
+    g, vol = _gradients_cm(points, tets)
+    return g.transpose(2, 1, 0), vol
+
+
+def _check_orientation(vol: FloatArray) -> None:
+    if np.any(vol <= 0):
+        bad = np.flatnonzero(vol <= 0)
+        raise SolverError(
+            f"{len(bad)} tets are not positively oriented (first: tet {bad[0]}, volume {vol[bad[0]]:.3g}); "
+            "use TetMesh.oriented()"
+        )
 
 
 def _element_matrices(grads: FloatArray, weight: FloatArray, table: FloatArray) -> FloatArray:
@@ -273,30 +296,117 @@ def _dirichlet_values(
     return is_d, vals
 
 
-def _check_floating(mesh: TetMesh, is_d_vertex: np.ndarray, used: np.ndarray) -> None:
-    """Raise if a connected component of the tets has no Dirichlet vertex."""
-    n, tets = mesh.n_points, mesh.tets
-    # vertices 0-1, 0-2, 0-3 of each tet connect all four of them
-    rows = np.repeat(tets[:, 0], 3)
-    cols = tets[:, 1:].reshape(-1)
-    g = sp.coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(n, n)).tocsr()
-    ncomp, label = csgraph.connected_components(g, directed=False)
-    if ncomp == 1 and np.any(is_d_vertex):
-        return
+def _floating_message(
+    mesh: TetMesh, tet_dofs: IntArray, fmap: IntArray, a: sp.csr_matrix, touched: IntArray
+) -> str | None:
+    """Why the reduced system is singular, or None.
+
+    A connected component of the free dofs' graph (the sparsity pattern of `a`,
+    explicit zeros included) none of whose dofs shares a tet with a Dirichlet
+    dof (`touched`: free indices that do) has no Dirichlet data.
+    """
+    n_free = a.shape[0]
+    if n_free == 0:
+        return None
+    pattern = sp.csr_matrix((np.ones(a.nnz, np.int8), a.indices, a.indptr), shape=a.shape)
+    ncomp, label = csgraph.connected_components(pattern, directed=False)
     has_d = np.zeros(ncomp, bool)
-    has_d[label[is_d_vertex]] = True
-    comp_used = np.zeros(ncomp, bool)
-    comp_used[label[used]] = True
-    floating = np.flatnonzero(comp_used & ~has_d)
-    if len(floating):
-        tet_comp = label[tets[:, 0]]
-        bad = np.isin(tet_comp, floating)
-        regs = np.unique(mesh.tet_regions[bad]).tolist()
-        raise SolverError(
-            f"{len(floating)} of {int(comp_used.sum())} connected parts of the mesh have no Dirichlet face "
-            f"(floating: {int(bad.sum())} tets, region attribute(s) {regs}, e.g. tet {int(np.flatnonzero(bad)[0])}); "
-            "their potential is undetermined - add a Dirichlet marker on each part"
-        )
+    has_d[label[touched]] = True
+    if np.all(has_d):
+        return None
+    fl = fmap[tet_dofs]
+    ok = fl >= 0
+    bad = np.zeros(fl.shape, bool)
+    bad[ok] = ~has_d[label[fl[ok]]]
+    bad = bad.any(axis=1)
+    regs = np.unique(mesh.tet_regions[bad]).tolist()
+    first = int(np.flatnonzero(bad)[0])
+    return (
+        f"{int((~has_d).sum())} of {ncomp} connected parts of the mesh's free dofs have no Dirichlet face "
+        f"(floating: {int(bad.sum())} tets, region attribute(s) {regs}, e.g. tet {first}); "
+        "their potential is undetermined - add a Dirichlet marker on each part"
+    )
+
+
+def _assemble_p1(
+    points: FloatArray, tets: IntArray, eps: FloatArray, fmap: IntArray, is_d: np.ndarray, g: FloatArray
+) -> tuple[sp.csr_matrix, FloatArray]:
+    """Reduced P1 stiffness matrix (n_free, n_free) and right-hand side (n_free,), edge by edge.
+
+    Each tet adds ``w (grad lam_i . grad lam_j)`` (``w = eps vol``) to each of its
+    6 edges and ``w |grad lam_i|^2`` to the diagonal.  Only the upper triangle (6
+    triplets per tet, not 16) goes through ``coo -> csr``; the summed triangle is
+    then mirrored, much cheaper than converting all 16 triplets per tet.
+    Dirichlet columns go to the right-hand side, ``b_i = -sum_j K_ij g_j``.
+    """
+    gr, vol = _gradients_cm(points, tets)
+    _check_orientation(vol)
+    wt = eps * vol
+    n_free = int(fmap.max()) + 1 if len(fmap) else 0
+    tt = tets.T
+    fl = fmap[tt]  # (4, m) free index or -1
+    dl = is_d[tt]
+    gd = np.where(is_d, g, 0.0)[tt]
+    diag = np.zeros(n_free)
+    b = np.zeros(n_free)
+    for i in range(4):
+        dii = (gr[0, i] * gr[0, i] + gr[1, i] * gr[1, i] + gr[2, i] * gr[2, i]) * wt
+        f = fl[i] >= 0
+        diag += np.bincount(fl[i][f], weights=dii[f], minlength=n_free)
+    rows, cols, vals = [], [], []
+    for i, j in TET_EDGES:
+        kij = (gr[0, i] * gr[0, j] + gr[1, i] * gr[1, j] + gr[2, i] * gr[2, j]) * wt
+        fi, fj = fl[i], fl[j]
+        both = (fi >= 0) & (fj >= 0)
+        rows.append(np.minimum(fi[both], fj[both]))
+        cols.append(np.maximum(fi[both], fj[both]))
+        vals.append(kij[both])
+        s = (fi >= 0) & dl[j]
+        b -= np.bincount(fi[s], weights=kij[s] * gd[j][s], minlength=n_free)
+        s = (fj >= 0) & dl[i]
+        b -= np.bincount(fj[s], weights=kij[s] * gd[i][s], minlength=n_free)
+    upper = (
+        sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_free, n_free))
+        .tocsr()
+        .tocoo()
+    )
+    ar = np.arange(n_free, dtype=upper.row.dtype)
+    a = sp.coo_matrix(
+        (
+            np.concatenate([upper.data, upper.data, diag]),
+            (np.concatenate([upper.row, upper.col, ar]), np.concatenate([upper.col, upper.row, ar])),
+        ),
+        shape=(n_free, n_free),
+    ).tocsr()
+    return a, b
+
+
+def _assemble_general(
+    points: FloatArray,
+    tets: IntArray,
+    tet_dofs: IntArray,
+    order: int,
+    eps: FloatArray,
+    fmap: IntArray,
+    is_d: np.ndarray,
+    g: FloatArray,
+) -> tuple[sp.csr_matrix, FloatArray]:
+    """Reduced stiffness matrix and right-hand side from full (m, nb, nb) element matrices (any order)."""
+    grads, vol = _barycentric_gradients(points, tets)
+    _check_orientation(vol)
+    n_free = int(fmap.max()) + 1 if len(fmap) else 0
+    ke = _element_matrices(grads, eps * vol, _stiffness_table(order))
+    nb = tet_dofs.shape[1]
+    fl = fmap[tet_dofs]  # (m, nb) free index or -1
+    r = np.repeat(fl, nb, axis=1).reshape(-1)
+    c = np.tile(fl, (1, nb)).reshape(-1)
+    keep = (r >= 0) & (c >= 0)
+    a = sp.coo_matrix((ke.reshape(-1)[keep], (r[keep], c[keep])), shape=(n_free, n_free)).tocsr()
+    gl = np.where(is_d, g, 0.0)[tet_dofs]
+    contrib = -np.einsum("mij,mj->mi", ke, gl)
+    rows_f = fl >= 0
+    b = np.bincount(fl[rows_f], weights=contrib[rows_f], minlength=n_free)
+    return a, b
 
 
 # ---------------------------------------------------------------------------------------
@@ -387,7 +497,6 @@ def solve_laplace(
     is_d, g = _dirichlet_values(mesh, dirichlet, order, edges, dof_points, n_dofs)
     used = np.zeros(n, bool)
     used[tets.reshape(-1)] = True
-    _check_floating(mesh, is_d[:n], used)
     used_dof = np.zeros(n_dofs, bool)
     used_dof[:n] = used
     used_dof[n:] = True
@@ -399,29 +508,18 @@ def solve_laplace(
 
     # ---- assembly with elimination of the Dirichlet dofs (symmetric: K_II u_I = -K_ID g_D)
     t0 = time.perf_counter()
-    grads, vol = _barycentric_gradients(points, tets)
-    if np.any(vol <= 0):
-        bad = np.flatnonzero(vol <= 0)
-        raise SolverError(
-            f"{len(bad)} tets are not positively oriented (first: tet {bad[0]}, volume {vol[bad[0]]:.3g}); "
-            "use TetMesh.oriented()"
-        )
-    ke = _element_matrices(grads, eps * vol, _stiffness_table(order))
-    nb = tet_dofs.shape[1]
     idx_t = np.int32 if n_dofs < 2**31 - 1 else np.int64
-    fl = fmap.astype(idx_t)[tet_dofs]  # (m, nb) free index or -1
-    r = np.repeat(fl, nb, axis=1).reshape(-1)
-    c = np.tile(fl, (1, nb)).reshape(-1)
-    data = ke.reshape(-1)
-    keep = (r >= 0) & (c >= 0)
-    a = sp.coo_matrix((data[keep], (r[keep], c[keep])), shape=(n_free, n_free)).tocsr()
-    # right-hand side: -sum over free rows of K_rc g_c for Dirichlet columns c
-    gl = g[tet_dofs]  # (m, nb), zero at free dofs
-    dl = is_d[tet_dofs]
-    contrib = -np.einsum("mij,mj->mi", ke, np.where(dl, gl, 0.0))
-    rows_f = fl >= 0
-    b = np.bincount(fl[rows_f], weights=contrib[rows_f], minlength=n_free)
-    del r, c, data, keep
+    fmap_t = fmap.astype(idx_t)
+    if order == 1:
+        a, b = _assemble_p1(points, tets, eps, fmap_t, is_d, g)
+    else:
+        a, b = _assemble_general(points, tets, tet_dofs, order, eps, fmap_t, is_d, g)
+    # a part of the mesh whose tets touch no Dirichlet dof makes the system singular
+    touched_tets = is_d[tet_dofs].any(axis=1)
+    tf = fmap_t[tet_dofs[touched_tets]].reshape(-1)
+    why = _floating_message(mesh, tet_dofs, fmap_t, a, tf[tf >= 0])
+    if why is not None:
+        raise SolverError(why)
     seconds["assemble"] = time.perf_counter() - t0
 
     # ---- solve
@@ -436,7 +534,7 @@ def solve_laplace(
     elif method == "direct":
         x = spla.spsolve(a.tocsc(), b, permc_spec="MMD_AT_PLUS_A")
     else:
-        ml = pyamg.smoothed_aggregation_solver(a, symmetry="hermitian", max_coarse=500)
+        ml = pyamg.smoothed_aggregation_solver(a, symmetry="hermitian")
         prec = ml.aspreconditioner(cycle="V")
         seconds["setup"] = time.perf_counter() - t0
         t0 = time.perf_counter()
