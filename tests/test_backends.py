@@ -20,6 +20,12 @@ BACKENDS = tp.backends.available()
 IN_PROCESS = [b for b in ("tetgen-lib", "pytetwild") if b in BACKENDS]
 EXACT = {"tetgen", "tetgen-lib"}
 
+
+def _exact(backend: str, mesh: tp.TetMesh) -> bool:
+    """Boundary-conforming backends (no fTetWild-style envelope) are exact up to round-off."""
+    return backend in EXACT or "envelope" not in mesh.info
+
+
 SHAPES = {
     "cube": lambda: box(),
     "hollow": lambda: nested_boxes(hole=True, regions=False),
@@ -42,7 +48,7 @@ def mesh_of(backend: str, shape: str) -> tp.TetMesh:
 
 def _tol(backend: str, mesh: tp.TetMesh, area: float, volume: float) -> float:
     """Relative volume tolerance: round-off, or the envelope bound (area x envelope)."""
-    if backend in EXACT:
+    if _exact(backend, mesh):
         return 1e-12
     return area * mesh.info["envelope"] / volume
 
@@ -52,7 +58,7 @@ def _face_centroids(mesh: tp.TetMesh, marker: int) -> np.ndarray:
 
 
 def _geom_tol(backend: str, mesh: tp.TetMesh) -> float:
-    return 1e-12 if backend in EXACT else 1.5 * mesh.info["envelope"]
+    return 1e-12 if _exact(backend, mesh) else 1.5 * mesh.info["envelope"]
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -71,7 +77,7 @@ def test_cube_volume_and_marker(backend):
     assert mesh.volume() == pytest.approx(1.0, rel=_tol(backend, mesh, 6.0, 1.0))
     assert mesh.markers.tolist() == [1]
     assert mesh.regions.tolist() == [0]
-    assert mesh.marker_areas()[1] == pytest.approx(6.0, rel=1e-9 if backend in EXACT else 1e-2)
+    assert mesh.marker_areas()[1] == pytest.approx(6.0, rel=1e-9 if _exact(backend, mesh) else 1e-2)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -89,7 +95,7 @@ def test_hollow_box_cavity_removed_and_markers_on_their_shells(backend):
     r2 = np.abs(_face_centroids(mesh, 2) - 2.0).max(axis=1)
     assert np.all(np.abs(r1 - 2.0) <= t) and np.all(np.abs(r2 - 1.0) <= t)
     areas = mesh.marker_areas()
-    rel = 1e-9 if backend in EXACT else 1e-2
+    rel = 1e-9 if _exact(backend, mesh) else 1e-2
     assert areas[1] == pytest.approx(96.0, rel=rel) and areas[2] == pytest.approx(24.0, rel=rel)
 
 
@@ -110,7 +116,7 @@ def test_two_regions_mean_the_same(backend):
     assert np.all(_face_centroids(mesh, 1)[:, 0] <= 1.0 + t)
     assert np.all(_face_centroids(mesh, 2)[:, 0] >= 1.0 - t)
     areas = mesh.marker_areas()
-    rel = 1e-9 if backend in EXACT else 2e-2
+    rel = 1e-9 if _exact(backend, mesh) else 2e-2
     assert areas[1] == pytest.approx(5.0, rel=rel)
     assert areas[2] == pytest.approx(5.0, rel=rel)
     assert areas[3] == pytest.approx(1.0, rel=rel)
@@ -122,7 +128,7 @@ def test_backends_agree_on_region_volumes():
         assert sorted(v) == [1, 2], b
     ref = vols[BACKENDS[0]]
     for b, v in vols.items():
-        tol = 1e-12 if b in EXACT else _tol(b, mesh_of(b, "two-region"), 6.0, 1.0)
+        tol = _tol(b, mesh_of(b, "two-region"), 6.0, 1.0)
         for r in (1, 2):
             assert v[r] == pytest.approx(ref[r], rel=tol + 1e-12)
 

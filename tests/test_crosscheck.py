@@ -43,10 +43,10 @@ def test_crosscheck_two_regions(cc_two):
     assert set(cc_two.results) == set(BACKENDS)
     assert cc_two.exact.valid
     assert cc_two.passed, cc_two.failures
-    for name, r in cc_two.results.items():
+    for r in cc_two.results.values():
         assert r.ok and r.n_tets > 0 and r.seconds > 0
         assert sorted(r.region_volumes) == [1, 2]
-        if name in ("tetgen", "tetgen-lib"):  # exact up to round-off
+        if "envelope" not in r.mesh.info:  # boundary-conforming: exact up to round-off
             assert r.volume_error < 1e-12 and max(r.region_errors.values()) < 1e-12
             assert r.hausdorff < 1e-12
             assert max(r.marker_errors.values()) < 1e-12

@@ -18,7 +18,7 @@ and reports, side by side:
 ``str()`` gives a table, :meth:`CrossCheck.to_dict` plain data, and
 :attr:`CrossCheck.passed` the verdict against tolerances the caller can set.
 Default tolerances: round-off (1e-9) for the exact backends (``tetgen``,
-``tetgen-lib``); for envelope backends (``pytetwild``) the envelope's own
+``tetgen-lib``, and any backend whose ``info`` reports no ``envelope``); for envelope backends (``pytetwild``) the envelope's own
 bound -- volume within ``area x envelope`` per region, Hausdorff within
 ``2 x epsilon`` -- and 5 % on marker areas (fTetWild does not keep facet
 borders exactly).
@@ -273,7 +273,8 @@ def _measure(
     # tolerances
     eps = mesh.info.get("options", {}).get("epsilon", 1e-3) if isinstance(mesh.info.get("options"), dict) else 1e-3
     envelope = float(mesh.info.get("envelope", eps * exact.diagonal))
-    exact_backend = name in EXACT_BACKENDS
+    # boundary-conforming backends report no envelope: judged at round-off
+    exact_backend = name in EXACT_BACKENDS or "envelope" not in mesh.info
 
     def pick(key: str, auto_exact: float, auto_env: float) -> float:
         v = tol.get(key, "auto")
