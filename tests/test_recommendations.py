@@ -89,6 +89,14 @@ def test_region_interface_is_not_non_manifold():
     assert r.volume == pytest.approx(2.0)
 
 
+def test_nested_interface_is_not_judged_for_orientation():
+    # a small cube inside a big one (two regions): the inner surface is an interface, wound either way
+    for quads in (CUBE_QUADS, CUBE_QUADS[:, ::-1]):
+        r = R.check(merge(cube(), cube(offset=(0.5, 0.5, 0.5), scale=0.5, quads=quads)))
+        assert r.ok, str(r)
+        assert r.volume == pytest.approx(8.0)  # the inner cube is inside, not added
+
+
 def test_facet_with_hole_and_tunnel_is_clean():
     # a 3 x 3 x 1 slab with a square through-hole: top and bottom facets carry an inner polygon
     o = [[0, 0], [3, 0], [3, 3], [0, 3]]
@@ -150,32 +158,44 @@ def test_open_edges():
         r.raise_for_errors()
 
 
-def test_non_manifold_edge_between_cubes_touching_along_an_edge():
-    a = cube()
-    b = cube(offset=(2, 2, 0))  # shares the edge x = y = 2 with `a` (vertices duplicated, then merged)
-    m = merge(a, b)
-    # weld the duplicated vertices of the common edge
+def edge_touching_cubes() -> PLC:
+    """Two cubes sharing only the edge x = y = 2 (welded vertices)."""
+    m = merge(cube(), cube(offset=(2, 2, 0)))
     pts, pv = m.points, m.polygon_vertices.copy()
     for i in range(8, 16):
         j = np.flatnonzero(np.all(np.isclose(pts[:8], pts[i]), axis=1))
         if len(j):
             pv[pv == i] = j[0]
-    plc = m.replace(polygon_vertices=pv)
     used = np.unique(pv)
-    keep = np.zeros(len(pts), int) - 1
-    keep[used] = np.arange(len(used))
-    plc = PLC.from_polygons(pts[used], [keep[plc.polygon(i)] for i in range(plc.n_polygons)])
-    r = R.check(plc)
-    assert "non-manifold-edge" in r, str(r)
-    assert r["non-manifold-edge"].ids.shape == (1, 2)
-    assert "open-edge" not in r
+    new = np.zeros(len(pts), int) - 1
+    new[used] = np.arange(len(used))
+    plc = m.replace(polygon_vertices=pv)
+    return PLC.from_polygons(pts[used], [new[plc.polygon(i)] for i in range(plc.n_polygons)])
+
+
+def test_edge_contact_between_cubes_is_a_warning():
+    r = R.check(edge_touching_cubes())
+    assert r.errors == (), str(r)
+    assert r.kinds == {"edge-contact"}
+    assert r["edge-contact"].ids.shape == (1, 2) and r["edge-contact"].severity == "warning"
+    assert r.volume == pytest.approx(16.0)
+
+
+def test_non_manifold_edge_fin_inside():
+    # a fin from the cube's edge x = y = 2 into its inside: the inside meets itself across that edge
+    pts = np.concatenate([CUBE_PTS, [[1, 1, 0], [1, 1, 2]]])
+    polys = CUBE_QUADS.tolist() + [[0, 4, 9, 8]]
+    r = R.check(PLC.from_polygons(pts, polys))
+    assert "non-manifold-edge" in r and r["non-manifold-edge"].severity == "error"
+    assert r["non-manifold-edge"].ids.tolist() == [[0, 4]]
+    assert "open-edge" in r and "dangling-facet" not in r  # the fin lies inside the region
 
 
 def test_dangling_fin_outside():
     pts = np.concatenate([CUBE_PTS, [[3, 2, 0], [3, 2, 2]]])  # a fin continuing face x=2 beyond the edge
     polys = CUBE_QUADS.tolist() + [[0, 8, 9, 4]]
     r = R.check(PLC.from_polygons(pts, polys))
-    assert {"dangling-facet", "non-manifold-edge", "open-edge"} <= r.kinds
+    assert {"dangling-facet", "edge-contact", "open-edge"} <= r.kinds and "non-manifold-edge" not in r
     assert r["dangling-facet"].ids.tolist() == [6]
 
 

@@ -26,13 +26,20 @@ negative volume faces the outside.  Then
 * an edge with one triangle is **open**;
 * an edge with three or more triangles is fine when every wedge around it
   belongs to a different shell (an interface meeting the boundary: regions A, B
-  and the outside), and **non-manifold** when a shell meets itself across the
-  edge (two solids touching along an edge, a fin on a face);
-* a facet both of whose sides face the outside shell is **dangling** (it bounds
-  no region);
-* a facet on the outside shell is **inverted** when its normal points inwards;
-  a surface with both kinds is **inconsistently oriented**.  Interface facets
-  between two regions have no preferred orientation and are not judged.
+  and the outside);
+* it is **non-manifold** (an error) when an inner shell - the volume of a
+  region - meets itself across the edge: a fin or sheet sticking into it;
+* it is an **edge contact** (a warning) when the outside shell of a piece meets
+  itself there: two solids touching only along the edge.  TetGen meshes that
+  and ``Assembly.to_plc()`` produces it for parts that touch along an edge;
+* a piece lying inside another piece's volume (a winding-number test on one
+  of its points) is *nested*: its outside faces a region, not the void;
+* a facet of a top-level piece both of whose sides face the outside shell is
+  **dangling** (it bounds no region);
+* a facet on the outside shell of a top-level piece is **inverted** when its
+  normal points inwards; a surface with both kinds is **inconsistently
+  oriented**.  Interface facets between two regions and nested pieces have no
+  preferred orientation and are not judged.
 
 Orientation findings are warnings: TetGen reads facets without orientation and
 its tetrahedra are positively oriented either way; they matter to consumers that
@@ -82,7 +89,14 @@ ERROR_KINDS = (
     "self-intersection",
 )
 #: finding kinds that are advice (the paper's recommendations, orientation, planarity)
-WARNING_KINDS = ("inverted-orientation", "inconsistent-orientation", "non-planar-facet", "angle", "sparse-transition")
+WARNING_KINDS = (
+    "edge-contact",
+    "inverted-orientation",
+    "inconsistent-orientation",
+    "non-planar-facet",
+    "angle",
+    "sparse-transition",
+)
 
 
 # ---------------------------------------------------------------------------- report
@@ -132,8 +146,8 @@ class Report:
     findings : tuple of Finding
         Errors first.
     volume : float
-        Volume enclosed by the outer boundary of each connected surface piece,
-        independent of facet orientation (nan if it could not be computed).
+        Volume enclosed by the outer boundary of each top-level (not nested)
+        connected surface piece, independent of facet orientation.
     signed_volume : float
         Sum of ``det[a, b, c] / 6`` over all facet triangles as wound (Eq. 1);
         equals `volume` for an outward-oriented single solid.
@@ -380,6 +394,53 @@ def _surface(plc: PLC) -> _Surface:
         tri_comp=tri_comp,
         outer_shell=outer_shell,
     )
+
+
+def _nested_components(S: _Surface) -> np.ndarray:
+    """(c,) bool: surface pieces lying inside another piece's volume (their outside faces a region).
+
+    Each piece's triangles are oriented towards its outside shell and the
+    generalized winding number (sum of solid angles, Van Oosterom-Strackee) of
+    a point on every other piece is taken against it.
+    """
+    n_comp = len(S.outer_shell)
+    nested = np.zeros(n_comp, bool)
+    if n_comp < 2:
+        return nested
+    outer = S.outer_shell[S.tri_comp]
+    plus_out = S.side_shell[0::2] == outer
+    minus_out = S.side_shell[1::2] == outer
+    sgn = np.where(plus_out & ~minus_out, 1.0, np.where(minus_out & ~plus_out, -1.0, 0.0))
+    # a test point on each piece: the centroid of its largest triangle
+    o = np.lexsort((-S.dbl_area, S.tri_comp))
+    first = o[np.concatenate([[True], S.tri_comp[o][1:] != S.tri_comp[o][:-1]])]
+    q = S.points[S.tris[first]].mean(axis=1)  # (c, 3), piece order = S.tri_comp[first] = 0..c-1
+    V = S.points[S.tris]
+    lo = np.full((n_comp, 3), np.inf)
+    hi = np.full((n_comp, 3), -np.inf)
+    np.minimum.at(lo, S.tri_comp, V.min(axis=1))
+    np.maximum.at(hi, S.tri_comp, V.max(axis=1))
+    order = np.argsort(S.tri_comp, kind="stable")
+    starts = np.searchsorted(S.tri_comp[order], np.arange(n_comp + 1))
+    for d in range(n_comp):
+        inside = np.flatnonzero(np.all((q >= lo[d]) & (q <= hi[d]), axis=1))
+        inside = inside[inside != d]
+        if len(inside) == 0:
+            continue
+        tri = order[starts[d] : starts[d + 1]]
+        for c in inside.tolist():
+            a, b, cc = (V[tri, k] - q[c] for k in range(3))
+            la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, cc))
+            num = np.einsum("ij,ij->i", a, np.cross(b, cc))
+            den = (
+                la * lb * lc
+                + np.einsum("ij,ij->i", a, b) * lc
+                + np.einsum("ij,ij->i", a, cc) * lb
+                + np.einsum("ij,ij->i", b, cc) * la
+            )
+            w = np.sum(sgn[tri] * 2.0 * np.arctan2(num, den)) / (4.0 * np.pi)
+            nested[c] |= w > 0.5
+    return nested
 
 
 # ---------------------------------------------------------------------------- self-intersection
@@ -778,31 +839,54 @@ def check(
                 "edge",
             )
         )
+    t = len(S.tris)
+    nested = _nested_components(S)
     multi = np.flatnonzero(S.edge_count >= 3)
     if len(multi):
         gid = np.repeat(np.arange(len(S.edges)), S.edge_count)  # edge of each sorted slot
-        slot = np.isin(gid, multi)
-        key = np.unique(gid[slot] * (S.side_shell.max() + 1) + S.wedge_shell[slot])
-        distinct = np.bincount(key // (S.side_shell.max() + 1), minlength=len(S.edges))
-        nm = multi[distinct[multi] < S.edge_count[multi]]
-        if len(nm):
-            e = S.edges[nm]
+        slot = np.flatnonzero(np.isin(gid, multi))
+        m = S.side_shell.max() + 1
+        key, cnt = np.unique(gid[slot] * m + S.wedge_shell[slot], return_counts=True)
+        twice = cnt > 1
+        e_of, sh_of = key // m, key % m
+        # which piece each repeated shell bounds: the triangle after the slot
+        shell_piece = np.zeros(m, np.int64)
+        shell_piece[S.side_shell] = np.repeat(S.tri_comp, 2)
+        is_outer = S.outer_shell[shell_piece[sh_of]] == sh_of
+        bad_e = np.unique(e_of[twice & ~is_outer])
+        touch_e = np.setdiff1d(np.unique(e_of[twice & is_outer]), bad_e)
+        if len(bad_e):
+            e = S.edges[bad_e]
             findings.append(
                 Finding(
                     "non-manifold-edge",
                     "error",
                     e,
-                    f"{len(nm)} edges where one volume touches itself across the edge (not a region interface): {_ids_text(e)}",
+                    f"{len(bad_e)} edges where a volume touches itself from the inside (a fin or sheet into it, "
+                    f"not a region interface): {_ids_text(e)}",
                     "edge",
-                    values=S.edge_count[nm].astype(np.float64),
+                    values=S.edge_count[bad_e].astype(np.float64),
                 )
             )
-    t = len(S.tris)
+        if len(touch_e):
+            e = S.edges[touch_e]
+            findings.append(
+                Finding(
+                    "edge-contact",
+                    "warning",
+                    e,
+                    f"{len(touch_e)} edges where two volumes meet only along the edge (non-manifold, "
+                    f"though TetGen meshes it): {_ids_text(e)}",
+                    "edge",
+                    values=S.edge_count[touch_e].astype(np.float64),
+                )
+            )
     if t:
         outer = S.outer_shell[S.tri_comp]
+        top = ~nested[S.tri_comp]  # pieces whose outside is the outside of everything
         plus_out = S.side_shell[0::2] == outer
         minus_out = S.side_shell[1::2] == outer
-        dangling = plus_out & minus_out
+        dangling = plus_out & minus_out & top
         df = np.unique(S.tri_facet[dangling])
         if len(df):
             findings.append(
@@ -813,9 +897,11 @@ def check(
                     f"{len(df)} facets bound no region (both sides face the outside): {_ids_text(df)}",
                 )
             )
+        # orientation is judged on top-level pieces only: a nested piece (an interface sphere,
+        # a cavity) has no preferred winding
         area = S.dbl_area / 2.0
-        good = plus_out & ~minus_out
-        wrong = minus_out & ~plus_out
+        good = plus_out & ~minus_out & top
+        wrong = minus_out & ~plus_out & top
         a_good = np.bincount(S.tri_comp, area * good, minlength=len(S.outer_shell))
         a_wrong = np.bincount(S.tri_comp, area * wrong, minlength=len(S.outer_shell))
         inverted_comp = (a_wrong > 0) & (a_good == 0)
@@ -843,7 +929,7 @@ def check(
                     f"{len(mix_f)} facets are wound against their neighbours on the boundary: {_ids_text(mix_f)}",
                 )
             )
-        volume = float(-S.shell_volume[S.outer_shell].sum())
+        volume = float(-S.shell_volume[S.outer_shell[~nested]].sum())
         a, b, c = S.points[S.tris[:, 0]], S.points[S.tris[:, 1]], S.points[S.tris[:, 2]]
         signed = float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
     else:
