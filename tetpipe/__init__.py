@@ -47,10 +47,28 @@ __all__ = [
 
 # Submodules with heavier imports load on first attribute access, so that
 # `import tetpipe` stays fast (manifold3d, scipy, matplotlib are not touched).
-_LAZY = {"geometry", "quality", "fem", "study", "recommendations", "backends", "formats", "plot", "validate"}
+_LAZY = {
+    "geometry", "quality", "fem", "study", "recommendations", "backends", "formats", "plot", "validate",
+    "blender", "parallel", "cli", "demo", "report", "render",
+}
+#: public names that live in a lazily imported submodule: name -> (module, attribute).
+#: A module never shares its name with a public function here: importing
+#: ``tetpipe.<module>`` rebinds that name on the package.
+_LAZY_ATTRS = {
+    "Part": ("geometry", "Part"),
+    "Assembly": ("geometry", "Assembly"),
+    "MODELS": ("geometry", "MODELS"),
+    "from_surface": ("geometry", "from_surface"),
+    "crosscheck": ("crosscheck", "crosscheck"),
+    "optimize": ("optimize", "optimize"),
+    "sweep": ("parallel", "sweep"),
+}
 
 
 def __getattr__(name: str) -> Any:
+    if name in _LAZY_ATTRS:
+        mod, attr = _LAZY_ATTRS[name]
+        return getattr(importlib.import_module(f".{mod}", __name__), attr)
     if name in _LAZY:
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'tetpipe' has no attribute {name!r}")
