@@ -171,8 +171,10 @@ def _flush(libc: Any) -> None:
     libc.fflush(None)
 
 
-def _blender_says(out: list[str]) -> str:
-    text = "".join(out).strip()
+def _blender_says(out: list[str], known: str = "") -> str:
+    """What Blender printed, for an error message (lines already in `known` left out)."""
+    lines = [ln for ln in "".join(out).strip().splitlines() if ln.strip() and ln.strip() not in known]
+    text = "\n".join(lines)
     return f"\n--- Blender output ---\n{text[-2000:]}" if text else ""
 
 
@@ -831,14 +833,14 @@ def read_blend(path: str | os.PathLike[str], objects: str | Sequence[str] | None
             "read_blend/from_blend would replace the file open in this Blender; "
             "use tetpipe.blender.from_scene() on the open scene instead"
         )
+    failure = None
     with _captured() as out:
         try:
             bpy.ops.wm.open_mainfile(filepath=str(p.resolve()), load_ui=False, use_scripts=False)
-            ok = None
         except RuntimeError as exc:
-            ok = str(exc).strip()
-    if ok is not None:
-        raise GeometryError(f"{p}: Blender cannot read it as a .blend file ({ok}){_blender_says(out)}")
+            failure = str(exc).strip()
+    if failure is not None:
+        raise GeometryError(f"{p}: Blender cannot read it as a .blend file ({failure}){_blender_says(out, failure)}")
     return _scene(bpy, _walk(bpy, objects, marker_by, str(p)), p.stem)
 
 
@@ -1078,15 +1080,14 @@ def to_blend(assembly: Assembly, path: str | os.PathLike[str], *, quads: bool = 
                 "air": air,
             }
         )
-        out.parent.mkdir(parents=True, exist_ok=True)
         with _captured() as said:
             try:
                 bpy.data.libraries.write(str(out), {scene}, fake_user=False)
                 err = None
             except (OSError, RuntimeError) as exc:
-                err = str(exc)
+                err = str(exc).strip()
         if err is not None:
-            raise GeometryError(f"{out}: Blender cannot write the file ({err}){_blender_says(said)}")
+            raise GeometryError(f"{out}: Blender cannot write the file ({err}){_blender_says(said, err)}")
     finally:
         for kind in ("scenes", "objects", "meshes", "materials"):
             coll = getattr(bpy.data, kind)
