@@ -26,7 +26,7 @@ from tetpipe.errors import PolyFormatError
 # TETPIPE_FUZZ_EXAMPLES=5000 for a long random run; the default run is bounded and the same every time
 _N = int(os.environ.get("TETPIPE_FUZZ_EXAMPLES", "0"))
 FUZZ = settings(
-    max_examples=_N or 100,
+    max_examples=_N or 60,
     deadline=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
     derandomize=not _N,

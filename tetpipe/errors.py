@@ -14,6 +14,7 @@ __all__ = [
     "OpenSurfaceError",
     "ScaleError",
     "NestedShellError",
+    "IntersectionError",
     "PolyFormatError",
     "MeshError",
     "OptionError",
@@ -72,6 +73,10 @@ class NestedShellError(_LocatedGeometryError):
 
     Meshing would silently fill the cavity; ``facets`` lists the inner shell's facets.
     """
+
+
+class IntersectionError(_LocatedGeometryError):
+    """Facets intersect away from shared edges and vertices (overlapping or self-intersecting solids)."""
 
 
 class PolyFormatError(TetpipeError, ValueError):
