@@ -161,3 +161,24 @@ def test_switch_building():
     assert tg.build_switches(plc, radius_edge=1.2, min_dihedral=18) == "pq1.2/18aAzQ"
     assert tg.build_switches(None, max_volume=1e-3, quality=False, verbose=True) == "pa0.001zV"
     assert os.path.basename(tg.executable() or "") == "tetgen"
+
+
+def test_check_rejects_self_intersection_before_tetgen(monkeypatch):
+    a = box((0, 0, 0), (2, 2, 2))
+    b = box((1, 1, 1), (3, 3, 3))
+    plc = tp.PLC.from_triangles(np.vstack([a.points, b.points]), np.vstack([a.polygons_of_size(4)[0], b.polygons_of_size(4)[0] + 8]))
+    monkeypatch.setenv("TETPIPE_TETGEN", "/bin/false")  # TetGen must never be run
+    with pytest.raises(GeometryError, match="intersect"):
+        tp.tetrahedralize(plc)
+
+
+def test_check_is_cached_per_plc(monkeypatch):
+    from tetpipe import recommendations
+
+    calls = []
+    real = recommendations.check
+    monkeypatch.setattr(recommendations, "check", lambda plc, **kw: calls.append(1) or real(plc, **kw))
+    plc = box()
+    tp.tetrahedralize(plc)
+    tp.tetrahedralize(plc, max_volume=0.1)
+    assert len(calls) == 1

@@ -307,7 +307,21 @@ class Assembly:
         return f"Assembly({self.name!r}, parts={[p.name for p in self.parts]}{air})"
 
     # ------------------------------------------------------------------ the PLC
-    def to_plc(self) -> PLC:
+    def to_plc(self, check: bool = True) -> PLC:
+        """One conforming multi-region PLC of all parts (and the air box).
+
+        With `check` (default) the PLC goes through
+        :func:`tetpipe.recommendations.ensure_valid`: validity errors raise a
+        :class:`GeometryError`, recommendation findings are emitted as warnings.
+        """
+        plc = self._build_plc()
+        if check:
+            from . import recommendations
+
+            recommendations.ensure_valid(plc, stacklevel=3)
+        return plc
+
+    def _build_plc(self) -> PLC:
         """One conforming multi-region PLC of all parts (and the air box).
 
         Returns

@@ -1584,3 +1584,39 @@ def apply(
     v0, v1 = L.before.volume, L.after.volume
     L.add("volume", f"{v0:.12g} -> {v1:.12g} (relative change {abs(v1 - v0) / max(abs(v0), 1e-300):.2g})")
     return (out, L) if return_log else out
+
+
+# ---------------------------------------------------------------------------- the pre-meshing hook
+import weakref  # noqa: E402
+
+#: reports of PLCs already checked (PLCs are immutable, so a report stays true)
+_CHECKED: weakref.WeakKeyDictionary[PLC, Report] = weakref.WeakKeyDictionary()
+
+#: above this many triangles the (slow) self-intersection test is skipped by the hook
+HOOK_SELF_INTERSECTION_MAX_TRIANGLES = 200_000
+
+
+def ensure_valid(plc: PLC, *, stacklevel: int = 3) -> Report:
+    """Run :func:`check` on `plc` once: raise its errors, emit its warnings.
+
+    This is what ``tp.tetrahedralize(..., check=True)`` and ``Assembly.to_plc()``
+    call before any backend sees the PLC.  The report is cached on the (immutable)
+    PLC, so meshing it again costs nothing.  Surfaces of more than
+    :data:`HOOK_SELF_INTERSECTION_MAX_TRIANGLES` triangles skip the
+    self-intersection test (call :func:`check` yourself for it).
+
+    Raises
+    ------
+    GeometryError
+        Listing the validity errors.
+    """
+    report = _CHECKED.get(plc)
+    if report is None:
+        n_tri = int(np.sum(np.maximum(plc.polygon_sizes - 2, 0)))
+        report = check(plc, self_intersections=n_tri <= HOOK_SELF_INTERSECTION_MAX_TRIANGLES)
+        _CHECKED[plc] = report
+        report.raise_for_errors()
+        report.warn(stacklevel=stacklevel)
+    else:
+        report.raise_for_errors()
+    return report

@@ -93,7 +93,11 @@ def tetrahedralize(
     timeout : float, optional
         Seconds before the backend is killed (:class:`~tetpipe.errors.BackendTimeout`).
     check : bool
-        Validate the PLC before meshing (raises on invalid input).
+        Validate the PLC before meshing: :func:`tetpipe.validate.validate_plc`
+        and the recommendations' validity checks
+        (:func:`tetpipe.recommendations.ensure_valid`) raise a
+        :class:`~tetpipe.errors.GeometryError` on invalid input; recommendation
+        findings become :class:`~tetpipe.recommendations.GeometryWarning` warnings.
 
     Returns
     -------
@@ -112,9 +116,10 @@ def tetrahedralize(
     _check_option("timeout", timeout)
     mod = get(backend)
     if check:
-        from .. import validate
+        from .. import recommendations, validate
 
         validate.validate_plc(plc, backend=backend)
+        recommendations.ensure_valid(plc, stacklevel=3)
     mesh = mod.tetrahedralize(
         plc, max_volume=max_volume, radius_edge=radius_edge, min_dihedral=min_dihedral, timeout=timeout, **options
     )
