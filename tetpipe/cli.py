@@ -100,9 +100,7 @@ def load_source(source: str, *, allow_mesh: bool = False) -> tuple[str, Any]:
                 f"{source} is a tet mesh, not a solid; this command needs a model name or a "
                 f"{'/'.join(PLC_SUFFIXES + SURFACE_SUFFIXES)} file (use `tetpipe convert` to change a mesh's format)"
             )
-        from .mesh import TetMesh
-
-        return path.stem, TetMesh.load(path)
+        return path.stem, load_mesh(path)
     if not path.exists() and not suffix:
         raise UsageError(f"{source!r} is neither a model ({', '.join(models)}) nor a file")
     if not path.exists():
@@ -111,6 +109,23 @@ def load_source(source: str, *, allow_mesh: bool = False) -> tuple[str, Any]:
         f"{source}: unknown file type {suffix or '(no suffix)'!r}; "
         f"expected one of {', '.join(PLC_SUFFIXES + SURFACE_SUFFIXES + MESH_SUFFIXES)}"
     )
+
+
+def load_mesh(path: str | Path) -> Any:
+    """``TetMesh.load`` that turns meshio's own prints and ``sys.exit`` on a bad file into one error."""
+    import contextlib
+    import io
+
+    from .mesh import TetMesh
+
+    buf = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(buf):
+            return TetMesh.load(path)
+    except SystemExit:  # meshio's _read_file exits the process on unreadable files
+        said = [ln.strip() for ln in buf.getvalue().splitlines() if ln.strip()]
+        reason = said[-1].removeprefix("Error: ") if said else "unreadable"
+        raise UsageError(f"{path}: cannot read the mesh ({reason})") from None
 
 
 def _mesh_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -262,9 +277,7 @@ def cmd_convert(args: argparse.Namespace, out: _Out) -> int:
         if not mesh_out:
             raise UsageError(f"{src} is a tet mesh and {dst} a PLC format: a mesh cannot be turned back into a PLC "
                              f"(write it as {', '.join(s for s in MESH_SUFFIXES[:5])})")
-        from .mesh import TetMesh
-
-        mesh = TetMesh.load(src)
+        mesh = load_mesh(src)
         mesh.save(dst)
         out.result(f"{src} -> {dst}: {mesh.n_points:,} points, {mesh.n_tets:,} tets")
         return 0
@@ -416,10 +429,22 @@ def _one_line(exc: BaseException) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``tetpipe`` command; returns the exit status."""
+    import warnings
+
     from .errors import TetpipeError
 
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
+    quiet = "-q" in argv or "--quiet" in argv
+
+    def show(message: Any, category: type, filename: str, lineno: int, file: Any = None, line: Any = None) -> None:
+        # one line per warning, as for errors (the source line means nothing to a shell user)
+        if not quiet or debug:
+            text = str(message).strip().splitlines()
+            print(f"tetpipe: warning: {text[0] if text else category.__name__}", file=sys.stderr)
+
+    if not debug:
+        warnings.showwarning = show
     try:
         args = build_parser().parse_args(argv)
         debug = bool(getattr(args, "debug", False))

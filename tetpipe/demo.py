@@ -32,6 +32,7 @@ import os
 import platform
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -87,12 +88,15 @@ class DemoSize:
     window: tuple[int, int] = (900, 680)
     timeout: float = 900.0
     hausdorff_samples: int = 200_000
+    crosscheck_max_tets: int = 10**9
 
 
 SIZES: dict[str, DemoSize] = {
     "full": DemoSize(6, 2_000_000, 200_000, True, (148, 3_251, 122_842, 400_000), 60_000, 300_000),
-    "quick": DemoSize(4, 80_000, 30_000, False, (148, 3_251, 122_842), 40_000, 10**9, timeout=60.0, hausdorff_samples=20_000),
-    "tiny": DemoSize(2, 12_000, 4_000, False, (148, 3_251), 10_000, 10**9, (520, 400), timeout=20.0, hausdorff_samples=5_000),
+    "quick": DemoSize(3, 60_000, 20_000, False, (148, 3_251, 122_842), 150_000, 10**9, timeout=60.0,
+                      hausdorff_samples=5_000, crosscheck_max_tets=7_000),
+    "tiny": DemoSize(2, 12_000, 4_000, False, (148, 3_251), 100_000, 10**9, (520, 400), timeout=20.0, hausdorff_samples=5_000,
+                    crosscheck_max_tets=7_000),
 }
 
 
@@ -278,8 +282,12 @@ def _run_model(
     from .study import PAPER, PAPER_DIHEDRAL, refine_study
 
     t0 = time.perf_counter()
-    asm = geometry.MODELS[name]()
-    plc = asm.to_plc()
+    with warnings.catch_warnings(record=True) as caught:
+        # to_plc warns about what check() reports below; the report shows it once
+        warnings.simplefilter("always")
+        asm = geometry.MODELS[name]()
+        plc = asm.to_plc()
+    res.check["build_warnings"] = [str(w.message).splitlines()[0] for w in caught]
     res.parts = [p.name for p in asm.parts] + (["air"] if getattr(asm, "air", None) is not None else [])
     res.plc = {"points": plc.n_points, "facets": plc.n_facets, "polygons": plc.n_polygons, "regions": len(plc.regions)}
     res.check["seconds_build"] = time.perf_counter() - t0
@@ -306,8 +314,8 @@ def _run_model(
     else:
         target = cfg.other_target
     say(f"  refinement study: {cfg.levels} levels up to ~{target:,} tets")
-    study = refine_study(plc, levels=cfg.levels, backend=backend, target_tets=target, progress=progress,
-                         timeout=cfg.timeout)
+    bounds = _calibrated_bounds(plc, cfg.levels, target, backend, cfg.timeout)
+    study = refine_study(plc, backend=backend, max_volumes=bounds, progress=progress, timeout=cfg.timeout)
     study.name = name
     res.levels = study.rows()
     res.study_table = study.to_markdown()
@@ -333,11 +341,13 @@ def _run_model(
     say("  pictures")
     render.render_cut(raw_mesh, fig / f"{name}-raw-cut.png", normal=normal, labels=labels,
                       title=f"{name}: raw mesh, {raw_mesh.n_tets:,} tets", window_size=cfg.window)
-    # the refined picture: the level nearest `picture_tets` (too many tets is a grey blur)
+    # the refined picture: the finest mesh, or (above `picture_tets`: a grey blur) the level nearest that size
     if len(study.levels) > 1:
-        lv = min(study.levels[1:], key=lambda lv: abs(math.log(lv.n_tets / cfg.picture_tets)))
-        pic = fine_mesh if lv is study.levels[-1] else tetrahedralize(
-            plc, backend=backend, **{**study.options, "max_volume": lv.max_volume})
+        if fine_mesh.n_tets <= cfg.picture_tets:
+            pic = fine_mesh
+        else:
+            lv = min(study.levels[1:], key=lambda lv: abs(math.log(lv.n_tets / cfg.picture_tets)))
+            pic = tetrahedralize(plc, backend=backend, **{**study.options, "max_volume": lv.max_volume})
         render.render_cut(pic, fig / f"{name}-refined-cut.png", normal=normal, labels=labels,
                           title=f"{name}: refined, {pic.n_tets:,} tets", window_size=cfg.window,
                           show_edges=pic.n_tets <= 400_000)
@@ -352,6 +362,30 @@ def _run_model(
     res.check["quality_fine"] = fine_q.summary()
     study.fine_quality = study.raw_quality = None  # the meshes go; the numbers stay
     return study
+
+
+def _calibrated_bounds(plc: Any, levels: int, target: int, backend: str, timeout: float) -> list[float]:
+    """Volume bounds for levels 1..levels-1 whose tet counts grow geometrically from the raw mesh to `target`.
+
+    One probe mesh measures TetGen's fill factor (mean tet volume / bound,
+    about 0.15-0.2 once the bound dominates), so the finest level lands near
+    `target` instead of several times past it.
+    """
+    from .backends import tetrahedralize
+    from .study import refine_study
+
+    if levels < 2:
+        return []
+    q = refine_study.__kwdefaults__ or {}
+    opts = {"radius_edge": q.get("radius_edge", 1.414), "min_dihedral": q.get("min_dihedral"), "timeout": timeout}
+    raw = tetrahedralize(plc, backend=backend, **opts)
+    volume, n_raw = raw.volume(), raw.n_tets
+    target = max(int(target), int(1.5 * n_raw))
+    wants = [n_raw * (target / n_raw) ** (i / (levels - 1)) for i in range(1, levels)]
+    probe_bound = volume / wants[0]
+    probe = tetrahedralize(plc, backend=backend, max_volume=probe_bound, **opts)
+    fill = (volume / probe.n_tets) / probe_bound
+    return [volume / (w * fill) for w in wants]
 
 
 # ---------------------------------------------------------------------------- sections
@@ -471,7 +505,14 @@ def _crosscheck_section(doc: Any, results: list[ModelResult], cfg: DemoSize, say
         f"({', '.join(backends)}) and compared with the exact input: volume per region, boundary area per "
         "marker, the Hausdorff distance between the mesh boundary and the input surface, quality."
     )
+    big = [r.name for r in results if r.levels and r.levels[0]["n_tets"] > cfg.crosscheck_max_tets]
+    if big:
+        doc.paragraph(f"Left out at this size (raw mesh above {cfg.crosscheck_max_tets:,} tets; fTetWild takes "
+                      f"minutes on them): {', '.join(big)}. The full demo cross-checks every model.", kind="note")
     for r in results:
+        if r.name in big:
+            out["models"][r.name] = {"skipped": f"raw mesh above {cfg.crosscheck_max_tets:,} tets"}
+            continue
         say(f"crosscheck {r.name}")
         t0 = time.perf_counter()
         try:

@@ -320,6 +320,88 @@ class TetMesh:
             regs = np.asarray(grid.cell_data["region"])[mask]
         return cls(points=np.asarray(grid.points, np.float64), tets=tets, tet_regions=regs).oriented()
 
+    def to_skfem(self) -> Any:
+        """A ``skfem.MeshTet`` for going on with scikit-fem, regions and markers named.
+
+        Subdomains ``"region_<k>"`` hold the tets (indices) of each region
+        attribute k; boundaries ``"marker_<k>"`` hold the skfem facets (indices
+        into ``MeshTet.facets``) of the faces with marker k, interfaces included.
+        skfem's transposed layout is built here: ``doflocs`` (3, n), ``t`` (4, m).
+
+        Examples
+        --------
+        >>> import tetpipe as tp  # doctest: +SKIP
+        >>> m = tp.tetrahedralize(tp.geometry.MODELS["c-magnet"]()).to_skfem()  # doctest: +SKIP
+        >>> sorted(m.subdomains), sorted(m.boundaries)  # doctest: +SKIP
+        (['region_1', 'region_2'], ['marker_1', 'marker_2', 'marker_3'])
+        """
+        try:
+            from skfem import MeshTet
+        except ImportError:  # pragma: no cover - scikit-fem is in the test extra
+            raise MeshError("to_skfem needs scikit-fem: `pip install scikit-fem`") from None
+        m = MeshTet(np.ascontiguousarray(self.points.T), np.ascontiguousarray(self.tets.T))
+        subdomains = {f"region_{int(r)}": np.flatnonzero(self.tet_regions == r) for r in self.regions}
+        boundaries: dict[str, np.ndarray] = {}
+        if len(self.faces):
+            facets = np.sort(np.asarray(m.facets).T, axis=1)  # (f, 3), skfem's facet order
+            fk = np.sort(self.faces, axis=1)
+            # each face's position among the facets: search on rows viewed as one structured key
+            dt = np.dtype([("a", np.int64), ("b", np.int64), ("c", np.int64)])
+            kf_all = np.ascontiguousarray(facets, dtype=np.int64).view(dt).reshape(-1)
+            order = np.argsort(kf_all, kind="stable")
+            ks = kf_all[order]
+            kf = np.ascontiguousarray(fk, dtype=np.int64).view(dt).reshape(-1)
+            pos = np.searchsorted(ks, kf)
+            pos[pos == len(ks)] = 0
+            found = ks[pos] == kf
+            if not np.all(found):
+                raise MeshError(f"{int((~found).sum())} faces are not faces of any tet; see TetMesh.validate()")
+            idx = order[pos]
+            boundaries = {f"marker_{int(k)}": np.sort(idx[self.face_markers == k]) for k in self.markers}
+        return MeshTet(m.doflocs, m.t, _boundaries=boundaries or None, _subdomains=subdomains)
+
+    def plot(
+        self,
+        *,
+        normal: Any = None,
+        origin: Any = None,
+        labels: dict[int, str] | None = None,
+        window_size: tuple[int, int] = (700, 520),
+        show: bool = True,
+        **kwargs: Any,
+    ) -> Any:
+        """A quick look: the mesh cut by a plane, tets coloured by region (pyvista).
+
+        Parameters
+        ----------
+        normal, origin : (3,) float, optional
+            The cut plane (default: through the centre, across the thinnest axis);
+            see :func:`tetpipe.render.cut_plotter`.
+        labels : {region attribute: name}, optional
+            Names written beside the colours.
+        window_size : (2,) int
+        show : bool
+            False: return the ``pyvista.Plotter`` unshown (add to it, then ``show()``).
+
+        Returns
+        -------
+        IPython.display.Image or pyvista.Plotter
+            In a Jupyter notebook an inline PNG image; elsewhere the plotter,
+            after ``show()`` when `show` is True (a window, if there is a display).
+        """
+        from . import render
+
+        if show and _in_notebook():
+            from IPython.display import Image
+
+            return Image(data=render.png_bytes(self, normal=normal, origin=origin, labels=labels,
+                                               window_size=window_size, **kwargs))
+        p = render.cut_plotter(self, normal=normal, origin=origin, labels=labels, window_size=window_size,
+                               off_screen=not show, **kwargs)
+        if show:
+            p.show()
+        return p
+
     def save(self, path: str | Path, **kwargs: Any) -> Path:
         """Write the mesh; the format follows the suffix (.vtu, .msh, .xdmf, .node, ...).
 
@@ -361,3 +443,14 @@ def _rows_in(a: IntArray, b: IntArray) -> np.ndarray:
     pos = np.searchsorted(kb, ka)
     pos[pos == len(kb)] = 0
     return kb[pos] == ka
+
+
+def _in_notebook() -> bool:
+    """True inside a Jupyter kernel (for :meth:`TetMesh.plot`)."""
+    import sys
+
+    ip = sys.modules.get("IPython")
+    if ip is None:
+        return False
+    shell = getattr(ip, "get_ipython", lambda: None)()
+    return shell is not None and type(shell).__name__ == "ZMQInteractiveShell"
