@@ -1,0 +1,347 @@
+"""Mesh optimization after meshing: better dihedral angles, same boundary, same regions.
+
+``tp.optimize(mesh, method=...)`` takes a :class:`~tetpipe.mesh.TetMesh` from any
+backend and returns a new one whose boundary and interface triangles are the
+input's (same vertex positions, same triangles, same markers) and whose regions
+fill the same volumes; only interior vertices move, tets are flipped and, with
+TetGen, interior Steiner points may be added.
+
+Methods
+-------
+``"tetgen"`` (default)
+    The TetGen program in refine mode on the mesh: ``.node``, ``.ele`` (region
+    attribute) and ``.face`` (markers) in, ``-r`` (reconstruct), ``-YY`` (no
+    boundary or interface face is split or changed), ``-q<radius_edge>`` with a
+    loose bound (TetGen 1.5 runs its optimizer only after a quality pass; the
+    loose bound asks for no refinement), ``-O<level>/7`` (flips, smoothing,
+    vertex insertion/deletion; TetGen 1.5 manual, section 4.2.3) and
+    ``-o/<max_dihedral>`` (the dihedral angle above which a tet is improved).
+    Several ``rounds`` repeat it on its own output.
+``"gmsh"``
+    Gmsh's tet optimizer (``gmsh.model.mesh.optimize("")``: edge swaps and
+    smoothing on the gamma quality) on a discrete model of the mesh: one volume
+    per region, one surface per (marker, neighbouring regions); boundary nodes
+    are classified on the surfaces, so they do not move.  Run in a child process
+    (:mod:`tetpipe.backends._isolate`) unless ``isolate=False``.  (Gmsh's
+    ``"Netgen"`` optimizer is not offered: on a discrete model it keeps the old
+    tets next to the new ones -- measured: every region volume doubled.)
+
+The boundary after optimization is the same surface: the same boundary vertices
+at the same positions, every face on a face of the same marker before, the same
+marker areas (checked, :func:`boundary_changes`; a violation raises).  TetGen may
+flip boundary triangles inside a facet (``-YY`` forbids splitting, not 2-2
+flips), so ``info["boundary"]["same_triangles"]`` says whether the triangles are
+the very same ones too; Gmsh keeps them.
+
+Both can be chained: ``method=("tetgen", "gmsh")``.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import poly
+from .errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
+from .mesh import TetMesh
+
+__all__ = ["optimize", "METHODS", "boundary_key", "boundary_changes"]
+
+METHODS = ("tetgen", "gmsh")
+
+
+def boundary_key(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray]:
+    """Boundary and interface triangles as sorted coordinate rows, with their markers.
+
+    Two meshes have the same boundary when both arrays are equal: the triangles'
+    vertex coordinates (each triangle's three points sorted, then the rows
+    sorted) and the marker of each row.
+
+    Returns
+    -------
+    rows : (k, 9) float64
+    markers : (k,) int32
+    """
+    p = mesh.points[mesh.faces]  # (k, 3, 3)
+    o = np.lexsort((p[:, :, 2], p[:, :, 1], p[:, :, 0]), axis=1)
+    p = np.take_along_axis(p, o[:, :, None], axis=1).reshape(-1, 9)
+    r = np.lexsort(p.T[::-1])
+    return p[r], mesh.face_markers[r]
+
+
+def optimize(
+    mesh: TetMesh,
+    method: str | Sequence[str] = "tetgen",
+    *,
+    level: int = 9,
+    max_dihedral: float = 140.0,
+    rounds: int = 1,
+    radius_edge: float = 100.0,
+    niter: int = 1,
+    timeout: float | None = None,
+    isolate: bool = True,
+) -> TetMesh:
+    """Improve the dihedral angles of `mesh`, keeping its boundary and regions.
+
+    Parameters
+    ----------
+    mesh : TetMesh
+        With ``faces``/``face_markers`` on its boundary and region interfaces
+        (every backend's output has them).
+    method : {"tetgen", "gmsh"} or sequence of them
+        See the module docstring; a sequence runs one after the other.
+    level : int
+        TetGen's optimization level ``-O`` (0-9).
+    max_dihedral : float
+        TetGen's ``-o/``: tets with a larger dihedral angle (degrees) are improved.
+    rounds : int
+        TetGen runs on its own output.
+    radius_edge : float
+        TetGen's ``-q`` bound in refine mode; the default asks for no refinement.
+    niter : int
+        Gmsh optimizer iterations.
+    timeout : float, optional
+        Seconds per run before the optimizer is killed.
+    isolate : bool
+        Run Gmsh in a child process.
+
+    Returns
+    -------
+    TetMesh
+        ``info["optimize"]``: list of steps (method, switches, seconds, points
+        added); ``info["boundary"]``: :func:`boundary_changes` against `mesh`.
+
+    Raises
+    ------
+    BackendError
+        The optimizer failed, or changed the boundary or a region volume.
+    """
+    methods = [method] if isinstance(method, str) else list(method)
+    for m in methods:
+        if m not in METHODS:
+            raise OptionError(f"`method` must be one of {', '.join(map(repr, METHODS))}, got {m!r}")
+    if not 0 <= int(level) <= 9:
+        raise OptionError(f"`level` must be in 0..9, got {level!r}")
+    if not 60.0 < float(max_dihedral) < 180.0:
+        raise OptionError(f"`max_dihedral` must be in (60, 180) degrees, got {max_dihedral!r}")
+    if int(rounds) < 1 or int(niter) < 1:
+        raise OptionError("`rounds` and `niter` must be >= 1")
+    if len(mesh.faces) == 0:
+        raise OptionError("`mesh` has no boundary faces: optimization needs them to keep the boundary")
+    steps = list(mesh.info.get("optimize", []))
+    vol0 = mesh.region_volumes()
+    out = mesh
+    for m in methods:
+        t0 = time.perf_counter()
+        if m == "tetgen":
+            for _ in range(int(rounds)):
+                out, sw = _tetgen(out, int(level), float(max_dihedral), float(radius_edge), timeout)
+                steps.append({"method": m, "switches": sw, "seconds": time.perf_counter() - t0})
+                t0 = time.perf_counter()
+        else:
+            out = _gmsh(out, "", int(niter), timeout, isolate)
+            steps.append({"method": m, "niter": int(niter), "seconds": time.perf_counter() - t0})
+        steps[-1]["points_added"] = out.n_points - mesh.n_points
+    changes = _check_same(mesh, out, vol0)
+    info = dict(mesh.info)
+    info["optimize"] = steps
+    info["boundary"] = changes
+    return out.replace(info=info)
+
+
+def boundary_changes(before: TetMesh, after: TetMesh) -> dict[str, Any]:
+    """How the boundary and interfaces of `after` differ from those of `before`.
+
+    Returns
+    -------
+    dict
+        ``same_triangles`` (the very same triangles and markers, :func:`boundary_key`),
+        ``same_vertices`` (the same boundary vertex positions), ``max_distance``
+        (largest distance of an `after` face centroid from a `before` face of
+        the same marker, relative to the bounding-box diagonal), ``max_area_change``
+        (largest relative change of a marker's area).
+    """
+    from .backends.pytetwild import TriangleLocator
+
+    k0, k1 = boundary_key(before), boundary_key(after)
+    same_tris = k0[0].shape == k1[0].shape and np.array_equal(k0[0], k1[0]) and np.array_equal(k0[1], k1[1])
+    v0 = np.unique(before.points[np.unique(before.faces)], axis=0)
+    v1 = np.unique(after.points[np.unique(after.faces)], axis=0)
+    same_v = v0.shape == v1.shape and np.array_equal(v0, v1)
+    lo, hi = before.points.min(axis=0), before.points.max(axis=0)
+    diag = float(np.linalg.norm(hi - lo))
+    dist = 0.0
+    for m in np.unique(np.r_[before.face_markers, after.face_markers]).tolist():
+        f0, f1 = before.faces[before.face_markers == m], after.faces[after.face_markers == m]
+        if len(f0) == 0 or len(f1) == 0:
+            dist = np.inf
+            break
+        d, _, _ = TriangleLocator(before.points, f0).query(after.points[f1].mean(axis=1))
+        dist = max(dist, float(d.max()) / diag)
+    a0, a1 = before.marker_areas(), after.marker_areas()
+    area = max((abs(a1.get(m, 0.0) - a) / a for m, a in a0.items() if a > 0), default=0.0)
+    if sorted(a0) != sorted(a1):
+        area = np.inf
+    return {"same_triangles": bool(same_tris), "same_vertices": bool(same_v), "max_distance": dist, "max_area_change": area}
+
+
+def _check_same(before: TetMesh, after: TetMesh, vol0: dict[int, float]) -> dict[str, Any]:
+    ch = boundary_changes(before, after)
+    if not ch["same_vertices"] or ch["max_distance"] > 1e-12 or ch["max_area_change"] > 1e-12:
+        raise BackendError(f"the optimizer changed the boundary or interfaces: {ch}", "", "optimize")
+    vol1 = after.region_volumes()
+    scale = max(abs(v) for v in vol0.values())
+    if sorted(vol1) != sorted(vol0) or any(abs(vol1[r] - vol0[r]) > 1e-9 * scale for r in vol0):
+        raise BackendError(f"the optimizer changed the region volumes: {vol0} -> {vol1}", "", "optimize")
+    return ch
+
+
+# ----------------------------------------------------------------------------- TetGen
+def _tetgen(mesh: TetMesh, level: int, max_dihedral: float, radius_edge: float, timeout: float | None) -> tuple[TetMesh, str]:
+    from .backends import tetgen as tg
+
+    exe = tg.executable()
+    if exe is None:
+        raise BackendUnavailable("the TetGen program was not found on PATH or in $TETPIPE_TETGEN", backend="tetgen")
+    # -r refine a mesh, -YY keep boundary and interface faces, -A keep attributes,
+    # -q<loose>: TetGen 1.5 optimizes only after a quality pass, -O<level>/7 all
+    # operations, -o/<angle> the dihedral bound the optimizer aims at, -z 0-based, -Q quiet
+    sw = f"rYYAq{tg._num(radius_edge)}O{level}/7o/{tg._num(max_dihedral)}zQ"
+    if timeout is None:
+        timeout = max(120.0, 1e-4 * mesh.n_tets)
+    with tempfile.TemporaryDirectory(prefix="tetpipe-optimize-") as tmp:
+        base = Path(tmp) / "plc"
+        poly.write_node(f"{base}.node", mesh.points)
+        poly.write_ele(f"{base}.ele", mesh.tets, mesh.tet_regions.astype(np.float64)[:, None])
+        poly.write_face(f"{base}.face", mesh.faces, mesh.face_markers)
+        try:
+            rc, out, secs, _ = tg.run([exe, "-" + sw, base.name], tmp, timeout)
+        except BackendTimeout as exc:
+            raise BackendTimeout(
+                f"TetGen's optimizer did not finish within {timeout:g} s (switches -{sw})", exc.output, "tetgen"
+            ) from None
+        tg._raise_for_failure(rc, out, Path(tmp))
+        res = tg.read_output(Path(f"{base}.1"))
+    return res, "-" + sw
+
+
+# ----------------------------------------------------------------------------- Gmsh
+def _gmsh(mesh: TetMesh, name: str, niter: int, timeout: float | None, isolate: bool) -> TetMesh:
+    from .backends import _isolate
+    from .backends import gmsh as gb
+
+    if not gb.available():
+        raise BackendUnavailable("gmsh is not installed: pip install gmsh", backend="gmsh")
+    if timeout is not None and not isolate:
+        raise OptionError("`timeout` needs isolate=True (an in-process native call cannot be interrupted)")
+    regions, treg = np.unique(mesh.tet_regions, return_inverse=True)
+    treg = treg.reshape(-1).astype(np.int64)
+    # the regions on the two sides of every face (the same twice on a boundary face)
+    from .mesh import TET_FACES
+
+    allf = np.sort(mesh.tets[:, TET_FACES].reshape(-1, 3), axis=1)
+    fk = np.sort(mesh.faces, axis=1)
+    keys = np.r_[allf, fk]
+    _, inv = np.unique(keys, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    nf = len(allf)
+    lo = np.full(inv.max() + 1, np.iinfo(np.int64).max)
+    hi = np.full(inv.max() + 1, -1)
+    tr = np.repeat(treg, 4)
+    np.minimum.at(lo, inv[:nf], tr)
+    np.maximum.at(hi, inv[:nf], tr)
+    fi = inv[nf:]
+    skey = np.c_[mesh.face_markers, lo[fi], hi[fi]]
+    _, surf = np.unique(skey, axis=0, return_inverse=True)
+    arrays = {
+        "points": mesh.points,
+        "tets": mesh.tets,
+        "tet_vol": treg,
+        "faces": mesh.faces,
+        "face_surf": surf.reshape(-1).astype(np.int64),
+        "surf_vols": np.unique(skey, axis=0)[:, 1:],
+    }
+    opts = {"method": name, "niter": niter}
+    out, _ = _isolate.call("tetpipe.optimize:_gmsh_kernel", arrays, opts, backend="gmsh", isolate=isolate, timeout=timeout)
+    pts, tets, faces = out["points"], out["tets"], out["faces"]
+    used = np.zeros(len(pts), bool)
+    used[tets.reshape(-1)] = True
+    new = np.cumsum(used) - 1
+    return TetMesh(
+        points=pts[used],
+        tets=new[tets],
+        tet_regions=regions[out["tet_vol"]].astype(np.int32),
+        faces=new[faces],
+        face_markers=np.unique(skey, axis=0)[out["face_surf"], 0].astype(np.int32),
+    ).oriented()
+
+
+def _gmsh_kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Child side: the mesh as a discrete Gmsh model, optimized; points keep their numbering."""
+    import gmsh
+
+    pts, tets, treg = arrays["points"], np.asarray(arrays["tets"], np.int64), np.asarray(arrays["tet_vol"], np.int64)
+    faces, fsurf, svols = np.asarray(arrays["faces"], np.int64), arrays["face_surf"], arrays["surf_vols"]
+    n = len(pts)
+    n_vol, n_surf = int(treg.max()) + 1, len(svols)
+    own = not gmsh.isInitialized()
+    if own:
+        gmsh.initialize(readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("tetpipe-optimize")
+        for s in range(n_surf):
+            gmsh.model.addDiscreteEntity(2, s + 1)
+        for v in range(n_vol):
+            bnd = [s + 1 for s in range(n_surf) if v in (svols[s, 0], svols[s, 1])]
+            gmsh.model.addDiscreteEntity(3, v + 1, bnd)
+        node_ent = np.zeros(n, np.int64)  # surface tag of boundary nodes, 0 inside
+        node_ent[faces.reshape(-1)] = np.repeat(fsurf + 1, 3)
+        node_vol = np.zeros(n, np.int64)
+        node_vol[tets.reshape(-1)] = np.repeat(treg + 1, 4)
+        for s in range(n_surf):
+            ids = np.flatnonzero(node_ent == s + 1)
+            gmsh.model.mesh.addNodes(2, s + 1, ids + 1, pts[ids].reshape(-1))
+        for v in range(n_vol):
+            ids = np.flatnonzero((node_ent == 0) & (node_vol == v + 1))
+            gmsh.model.mesh.addNodes(3, v + 1, ids + 1, pts[ids].reshape(-1))
+        for s in range(n_surf):
+            gmsh.model.mesh.addElementsByType(s + 1, 2, [], (faces[fsurf == s] + 1).reshape(-1))
+        for v in range(n_vol):
+            gmsh.model.mesh.addElementsByType(v + 1, 4, [], (tets[treg == v] + 1).reshape(-1))
+        t0 = time.perf_counter()
+        gmsh.model.mesh.optimize(options["method"], force=True, niter=int(options["niter"]))
+        secs = time.perf_counter() - t0
+        ntags, xyz, _ = gmsh.model.mesh.getNodes()
+        ntags = np.asarray(ntags, np.int64)
+        idx = np.full(int(ntags.max()) + 1, -1, np.int64)  # Gmsh may renumber its nodes
+        idx[ntags] = np.arange(len(ntags))
+        out_pts = np.asarray(xyz, np.float64).reshape(-1, 3)
+        parts, vols, fparts, fs = [], [], [], []
+        for v in range(n_vol):
+            _, en = gmsh.model.mesh.getElementsByType(4, v + 1)
+            tt = idx[np.asarray(en, np.int64)].reshape(-1, 4)
+            parts.append(tt)
+            vols.append(np.full(len(tt), v, np.int64))
+        for s in range(n_surf):
+            _, en = gmsh.model.mesh.getElementsByType(2, s + 1)
+            ff = idx[np.asarray(en, np.int64)].reshape(-1, 3)
+            fparts.append(ff)
+            fs.append(np.full(len(ff), s, np.int64))
+        gmsh.model.remove()
+    finally:
+        if own:
+            gmsh.finalize()
+    out = {
+        "points": out_pts,
+        "tets": np.concatenate(parts),
+        "tet_vol": np.concatenate(vols),
+        "faces": np.concatenate(fparts),
+        "face_surf": np.concatenate(fs),
+    }
+    return out, {"seconds_backend": secs}
