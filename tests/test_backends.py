@@ -264,3 +264,18 @@ def test_timeout_needs_isolation(backend):
 def test_unknown_option_is_an_error(backend):
     with pytest.raises(OptionError, match="no_such_option"):
         tp.tetrahedralize(box(), backend=backend, no_such_option=1)
+
+
+@pytest.mark.skipif("pytetwild" not in BACKENDS, reason="pytetwild is not installed")
+def test_pytetwild_region_volume_bounds_through_a_sizing_field():
+    mesh = tp.tetrahedralize(two_boxes(0.0005, 0.005), backend="pytetwild")
+    mesh.validate()
+    assert "sizing field" in mesh.info["note"]
+    v = mesh.signed_volumes()
+    v1, v2 = v[mesh.tet_regions == 1], v[mesh.tet_regions == 2]
+    # a target, not a hard bound (fTetWild sizes edges): the finer box is clearly denser,
+    # and the bulk of each box is within its bound
+    assert len(v1) > 1.5 * len(v2)
+    assert np.median(v1) < 0.0005 and np.median(v2) < 0.005
+    assert np.median(v1) < 0.75 * np.median(v2)
+    assert np.mean(v2 > 0.005) <= 0.02

@@ -61,6 +61,7 @@ __all__ = [
     "closest_points_on_triangles",
     "surface_shells",
     "winding_signatures",
+    "region_sizing_field",
 ]
 
 NAME = "pytetwild"
@@ -403,6 +404,53 @@ def winding_signatures(
     return out
 
 
+def region_sizing_field(
+    plc: poly.PLC, tris: np.ndarray, edge_default: float, max_volume: float | None = None, n: int = 16
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A background mesh carrying each region's target edge length (for fTetWild's ``--bg-mesh``).
+
+    A grid of about `n` cells along the longest side of the (10 % enlarged)
+    bounding box, each cell split into 6 Kuhn tets; every grid point gets the
+    edge of the regular tet of its cell's volume bound (region ``max_volume``,
+    capped by the global `max_volume`), `edge_default` where there is none.
+
+    Returns
+    -------
+    points : (b, 3) float64
+    tets : (c, 4) int32
+    values : (b,) float64
+    """
+    lo, hi = plc.points[np.unique(tris)].min(axis=0), plc.points[np.unique(tris)].max(axis=0)
+    pad = 0.1 * (hi - lo).max()
+    lo, hi = lo - pad, hi + pad
+    h = (hi - lo).max() / n
+    dims = np.maximum(np.ceil((hi - lo) / h).astype(int), 1)
+    axes = [np.linspace(lo[k], lo[k] + dims[k] * h, dims[k] + 1) for k in range(3)]
+    gx, gy, gz = np.meshgrid(*axes, indexing="ij")
+    pts = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
+    nx, ny, nz = dims + 1
+
+    def vid(i: np.ndarray, j: np.ndarray, k: np.ndarray) -> np.ndarray:
+        return (i * ny + j) * nz + k
+
+    ci, cj, ck = (a.ravel() for a in np.meshgrid(*(np.arange(d) for d in dims), indexing="ij"))
+    corner = np.stack([vid(ci + (b & 1), cj + ((b >> 1) & 1), ck + ((b >> 2) & 1)) for b in range(8)], axis=1)
+    # Kuhn: paths 0 -> a -> b -> 7 through the cube's corners (bits x, y, z)
+    kuhn = np.array([[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]])
+    tets = corner[:, kuhn].reshape(-1, 4)
+    side_shell, n_sh = surface_shells(plc.points, tris)
+    sig_p = winding_signatures(pts, plc.points, tris, side_shell, n_sh)
+    sig_r = winding_signatures(plc.regions[:, :3], plc.points, tris, side_shell, n_sh)
+    values = np.full(len(pts), float(edge_default))
+    for sig, reg in zip(sig_r, plc.regions):
+        vol = reg[4] if reg[4] > 0 else math.inf
+        if max_volume is not None:
+            vol = min(vol, max_volume)
+        if math.isfinite(vol) and np.any(sig != 0):
+            values[np.all(sig_p == sig, axis=1)] = edge_length_for_volume(vol)
+    return pts, tets.astype(np.int32), values
+
+
 # ============================================================================ the backend
 def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Worker side: one fTetWild call on the triangle soup."""
@@ -525,15 +573,22 @@ def tetrahedralize(
     if not diag > 0:
         raise BackendError("the PLC has zero extent", "", NAME)
     size_note = None
+    reg_v = plc.regions[:, 4] if len(plc.regions) else np.zeros(0)
     if edge_length_abs is None and edge_length_fac is None:
-        vol = max_volume
-        reg_v = plc.regions[:, 4][plc.regions[:, 4] > 0] if len(plc.regions) else np.zeros(0)
-        if len(reg_v):
-            rv = float(reg_v.min())
-            vol = rv if vol is None else min(vol, rv)
-            size_note = "per-region volume bounds: the smallest applied everywhere"
-        if vol is not None:
+        if np.any(reg_v > 0) and sizing_field is None and optimize:
+            # per-region volume bounds: fTetWild's only local control is a sizing field
+            edge_default = edge_length_for_volume(max_volume) if max_volume is not None else 0.05 * diag
+            sizing_field = region_sizing_field(plc, tris, edge_default, max_volume)
+            # fTetWild only refines below its global ideal edge: make that the coarsest target
+            edge_length_abs = float(np.max(sizing_field[2]))
+            size_note = "per-region volume bounds applied through a background sizing field"
+        elif np.any(reg_v > 0):
+            vol = float(reg_v[reg_v > 0].min())
+            vol = vol if max_volume is None else min(vol, max_volume)
             edge_length_abs = edge_length_for_volume(vol)
+            size_note = "per-region volume bounds: the smallest applied everywhere (no sizing field without optimize)"
+        elif max_volume is not None:
+            edge_length_abs = edge_length_for_volume(max_volume)
     if edge_length_fac is not None and not 0 < float(edge_length_fac) <= 1:
         raise OptionError(f"`edge_length_fac` must be in (0, 1], got {edge_length_fac!r}")
     if edge_length_abs is not None and not float(edge_length_abs) > 0:
