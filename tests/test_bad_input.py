@@ -134,7 +134,7 @@ CASES: dict[str, Case] = {
     # surfaces
     "open-surface": Case(lambda t: _with(box(), BOX_QUADS[:5]), None, (errors.OpenSurfaceError,), ("not closed",)),
     "overlapping-solids": Case(lambda t: _two(box((0, 0, 0), (2, 2, 2)), box((1, 1, 1), (3, 3, 3))), 15.0,
-                               (errors.BackendError, errors.IntersectionError), ("intersect",)),
+                               (errors.BackendError, errors.GeometryError), ("intersect",)),
     "non-manifold-fin": Case(lambda t: _fin(), None, (errors.OpenSurfaceError,), ("not closed",)),
     "non-manifold-edge": Case(lambda t: _edge_touch(), 2.0),
     "duplicate-facet-reversed": Case(lambda t: _with(box(), list(BOX_QUADS) + [BOX_QUADS[2][::-1]]), None,
@@ -209,7 +209,8 @@ def _context() -> mp.context.BaseContext:
     global _CTX
     if _CTX is None:
         _CTX = mp.get_context("forkserver")
-        _CTX.set_forkserver_preload(["tetpipe", "tetpipe.validate", "tetpipe.backends", "scipy.sparse.csgraph",
+        _CTX.set_forkserver_preload(["tetpipe", "tetpipe.validate", "tetpipe.backends", "tetpipe.recommendations",
+                                     "scipy.sparse.csgraph",
                                      "trimesh", "test_bad_input"])
     return _CTX
 
