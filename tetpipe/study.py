@@ -186,6 +186,7 @@ def refine_study(
     progress: bool | None = None,
     callback: Callable[[StudyLevel], None] | None = None,
     params: dict[str, Any] | None = None,
+    client: Any = None,
     **options: Any,
 ) -> RefineStudy:
     """Successive refinement: raw mesh, then smaller and smaller volume bounds.
@@ -209,9 +210,21 @@ def refine_study(
         Keep every level's TetMesh in ``RefineStudy.meshes`` (memory!).
     progress : bool, optional
         Show a progress bar (default: when stderr is a terminal).
+    client : distributed.Client, str, optional
+        Run the levels as tasks on a Dask cluster (a Client, a scheduler address,
+        or ``"local"`` for a LocalCluster here); see
+        :func:`tetpipe.parallel.refine_study_on`.  None: this process, serially.
     **options
         Passed to :func:`tetpipe.tetrahedralize`.
     """
+    if client is not None:
+        from .parallel import refine_study_on
+
+        return refine_study_on(
+            None if client == "local" else client, model_or_plc, levels, backend, max_volumes,
+            target_tets=target_tets, radius_edge=radius_edge, min_dihedral=min_dihedral, keep_meshes=keep_meshes,
+            progress=progress, callback=callback, params=params, options=options,
+        )
     from . import quality
     from .backends import tetrahedralize
 
@@ -445,6 +458,7 @@ def capacitor_study(
     rtol: float = 1e-10,
     params: dict[str, Any] | None = None,
     progress: bool | None = None,
+    client: Any = None,
 ) -> CapacitorStudy:
     """The paper's capacitor study, with numbers.
 
@@ -455,10 +469,20 @@ def capacitor_study(
     counts the tets crossing or touching the plane x = `section_x`, and computes
     the capacitance with eps0 in F/cm.
 
+    With `client` (a Dask Client, a scheduler address or ``"local"``) each level
+    is one task on the cluster (:func:`tetpipe.parallel.capacitor_study_on`).
+
     Returns
     -------
     CapacitorStudy
     """
+    if client is not None:
+        from .parallel import capacitor_study_on
+
+        return capacitor_study_on(
+            None if client == "local" else client, targets, voltage=voltage, section_x=section_x, order=order,
+            backend=backend, keep_solutions=keep_solutions, rtol=rtol, params=params, progress=progress,
+        )
     from . import fem
     from .geometry import MODELS
 
