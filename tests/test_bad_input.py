@@ -177,14 +177,14 @@ CHILD_DEADLINE = 150.0
 # ---------------------------------------------------------------------------- the child
 
 
-def _child(case: str, backend: str, tmp: str, conn, env: dict[str, str]) -> None:
+def _child(case: str, backend: str, tmp: str, conn, env: dict[str, str], check: bool, timeout: float) -> None:
     """Run one case (in a child process) and send back a plain-data outcome."""
     os.environ.update(env)
     t0 = time.perf_counter()
     try:
         c = CASES[case]
         plc = c.build(Path(tmp))
-        mesh = tp.tetrahedralize(plc, backend=backend, timeout=BACKEND_TIMEOUT, **BACKEND_OPTIONS.get(backend, {}))
+        mesh = tp.tetrahedralize(plc, backend=backend, timeout=timeout, check=check, **BACKEND_OPTIONS.get(backend, {}))
         out = {"kind": "mesh", "volume": mesh.volume(), "n_tets": mesh.n_tets}
         try:
             mesh.validate()
@@ -216,9 +216,17 @@ def _context() -> mp.context.BaseContext:
 
 
 def run_cases(
-    pairs: list[tuple[str, str]], tmp: Path, workers: int = 3, env: dict[str, str] | None = None
+    pairs: list[tuple[str, str]],
+    tmp: Path,
+    workers: int = 3,
+    env: dict[str, str] | None = None,
+    check: bool = True,
+    timeout: float = BACKEND_TIMEOUT,
 ) -> dict[tuple[str, str], dict]:
     """Run (case, backend) pairs, `workers` at a time, each in its own child process.
+
+    `check` and `timeout` are passed to :func:`tetpipe.tetrahedralize` (``check=False``
+    shows what the backends do without the validation).
 
     Returns an outcome dict per pair: ``kind`` is ``mesh``, ``error`` (a TetpipeError),
     ``foreign`` (any other exception), ``crash`` (the child died) or ``hang``.
@@ -233,7 +241,7 @@ def run_cases(
             folder = tmp / f"{pair[0]}--{pair[1]}"
             folder.mkdir(parents=True, exist_ok=True)
             recv, send = ctx.Pipe(duplex=False)
-            proc = ctx.Process(target=_child, args=(pair[0], pair[1], str(folder), send, env or {}),
+            proc = ctx.Process(target=_child, args=(pair[0], pair[1], str(folder), send, env or {}, check, timeout),
                                daemon=True)
             proc.start()
             send.close()
@@ -254,7 +262,7 @@ def run_cases(
                 code = proc.exitcode
                 name = signal.Signals(-code).name if code is not None and code < 0 else f"exit status {code}"
                 out = {"kind": "crash", "message": f"the child process died ({name})", "seconds": time.monotonic() - t0}
-            elif time.monotonic() - t0 > CHILD_DEADLINE:
+            elif time.monotonic() - t0 > max(CHILD_DEADLINE, 2 * timeout):
                 proc.kill()
                 proc.join()
                 out = {"kind": "hang", "message": f"no outcome within {CHILD_DEADLINE:g} s",
