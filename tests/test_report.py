@@ -68,7 +68,7 @@ def test_demo_writes_everything(report: Path) -> None:
     html = (report / "report.html").read_text()
     md = (report / "report.md").read_text()
     summary = json.loads((report / "summary.json").read_text())
-    assert [m["name"] for m in summary["models"]] == ["c-magnet", "cube", "capacitor"]
+    assert [m["name"] for m in summary["models"]] == list(MODELS)
     assert all(m["error"] is None for m in summary["models"])
     for name in MODELS:
         plc = tp.poly.read_poly(report / "poly" / f"{name}.poly")

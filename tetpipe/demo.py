@@ -89,14 +89,15 @@ class DemoSize:
     timeout: float = 900.0
     hausdorff_samples: int = 200_000
     crosscheck_max_tets: int = 10**9
+    crosscheck_backends: tuple[str, ...] | None = None  #: None: every available backend
 
 
 SIZES: dict[str, DemoSize] = {
     "full": DemoSize(6, 2_000_000, 200_000, True, (148, 3_251, 122_842, 400_000), 60_000, 300_000),
-    "quick": DemoSize(3, 60_000, 20_000, False, (148, 3_251, 122_842), 150_000, 10**9, timeout=60.0,
+    "quick": DemoSize(3, 60_000, 20_000, False, (148, 3_251, 122_842), 250_000, 10**9, timeout=60.0,
                       hausdorff_samples=5_000, crosscheck_max_tets=7_000),
-    "tiny": DemoSize(2, 12_000, 4_000, False, (148, 3_251), 100_000, 10**9, (520, 400), timeout=20.0, hausdorff_samples=5_000,
-                    crosscheck_max_tets=7_000),
+    "tiny": DemoSize(2, 12_000, 4_000, False, (148, 3_251), 100_000, 10**9, (520, 400), timeout=20.0, hausdorff_samples=2_000,
+                    crosscheck_max_tets=7_000, crosscheck_backends=("tetgen", "tetgen-lib")),
 }
 
 
@@ -231,7 +232,11 @@ def run_demo(
         res = ModelResult(name, out=out)
         t0 = time.perf_counter()
         try:
-            study = _run_model(name, cfg, out, res, backend, progress, say)
+            with warnings.catch_warnings(record=True) as caught:
+                # to_plc and tetrahedralize warn about what check() finds: the report shows it once
+                warnings.simplefilter("always")
+                study = _run_model(name, cfg, out, res, backend, progress, say)
+            res.check["python_warnings"] = sorted({str(w.message).splitlines()[0] for w in caught})
             studies[name] = study
         except (TetpipeError, MemoryError, OSError, ValueError, RuntimeError) as exc:
             res.error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
@@ -245,10 +250,13 @@ def run_demo(
     _models_section(doc, results, out)
     if studies:
         _time_section(doc, studies, out, say)
-    if crosscheck:
-        sections["crosscheck"] = _crosscheck_section(doc, [r for r in results if r.error is None], cfg, say)
-    if capacitor and "capacitor" in geometry.MODELS:
-        sections["capacitor"] = _capacitor_section(doc, cfg, out, progress, say)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # the models' findings again: already in the report
+        if crosscheck:
+            sections["crosscheck"] = _crosscheck_section(doc, [r for r in results if r.error is None], cfg, say)
+        if capacitor and "capacitor" in geometry.MODELS:
+            sections["capacitor"] = _capacitor_section(doc, cfg, out, progress, say)
+    sections["python_warnings"] = sorted({str(w.message).splitlines()[0] for w in caught})
     seconds = time.perf_counter() - t_start
     doc.heading("This run")
     doc.paragraph(
@@ -282,12 +290,8 @@ def _run_model(
     from .study import PAPER, PAPER_DIHEDRAL, refine_study
 
     t0 = time.perf_counter()
-    with warnings.catch_warnings(record=True) as caught:
-        # to_plc warns about what check() reports below; the report shows it once
-        warnings.simplefilter("always")
-        asm = geometry.MODELS[name]()
-        plc = asm.to_plc()
-    res.check["build_warnings"] = [str(w.message).splitlines()[0] for w in caught]
+    asm = geometry.MODELS[name]()
+    plc = asm.to_plc()
     res.parts = [p.name for p in asm.parts] + (["air"] if getattr(asm, "air", None) is not None else [])
     res.plc = {"points": plc.n_points, "facets": plc.n_facets, "polygons": plc.n_polygons, "regions": len(plc.regions)}
     res.check["seconds_build"] = time.perf_counter() - t0
@@ -412,6 +416,11 @@ def _intro(doc: Any, cfg: DemoSize, size: str, names: list[str], backend: str, r
     doc.heading("Summary")
     doc.table(["model", "parts", "PLC points / facets", "check errors / warnings", "raw tets", "finest tets",
                "seconds", "status"], rows)
+    if not cfg.paper_targets:
+        doc.paragraph(
+            f"This is the `{size}` run: the finest levels stop near {cfg.target_tets:,} tets (or 1.5 x the raw mesh), "
+            "far below the paper's 1.8-2.75 million, so the paper's finest-mesh times are not comparable here; "
+            "`tetpipe demo` without `--quick` goes to the paper's counts.", kind="note")
     missing = [n for n in ("turbocompressor", "klein-bottle") if n not in names]
     if missing:
         doc.paragraph(f"Not in `tp.geometry.MODELS` yet, so not in this run: {', '.join(missing)}.", kind="note")
@@ -490,6 +499,8 @@ def _crosscheck_section(doc: Any, results: list[ModelResult], cfg: DemoSize, say
 
     doc.heading("Backends cross-checked")
     backends = available()
+    if cfg.crosscheck_backends is not None:
+        backends = [b for b in backends if b in cfg.crosscheck_backends]
     fn = _find_crosscheck()
     if fn is None:
         doc.paragraph(f"`tetpipe.crosscheck` is not part of this build yet; backends available here: {', '.join(backends)}.", kind="note")

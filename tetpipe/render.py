@@ -146,7 +146,10 @@ def cut_plotter(
     faces = np.asarray(mesh.boundary_faces(interfaces=False)[0])
     surf = pv.PolyData(pts, np.hstack([np.full((len(faces), 1), 3, np.int64), faces]).reshape(-1))
     p.add_mesh(surf.extract_feature_edges(45.0), color="#555555", line_width=1.0)
-    p.add_mesh(surf, color="#B0B0B0", opacity=0.12, lighting=False)
+    # the veil only over the removed half: the kept tets stay unveiled
+    removed = surf.clip(normal=n, origin=o, invert=False)
+    if removed.n_cells:
+        p.add_mesh(removed, color="#B0B0B0", opacity=0.12, lighting=False)
     if labels:
         # one coloured line of text per region, lower left (vtkLegendBoxActor crops long names)
         names = [(str(labels.get(int(r), f"region {int(r)}")), colors[int(r)]) for r in regions]
@@ -161,7 +164,7 @@ def cut_plotter(
     view /= np.linalg.norm(view)
     p.camera_position = [tuple(center + 2.2 * diag * view), tuple(center), tuple(up)]
     p.reset_camera()
-    p.camera.zoom(1.25)
+    p.camera.zoom(1.0)
     return p
 
 
