@@ -1028,6 +1028,7 @@ def main_sweep(
                 progress=progress)
     dest = csv_path if csv_path is not None else here(cfg["csv"])
     if dest is not None:
+        Path(dest).parent.mkdir(parents=True, exist_ok=True)
         res.to_csv(dest)
     return res
 
