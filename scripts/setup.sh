@@ -24,3 +24,10 @@ fi
 command -v tetgen >/dev/null 2>&1 || { echo "setup: the TetGen program is missing (see README)" >&2; exit 1; }
 
 $PY -m pip install -q --disable-pip-version-check -e ".[all,test]"
+
+# Blender as a module (tetpipe[blender]): bpy 5.0 declares numpy<2 but runs what
+# tetpipe uses under numpy 2, so it is installed without its pins (Python 3.11 only).
+if $PY -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
+  $PY -c 'import bpy' >/dev/null 2>&1 || \
+    $PY -m pip install -q --disable-pip-version-check --no-deps "bpy>=5.0.1,<5.1" zstandard requests
+fi

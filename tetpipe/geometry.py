@@ -39,7 +39,7 @@ from ._typing import ArrayLike, FloatArray, IntArray
 from .errors import GeometryError
 from .poly import PLC
 
-__all__ = ["Part", "Assembly", "Air", "MODELS", "from_surface", "register_model"]
+__all__ = ["Part", "Assembly", "Air", "MODELS", "from_surface", "register_model", "from_blend"]
 
 #: relative tolerance (of the assembly's bounding-box diagonal) for coincidence
 REL_TOL = 1e-9
@@ -1180,3 +1180,6 @@ def turbocompressor(
         Part("outlet manifold", outlet, 7, 7),
     ]
     return Assembly(parts, name="turbocompressor", resolve="csg")
+
+
+from .blender import from_blend  # noqa: E402,F401  (Blender scenes: bpy is imported only when called)
