@@ -44,16 +44,20 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return d
 
 
-def test_help_on_each_subcommand(work: Path) -> None:
+def test_help_on_each_subcommand(work: Path, capsys: pytest.CaptureFixture[str]) -> None:
     r = run("--help", cwd=work)
     assert r.returncode == 0
     for cmd in SUBCOMMANDS:
         assert cmd in r.stdout
+    from tetpipe.cli import main  # the subcommands' help in process: the same parser, less start-up time
+
     for cmd in SUBCOMMANDS:
-        r = run(cmd, "--help", cwd=work)
-        assert r.returncode == 0, r.stderr
-        assert r.stdout.startswith(f"usage: tetpipe {cmd}"), r.stdout[:200]
-    assert "--tiny" not in run("demo", "--help", cwd=work).stdout  # hidden, for the tests
+        assert main([cmd, "--help"]) == 0
+        text = capsys.readouterr().out
+        assert text.startswith(f"usage: tetpipe {cmd}"), text[:200]
+        assert "--quiet" in text and "--debug" in text
+        if cmd == "demo":
+            assert "--tiny" not in text  # hidden, for the tests
 
 
 def test_models_lists_parts_and_defaults(work: Path) -> None:
