@@ -421,9 +421,14 @@ def _intro(doc: Any, cfg: DemoSize, size: str, names: list[str], backend: str, r
             f"This is the `{size}` run: the finest levels stop near {cfg.target_tets:,} tets (or 1.5 x the raw mesh), "
             "far below the paper's 1.8-2.75 million, so the paper's finest-mesh times are not comparable here; "
             "`tetpipe demo` without `--quick` goes to the paper's counts.", kind="note")
-    missing = [n for n in ("turbocompressor", "klein-bottle") if n not in names]
-    if missing:
-        doc.paragraph(f"Not in `tp.geometry.MODELS` yet, so not in this run: {', '.join(missing)}.", kind="note")
+    from . import geometry
+
+    absent = [n for n in PAPER_ORDER if n not in geometry.MODELS]
+    unchosen = [n for n in geometry.MODELS if n not in names]
+    if absent:
+        doc.paragraph(f"Not in `tp.geometry.MODELS` yet, so not in this run: {', '.join(absent)}.", kind="note")
+    if unchosen:
+        doc.paragraph(f"Left out of this run (`--models`): {', '.join(unchosen)}.", kind="note")
 
 
 def _models_section(doc: Any, results: list[ModelResult], out: Path) -> None:
