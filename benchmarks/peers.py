@@ -1,0 +1,529 @@
+"""Peers side by side: tetpipe's backends against the meshers they wrap, in one run.
+
+Run::
+
+    python benchmarks/peers.py                      # cube + paper models at ~100k, 1M, 2.75M tets
+    python benchmarks/peers.py --quick              # ~100k only
+    python benchmarks/peers.py --sizes 100k,1M --models cube,pm-motor
+
+For every model and size, each mesher is aimed at the same tet count (within 10 %):
+its size parameter (TetGen's volume bound, fTetWild's edge length, Gmsh's mesh
+size) is calibrated on two small runs (a power law n = a p^b fitted through
+them) and scaled; a row whose first timed run misses the target by more than
+10 % is re-aimed once with that run included in the fit.  Every row runs in a
+fresh Python process, which reports wall seconds (median of the repetitions),
+its peak resident memory (its own or its children's, whichever is larger: the
+TetGen program, the isolated workers), and the quality summary of the mesh.
+
+Rows
+----
+``tetpipe <backend>``
+    ``tp.tetrahedralize(plc, backend=..., check=False)`` end to end (write/run/
+    read/orient/TetMesh, or triangulate/isolate/classify); PLC validation is not
+    timed (``check=False``).
+``TetGen program``
+    ``tetgen -<same switches> plc.poly`` on the same ``.poly`` the tetgen backend
+    writes: the subprocess alone.
+``pip tetgen``, ``pytetwild``, ``Gmsh HXT/Delaunay (surface)``
+    The libraries called directly in this process from the same triangulated
+    surface (pip tetgen's ``PyTetgen`` with regions and holes; pytetwild's
+    ``tetrahedralize`` with its default filtering; Gmsh's Python API on the same
+    discrete model the gmsh backend builds, without the child process).
+``Gmsh HXT/Delaunay (OCC)``
+    The cube only: ``occ.addBox`` and Gmsh's own surface mesh.
+``tetpipe tetgen + optimize``
+    At each model's largest size: ``tp.optimize(mesh, ("tetgen", "gmsh", "tetgen"))``
+    on the tetgen backend's mesh (seconds of the optimization alone).
+
+Writes ``BENCHMARKS.md`` at the repository root (raw rows: ``$TMPDIR/tetpipe-peers-results.json``,
+which ``--merge`` reads to keep the rows of sizes not run this time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SIZES = {"100k": 100_000, "1M": 1_000_000, "2.75M": 2_750_000}
+MODELS = ["cube", "c-magnet", "turbocompressor", "klein-bottle", "pm-motor"]
+
+#: mesher -> (size parameter kind, exponent guess n ~ p^b)
+MESHERS: dict[str, tuple[str, float]] = {
+    "tetpipe tetgen": ("volume", -1.0),
+    "TetGen program": ("volume", -1.0),
+    "tetpipe tetgen-lib": ("volume", -1.0),
+    "pip tetgen": ("volume", -1.0),
+    "tetpipe pytetwild": ("edge", -3.0),
+    "pytetwild": ("edge", -3.0),
+    "tetpipe gmsh hxt": ("edge", -3.0),
+    "Gmsh HXT (surface)": ("edge", -3.0),
+    "tetpipe gmsh delaunay": ("edge", -3.0),
+    "Gmsh Delaunay (surface)": ("edge", -3.0),
+    "Gmsh HXT (OCC)": ("edge", -3.0),
+    "Gmsh Delaunay (OCC)": ("edge", -3.0),
+}
+#: meshers sharing one calibration (the same mesh for the same parameter)
+FAMILY = {
+    "tetpipe tetgen": "tetgen",
+    "TetGen program": "tetgen",
+    "tetpipe tetgen-lib": "tetgen-lib",
+    "pip tetgen": "tetgen-lib",
+    "tetpipe pytetwild": "pytetwild",
+    "pytetwild": "pytetwild-raw",
+    "tetpipe gmsh hxt": "gmsh-hxt",
+    "Gmsh HXT (surface)": "gmsh-hxt",
+    "tetpipe gmsh delaunay": "gmsh-delaunay",
+    "Gmsh Delaunay (surface)": "gmsh-delaunay",
+    "Gmsh HXT (OCC)": "occ-hxt",
+    "Gmsh Delaunay (OCC)": "occ-delaunay",
+}
+#: HXT gets both cores (the issue's anchor: "HXT on 2 threads"); fTetWild its default
+HXT_THREADS = 2
+
+
+# ============================================================================ worker side
+def _plc(model: str) -> Any:
+    import warnings
+
+    import tetpipe as tp
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return tp.geometry.MODELS[model]().to_plc()
+
+
+def _quality(points: np.ndarray, tets: np.ndarray) -> dict[str, Any]:
+    import tetpipe as tp
+
+    m = tp.TetMesh(points=points, tets=tets).oriented()
+    s = tp.quality.measure(m).summary()
+    return {k: float(s[k]) for k in ("min_dihedral", "max_dihedral", "frac_aspect_le_5")} | {
+        "n_tets": int(m.n_tets),
+        "n_points": int(m.n_points),
+    }
+
+
+def _gmsh_arrays(plc: Any, size: float, algorithm: str, threads: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The discrete model's arrays, exactly as the gmsh backend hands them to its kernel."""
+    from tetpipe.backends import _isolate
+    from tetpipe.backends import gmsh as gb
+
+    captured: dict[str, Any] = {}
+
+    def fake_call(target, arrays, options, **kw):
+        captured["arrays"], captured["options"] = arrays, options
+        raise _Captured
+
+    real = _isolate.call
+    _isolate.call = fake_call
+    try:
+        gb.tetrahedralize(plc, mesh_size=size, algorithm=algorithm, num_threads=threads)
+    except _Captured:
+        pass
+    finally:
+        _isolate.call = real
+    return captured["arrays"], captured["options"]
+
+
+class _Captured(Exception):
+    pass
+
+
+def run_one(spec: dict[str, Any]) -> dict[str, Any]:
+    """One row: `reps` timed runs of `mesher` on `model` with parameter `p` (in this process)."""
+    import tetpipe as tp
+    from tetpipe.backends import tetgen as tg
+
+    mesher, model, p, reps = spec["mesher"], spec["model"], float(spec["p"]), int(spec["reps"])
+    plc = _plc(model) if "OCC" not in mesher else None
+    times: list[float] = []
+    extra: dict[str, Any] = {}
+    pts = tets = None
+    prep: Any = None
+    for _ in range(reps):
+        if mesher.startswith("tetpipe "):
+            name = mesher.split()[1]
+            kw: dict[str, Any] = {}
+            if name == "gmsh":
+                kw = {"mesh_size": p, "algorithm": mesher.split()[2]}
+                kw["num_threads"] = HXT_THREADS if kw["algorithm"] == "hxt" else 1
+            elif name == "pytetwild":
+                kw = {"edge_length_abs": p}
+            else:
+                kw = {"max_volume": p}
+            t0 = time.perf_counter()
+            mesh = tp.tetrahedralize(plc, backend=name, check=False, **kw)
+            times.append(time.perf_counter() - t0)
+            pts, tets = mesh.points, mesh.tets
+            extra = {k: v for k, v in mesh.info.items() if k.startswith("seconds") or k == "switches"}
+            prep = mesh
+        elif mesher == "TetGen program":
+            from tetpipe import poly
+
+            if prep is None:
+                tmp = tempfile.mkdtemp(prefix="peers-tetgen-")
+                poly.write_poly(plc, Path(tmp) / "plc.poly", first_index=0, markers=True)
+                prep = (tmp, tg.build_switches(plc, max_volume=p))
+            tmp, sw = prep
+            rc, out, secs, _ = tg.run([tg.executable(), "-" + sw, "plc.poly"], tmp, 7200)
+            if rc != 0:
+                raise RuntimeError(f"TetGen failed: {out[-500:]}")
+            times.append(secs)
+            extra = {"switches": "-" + sw}
+        elif mesher == "pip tetgen":
+            from tetpipe._triangulate import triangulate_plc
+            from tetpipe.backends import _isolate
+
+            if prep is None:
+                tris, tf = triangulate_plc(plc)
+                arrays = {
+                    "points": plc.points,
+                    "tris": tris.astype(np.int32),
+                    "markers": plc.facet_markers[tf],
+                    "regions": plc.regions,
+                    "holes": plc.holes,
+                }
+                prep = (arrays, {"switches": tg.build_switches(plc, max_volume=p)})
+            t0 = time.perf_counter()
+            out, _ = _isolate.run_kernel("tetpipe.backends.tetgen_lib:_kernel", *prep)
+            times.append(time.perf_counter() - t0)
+            pts, tets = out["points"], out["tets"][:, :4]
+        elif mesher == "pytetwild":
+            import pytetwild
+
+            from tetpipe._triangulate import triangulate_plc
+
+            if prep is None:
+                prep = (np.array(plc.points, dtype=np.float64), np.array(triangulate_plc(plc)[0], dtype=np.int32))
+            t0 = time.perf_counter()
+            pts, tets = pytetwild.tetrahedralize(*prep, edge_length_abs=p)
+            times.append(time.perf_counter() - t0)
+        elif "(surface)" in mesher:
+            from tetpipe.backends import _isolate
+
+            alg = "hxt" if "HXT" in mesher else "delaunay"
+            if prep is None:
+                prep = _gmsh_arrays(plc, p, alg, HXT_THREADS if alg == "hxt" else 1)
+            t0 = time.perf_counter()
+            out, info = _isolate.run_kernel("tetpipe.backends.gmsh:_kernel", *prep)
+            times.append(time.perf_counter() - t0)
+            pts, tets = out["points"], out["tets"]
+            extra = {"seconds_generate": info["seconds_backend"]}
+        elif "(OCC)" in mesher:
+            import gmsh
+
+            alg = 10 if "HXT" in mesher else 1
+            gmsh.initialize(readConfigFiles=False)
+            gmsh.option.setNumber("General.Terminal", 0)
+            gmsh.model.add("occ")
+            t0 = time.perf_counter()
+            gmsh.model.occ.addBox(0, 0, 0, 2, 2, 2)  # the paper's Fig. 8 cube
+            gmsh.model.occ.synchronize()
+            gmsh.option.setNumber("Mesh.MeshSizeMax", p)
+            gmsh.option.setNumber("Mesh.MeshSizeMin", p)
+            gmsh.option.setNumber("Mesh.Algorithm3D", alg)
+            gmsh.option.setNumber("General.NumThreads", HXT_THREADS if alg == 10 else 1)
+            gmsh.model.mesh.generate(3)
+            _, en = gmsh.model.mesh.getElementsByType(4)
+            ntags, xyz, _ = gmsh.model.mesh.getNodes()
+            times.append(time.perf_counter() - t0)
+            idx = np.zeros(int(ntags.max()) + 1, np.int64)
+            idx[ntags] = np.arange(len(ntags))
+            pts, tets = np.asarray(xyz).reshape(-1, 3), idx[np.asarray(en, np.int64)].reshape(-1, 4)
+            gmsh.finalize()
+        else:
+            raise ValueError(mesher)
+        if mesher == "TetGen program":
+            m = tg.read_output(Path(prep[0]) / "plc.1")
+            pts, tets = m.points, m.tets
+        if times[-1] > spec.get("single_above", 1e9):
+            break  # slow rows: fewer repetitions (reported)
+    if spec.get("optimize") and prep is not None:
+        from tetpipe.optimize import optimize
+
+        t1 = time.perf_counter()
+        opt = optimize(prep, ("tetgen", "gmsh", "tetgen"))
+        extra["seconds_optimize"] = time.perf_counter() - t1
+        extra["optimized"] = _quality(opt.points, opt.tets)
+        extra["optimized_boundary"] = opt.info["boundary"]
+        del opt
+    prep = None
+    q = _quality(pts, tets)
+    peak = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+    return {**spec, "times": times, "seconds": statistics.median(times), **q, "peak_memory_mb": peak / 1024.0, **extra}
+
+
+# ============================================================================ driver side
+def _spawn(spec: dict[str, Any]) -> dict[str, Any]:
+    r = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec)],
+        capture_output=True,
+        text=True,
+        cwd=str(ROOT),
+    )
+    line = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
+    if r.returncode != 0 or not line:
+        return {**spec, "error": (r.stderr or r.stdout)[-600:]}
+    return json.loads(line[-1])
+
+
+def _guess(model: str, mesher: str, target: int) -> float:
+    """A first size parameter from the model's volume: regular tets filling it."""
+    import tetpipe as tp
+
+    plc = _plc(model) if model != "cube" or "OCC" not in mesher else _plc("cube")
+    vol = tp.tetrahedralize(plc, backend="tetgen", quality=False, check=False).volume()
+    v = vol / target
+    return v if MESHERS[mesher][0] == "volume" else (6 * math.sqrt(2) * v) ** (1 / 3) * 1.2
+
+
+def _fit(points: list[tuple[float, int]], b0: float) -> tuple[float, float]:
+    """(log a, b) of n = a p^b through the calibration points (b fixed to b0 with one point)."""
+    if len(points) == 1 or len({p for p, _ in points}) == 1:
+        p, n = points[-1]
+        return math.log(n) - b0 * math.log(p), b0
+    lp = np.log([p for p, _ in points[-2:]])
+    ln = np.log([n for _, n in points[-2:]])
+    b = float((ln[1] - ln[0]) / (lp[1] - lp[0]))
+    if not (b0 * 2.0 <= b <= b0 * 0.5):  # nonsense slope (noise): keep the guess
+        b = b0
+    return float(ln[1] - b * lp[1]), b
+
+
+def _param(fit: tuple[float, float], target: int) -> float:
+    la, b = fit
+    return math.exp((math.log(target) - la) / b)
+
+
+def calibrate(model: str, mesher: str, cache: dict[str, Any]) -> list[tuple[float, int]]:
+    key = f"{model}|{FAMILY[mesher]}"
+    if key in cache:
+        return [tuple(x) for x in cache[key]]  # type: ignore[misc]
+    b0 = MESHERS[mesher][1]
+    p = _guess(model, mesher, 15_000)
+    pts: list[tuple[float, int]] = []
+    for target in (15_000, 60_000):
+        if pts:
+            p = _param(_fit(pts, b0), target)
+        r = _spawn({"mesher": mesher, "model": model, "p": p, "reps": 1})
+        if "error" in r:
+            raise RuntimeError(f"calibration of {mesher} on {model} failed: {r['error']}")
+        pts.append((p, int(r["n_tets"])))
+    cache[key] = pts
+    return pts
+
+
+def machine() -> str:
+    cpu = "unknown"
+    try:
+        for ln in Path("/proc/cpuinfo").read_text().splitlines():
+            if ln.startswith("model name"):
+                cpu = ln.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    nproc = subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip()
+    free = subprocess.run(["free", "-h"], capture_output=True, text=True).stdout.strip()
+    load = os.getloadavg()
+    return (
+        f"- CPU: {cpu}; `nproc`: {nproc}; load average at start {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "
+        f"(a machine shared with other sessions)\n- Python {platform.python_version()}, {platform.platform()}\n"
+        f"- `free -h`:\n\n```\n{free}\n```"
+    )
+
+
+def versions() -> str:
+    import tetpipe as tp
+    from tetpipe.backends import gmsh as gb
+    from tetpipe.backends import pytetwild as ptw
+    from tetpipe.backends import tetgen as tg
+    from tetpipe.backends import tetgen_lib as tl
+
+    return f"TetGen program {tg.version()}; {tl.version()}; {ptw.version()}; {gb.version()}; tetpipe {tp.__version__}"
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    out = [
+        "| model | size | mesher | tets | off target | seconds (runs) | tets/s | peak MB | min dih. | max dih. | AR <= 5 |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        if "error" in r:
+            out.append(f"| {r['model']} | {r['size']} | {r['mesher']} | failed: {r['error'][-120:].strip()!r} |||||||| |")
+            continue
+        off = r["n_tets"] / SIZES[r["size"]] - 1
+        out.append(
+            f"| {r['model']} | {r['size']} | {r['mesher']} | {r['n_tets']:,} | {100 * off:+.0f}% | "
+            f"{r['seconds']:.2f} ({len(r['times'])}) | {r['n_tets'] / r['seconds']:,.0f} | {r['peak_memory_mb']:.0f} | "
+            f"{r['min_dihedral']:.1f} | {r['max_dihedral']:.1f} | {100 * r['frac_aspect_le_5']:.1f}% |"
+        )
+        if "optimized" in r:
+            o = r["optimized"]
+            out.append(
+                f"| {r['model']} | {r['size']} | tetpipe tetgen + optimize (tetgen, gmsh, tetgen) | {o['n_tets']:,} | | "
+                f"+{r['seconds_optimize']:.2f} (1) | | | {o['min_dihedral']:.1f} | {o['max_dihedral']:.1f} | "
+                f"{100 * o['frac_aspect_le_5']:.1f}% |"
+            )
+    return "\n".join(out)
+
+
+def ratios(rows: list[dict[str, Any]]) -> str:
+    lines = []
+    by = {(r["model"], r["size"], r["mesher"]): r for r in rows if "error" not in r}
+    for (model, size, mesher), r in sorted(by.items()):
+        if mesher != "tetpipe tetgen":
+            continue
+        prog = by.get((model, size, "TetGen program"))
+        hxt = by.get((model, size, "Gmsh HXT (surface)"))
+        fastest = min(
+            (x for (mo, si, me), x in by.items() if mo == model and si == size and me.startswith("tetpipe ")),
+            key=lambda x: x["seconds"],
+        )
+        s = f"- {model} {size}: tetpipe tetgen / TetGen program = {r['seconds'] / prog['seconds']:.3f}" if prog else ""
+        if hxt:
+            s += (
+                f"; tetpipe fastest ({fastest['mesher']}) / Gmsh HXT (surface) = "
+                f"{fastest['seconds'] / hxt['seconds']:.2f}"
+            )
+        if "optimized" in r:
+            o = r["optimized"]
+            s += f"; optimized: {o['min_dihedral']:.1f}° / {o['max_dihedral']:.1f}° (boundary: {r['optimized_boundary']})"
+        lines.append(s)
+    return "\n".join(lines)
+
+
+def write_report(rows: list[dict[str, Any]], commands: list[str], started: str, mach: str, vers: str) -> None:
+    text = f"""# Peers side by side
+
+Generated by `benchmarks/peers.py` (`make bench`).  Command(s):
+
+{chr(10).join(f"- `{c}`" for c in commands)}
+
+Started {started}.  Versions: {vers}.
+
+Machine:
+
+{mach}
+
+Wall seconds are the median of the runs in parentheses (3, or 1 when a single
+run took over {SINGLE_ABOVE:g} s: the machine has 2 cores shared with other sessions,
+so absolute seconds are noisy; the **ratios** below are what to read).  Every
+row runs in a fresh process; peak MB is that process's (or its children's)
+maximal resident set.  Quality: min/max dihedral angle (degrees) and the share
+of tets with aspect ratio (circumradius / 3 inradius) at most 5.  "off target":
+the tet count against the size's nominal count (every mesher is calibrated to it).
+HXT runs on {HXT_THREADS} threads; TetGen, Delaunay and the rest on one.
+
+## Ratios (same run)
+
+{ratios(rows)}
+
+## Table
+
+{table(rows)}
+"""
+    (ROOT / "BENCHMARKS.md").write_text(text)
+    RESULTS.write_text(json.dumps(rows, indent=1, default=str))
+
+
+SINGLE_ABOVE = 20.0
+#: raw rows of the last run (JSON), for --merge
+RESULTS = Path(tempfile.gettempdir()) / "tetpipe-peers-results.json"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", default="100k,1M,2.75M", help="comma-separated among " + ", ".join(SIZES))
+    ap.add_argument("--models", default=",".join(MODELS))
+    ap.add_argument("--meshers", default=",".join(MESHERS))
+    ap.add_argument("--quick", action="store_true", help="~100k tets only")
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument(
+        "--optimize",
+        default="c-magnet,turbocompressor,klein-bottle,pm-motor",
+        help="models whose tetgen mesh at the largest size is also optimized",
+    )
+    ap.add_argument("--merge", action="store_true", help="keep rows of other sizes from the last BENCHMARKS run")
+    ap.add_argument("--calibration", default=str(Path(tempfile.gettempdir()) / "tetpipe-peers-calibration.json"))
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.worker:
+        print(json.dumps(run_one(json.loads(a.worker)), default=float))
+        return 0
+    sizes = ["100k"] if a.quick else a.sizes.split(",")
+    models, meshers = a.models.split(","), a.meshers.split(",")
+    import tetpipe as tp
+
+    models = [m for m in models if m in tp.geometry.MODELS]
+    cal_path = Path(a.calibration)
+    cache = json.loads(cal_path.read_text()) if cal_path.exists() else {}
+    started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    mach, vers = machine(), versions()
+    command = "python benchmarks/peers.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    rows: list[dict[str, Any]] = []
+    commands = [command]
+    res_path = RESULTS
+    if a.merge and res_path.exists():
+        old = json.loads(res_path.read_text())
+        rows = [r for r in old if r["size"] not in sizes or r["model"] not in models]
+        prev = (ROOT / "BENCHMARKS.md").read_text().split("Command(s):", 1)[-1].split("Started", 1)[0]
+        commands = [c.strip("- `") for c in prev.strip().splitlines() if c.strip()] + commands
+    for size in sizes:
+        target = SIZES[size]
+        for model in models:
+            for mesher in meshers:
+                if "(OCC)" in mesher and model != "cube":
+                    continue
+                try:
+                    pts = calibrate(model, mesher, cache)
+                    cal_path.write_text(json.dumps(cache))
+                except RuntimeError as exc:
+                    rows.append({"model": model, "size": size, "mesher": mesher, "error": str(exc)})
+                    continue
+                b0 = MESHERS[mesher][1]
+                fit = _fit(pts, b0)
+                spec = {
+                    "mesher": mesher,
+                    "model": model,
+                    "size": size,
+                    "p": _param(fit, target),
+                    "reps": a.reps,
+                    "single_above": SINGLE_ABOVE,
+                    "optimize": mesher == "tetpipe tetgen" and size == sizes[-1] and model in a.optimize.split(","),
+                }
+                t0 = time.perf_counter()
+                r = _spawn(spec)
+                if "error" not in r and abs(r["n_tets"] / target - 1) > 0.10:
+                    pts2 = [*pts, (spec["p"], r["n_tets"])]
+                    spec["p"] = _param(_fit(pts2, b0), target)
+                    r = _spawn(spec)
+                r["size"] = size
+                r["wall_row"] = time.perf_counter() - t0
+                rows.append(r)
+                print(
+                    f"{size:>6} {model:<16} {mesher:<26} "
+                    + (f"{r['n_tets']:>9,} {r['seconds']:8.2f} s" if "error" not in r else "failed " + r["error"][-200:]),
+                    flush=True,
+                )
+                write_report(rows, commands, started, mach, vers)
+    write_report(rows, commands, started, mach, vers)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
