@@ -24,4 +24,4 @@ def test_tour_notebook_runs_and_shows_figures(tmp_path: Path) -> None:
     assert len(images) >= 5  # the mesh cut, two histograms, the time curve, the equipotentials
     text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
     assert "no findings" in text or "0 errors" in text
-    assert "coil volume: skfem" in text
+    assert "agree: True" in text  # to_skfem: the coil subdomain's volume, by scikit-fem
