@@ -32,7 +32,7 @@ Rows
 ``Gmsh HXT/Delaunay (OCC)``
     The cube only: ``occ.addBox`` and Gmsh's own surface mesh.
 ``tetpipe tetgen + optimize``
-    At each model's largest size: ``tp.optimize(mesh, ("tetgen", "gmsh", "tetgen"))``
+    At each model's largest size: ``tp.optimize(mesh, CHAIN)``
     on the tetgen backend's mesh (seconds of the optimization alone).
 
 Writes ``BENCHMARKS.md`` at the repository root (raw rows: ``$TMPDIR/tetpipe-peers-results.json``,
@@ -92,6 +92,8 @@ FAMILY = {
     "Gmsh HXT (OCC)": "occ-hxt",
     "Gmsh Delaunay (OCC)": "occ-delaunay",
 }
+#: the optimization chain of the ``+ optimize`` rows
+CHAIN = ("tetgen", "smooth", "gmsh", "tetgen", "smooth")
 #: HXT gets both cores (the issue's anchor: "HXT on 2 threads"); fTetWild its default
 HXT_THREADS = 2
 
@@ -257,7 +259,7 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
         from tetpipe.optimize import optimize
 
         t1 = time.perf_counter()
-        opt = optimize(prep, ("tetgen", "gmsh", "tetgen"))
+        opt = optimize(prep, CHAIN)
         extra["seconds_optimize"] = time.perf_counter() - t1
         extra["optimized"] = _quality(opt.points, opt.tets)
         extra["optimized_boundary"] = opt.info["boundary"]
@@ -375,7 +377,7 @@ def table(rows: list[dict[str, Any]]) -> str:
         if "optimized" in r:
             o = r["optimized"]
             out.append(
-                f"| {r['model']} | {r['size']} | tetpipe tetgen + optimize (tetgen, gmsh, tetgen) | {o['n_tets']:,} | | "
+                f"| {r['model']} | {r['size']} | tetpipe tetgen + optimize ({', '.join(CHAIN)}) | {o['n_tets']:,} | | "
                 f"+{r['seconds_optimize']:.2f} (1) | | | {o['min_dihedral']:.1f} | {o['max_dihedral']:.1f} | "
                 f"{100 * o['frac_aspect_le_5']:.1f}% |"
             )

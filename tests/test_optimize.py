@@ -104,3 +104,28 @@ def test_options_are_checked():
     with pytest.raises(OptionError, match="boundary faces"):
         optimize(m.replace(faces=np.zeros((0, 3), np.int64), face_markers=np.zeros(0, np.int32)))
 
+
+
+def test_own_smoothing_never_worsens_a_bad_tet_and_keeps_the_boundary():
+    from tetpipe.optimize import _tet_quality, smooth
+
+    m = raw("nested")
+    s = smooth(m, sweeps=10)
+    q0, q1 = _tet_quality(m.points[m.tets], (15.0, 150.0)), _tet_quality(s.points[s.tets], (15.0, 150.0))
+    assert np.all(q1 >= np.minimum(q0, 1.0) - 1e-12)
+    # the worst tet may have only fixed vertices; the bad ones as a whole improve
+    assert np.sum(q1 < 1) < np.sum(q0 < 1)
+    assert np.sum(np.maximum(1 - q1, 0)) < 0.9 * np.sum(np.maximum(1 - q0, 0))
+    np.testing.assert_array_equal(s.tets, m.tets)
+    b = np.unique(m.faces)
+    np.testing.assert_array_equal(s.points[b], m.points[b])
+    _same_geometry(m, s)
+
+
+def test_tet_quality_matches_the_quality_module():
+    from tetpipe.optimize import _tet_quality
+
+    m = raw("two")
+    q = tp.quality.measure(m, dihedrals=True)
+    ref = np.minimum(q.metric("min_dihedral") / 15, (180 - q.metric("max_dihedral")) / 30)
+    np.testing.assert_allclose(_tet_quality(m.points[m.tets], (15.0, 150.0)), ref, rtol=0, atol=1e-10)

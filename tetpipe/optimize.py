@@ -33,11 +33,18 @@ flip boundary triangles inside a facet (``-YY`` forbids splitting, not 2-2
 flips), so ``info["boundary"]["same_triangles"]`` says whether the triangles are
 the very same ones too; Gmsh keeps them.
 
-Both can be chained: ``method=("tetgen", "gmsh")``.
+``"smooth"``
+    tetpipe's own vectorized smoothing (:func:`smooth`): interior vertices of
+    tets below the dihedral targets move towards the mean ideal apex of their
+    star (or their neighbours' mean) when that raises their star's worst tet;
+    no flips (chain it with ``"tetgen"`` for those).
+
+Methods chain: ``method=("tetgen", "smooth", "gmsh", "tetgen")``.
 """
 
 from __future__ import annotations
 
+import math
 import tempfile
 import time
 from collections.abc import Sequence
@@ -50,9 +57,9 @@ from . import poly
 from .errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
 from .mesh import TetMesh
 
-__all__ = ["optimize", "METHODS", "boundary_key", "boundary_changes"]
+__all__ = ["optimize", "smooth", "METHODS", "boundary_key", "boundary_changes"]
 
-METHODS = ("tetgen", "gmsh")
+METHODS = ("tetgen", "gmsh", "smooth")
 
 
 def boundary_key(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray]:
@@ -83,6 +90,9 @@ def optimize(
     rounds: int = 1,
     radius_edge: float = 100.0,
     niter: int = 1,
+    sweeps: int = 30,
+    min_target: float = 15.0,
+    max_target: float = 150.0,
     timeout: float | None = None,
     isolate: bool = True,
 ) -> TetMesh:
@@ -93,7 +103,7 @@ def optimize(
     mesh : TetMesh
         With ``faces``/``face_markers`` on its boundary and region interfaces
         (every backend's output has them).
-    method : {"tetgen", "gmsh"} or sequence of them
+    method : {"tetgen", "gmsh", "smooth"} or sequence of them
         See the module docstring; a sequence runs one after the other.
     level : int
         TetGen's optimization level ``-O`` (0-9).
@@ -105,6 +115,9 @@ def optimize(
         TetGen's ``-q`` bound in refine mode; the default asks for no refinement.
     niter : int
         Gmsh optimizer iterations.
+    sweeps, min_target, max_target
+        For ``"smooth"`` (:func:`smooth`): sweeps, and the dihedral bounds
+        (degrees) a tet should meet.
     timeout : float, optional
         Seconds per run before the optimizer is killed.
     isolate : bool
@@ -143,6 +156,9 @@ def optimize(
                 out, sw = _tetgen(out, int(level), float(max_dihedral), float(radius_edge), timeout)
                 steps.append({"method": m, "switches": sw, "seconds": time.perf_counter() - t0})
                 t0 = time.perf_counter()
+        elif m == "smooth":
+            out = smooth(out, sweeps=int(sweeps), target=(float(min_target), float(max_target)))
+            steps.append({"method": m, "sweeps": int(sweeps), "seconds": time.perf_counter() - t0})
         else:
             out = _gmsh(out, "", int(niter), timeout, isolate)
             steps.append({"method": m, "niter": int(niter), "seconds": time.perf_counter() - t0})
@@ -345,3 +361,131 @@ def _gmsh_kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tupl
         "face_surf": np.concatenate(fs),
     }
     return out, {"seconds_backend": secs}
+
+
+# ----------------------------------------------------------------------------- own smoothing
+def _tet_quality(p: np.ndarray, target: tuple[float, float]) -> np.ndarray:
+    """(m,) quality of tets with corners ``p`` (m, 4, 3): min(min dihedral / lo, (180 - max) / (180 - hi)).
+
+    1 means the tet meets both bounds; inverted or flat tets get -1.  The
+    dihedral angle at the edge between faces i and j is pi minus the angle of
+    their outward normals.
+    """
+    e1, e2, e3 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
+    vol = np.einsum("ij,ij->i", e1, np.cross(e2, e3))
+    # outward normals of the faces opposite each corner (for vol > 0)
+    n0 = np.cross(p[:, 2] - p[:, 1], p[:, 3] - p[:, 1])
+    n1 = np.cross(e2, e3)
+    n2 = np.cross(e3, e1)
+    n3 = np.cross(e1, e2)
+    ns = np.stack([n0, -n1, -n2, -n3], axis=1)
+    ns /= np.maximum(np.linalg.norm(ns, axis=2, keepdims=True), 1e-300)
+    i, j = np.array([0, 0, 0, 1, 1, 2]), np.array([1, 2, 3, 2, 3, 3])
+    c = np.clip(-np.einsum("mkd,mkd->mk", ns[:, i], ns[:, j]), -1.0, 1.0)
+    ang = np.degrees(np.arccos(c))
+    lo, hi = target
+    q = np.minimum(ang.min(axis=1) / lo, (180.0 - ang.max(axis=1)) / (180.0 - hi))
+    return np.where(vol > 0, q, -1.0)
+
+
+def smooth(
+    mesh: TetMesh, *, sweeps: int = 30, target: tuple[float, float] = (15.0, 150.0), seed: int = 0
+) -> TetMesh:
+    """Relocate interior vertices of bad tets to raise their worst neighbour (vectorized).
+
+    Every sweep takes the interior vertices of the tets below `target` (min and
+    max dihedral, degrees), an independent set of them (no two in one tet, by
+    random priority), and tries for each a few positions between it and two
+    targets -- the mean of the ideal apexes over its star (the point making
+    each tet regular on its opposite face) and the mean of its neighbours --
+    keeping the one that most raises the worst quality of its star while no
+    tet of the star ends below its own former quality (or the target): no
+    tet gets worse than it was unless it stays within the bounds.  Boundary
+    and interface vertices never move, tets are not changed: the boundary and
+    the regions stay exactly as they are.
+
+    Parameters
+    ----------
+    mesh : TetMesh
+    sweeps : int
+    target : (float, float)
+        The dihedral bounds a tet should meet.
+    seed : int
+        Of the random priorities.
+
+    Returns
+    -------
+    TetMesh
+    """
+    pts = mesh.points.copy()
+    tets = mesh.tets
+    fixed = np.zeros(len(pts), bool)
+    fixed[mesh.faces.reshape(-1)] = True
+    # also fix vertices of region interfaces / boundary the faces may not list
+    from .mesh import boundary_faces
+
+    fixed[boundary_faces(tets, mesh.tet_regions)[0].reshape(-1)] = True
+    m = len(tets)
+    flat = tets.reshape(-1)
+    order = np.argsort(flat, kind="stable")
+    v_sorted = flat[order]
+    start = np.searchsorted(v_sorted, np.arange(len(pts) + 1))
+    rng = np.random.default_rng(seed)
+    q = _tet_quality(pts[tets], target)
+    alphas = np.array([1.0, 0.6, 0.3, 0.1])
+    for _ in range(int(sweeps)):
+        bad = np.flatnonzero(q < 1.0)
+        if len(bad) == 0:
+            break
+        cand = np.unique(tets[bad].reshape(-1))
+        cand = cand[~fixed[cand]]
+        if len(cand) == 0:
+            break
+        prio = np.full(len(pts), -1.0)
+        prio[cand] = rng.random(len(cand))
+        tmax = prio[tets].max(axis=1)
+        vmax = np.full(len(pts), -1.0)
+        np.maximum.at(vmax, flat, np.repeat(tmax, 4))
+        sel = cand[prio[cand] >= vmax[cand]]
+        # star entries of the selected vertices
+        cnt = start[sel + 1] - start[sel]
+        owner = np.repeat(np.arange(len(sel)), cnt)
+        ent = order[np.repeat(start[sel], cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))]
+        st, loc = ent // 4, ent % 4
+        P = pts[tets[st]]  # (e, 4, 3)
+        x = pts[sel]
+        # ideal apex over the opposite face (oriented: the vertex is on the positive side)
+        opp = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])[loc]
+        a = np.take_along_axis(P, opp[:, :, None], axis=1)
+        cen = a.mean(axis=1)
+        nrm = np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0])
+        nrm = -nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+        el = (np.linalg.norm(a[:, 1] - a[:, 0], axis=1) + np.linalg.norm(a[:, 2] - a[:, 1], axis=1)
+              + np.linalg.norm(a[:, 0] - a[:, 2], axis=1)) / 3.0
+        ideal = cen + nrm * (math.sqrt(2.0 / 3.0) * el)[:, None]
+        starts = np.r_[0, np.cumsum(cnt)[:-1]]
+        k = np.maximum(cnt, 1)[:, None]
+        t_ideal = np.add.reduceat(ideal, starts, axis=0) / k
+        t_lap = np.add.reduceat(cen, starts, axis=0) / k
+        cur = np.minimum.reduceat(q[st], starts)
+        floor = np.minimum(q[st], 1.0)  # no tet may end below its own quality (or the target)
+        best_q, best_x = cur.copy(), x.copy()
+        for tgt in (t_ideal, t_lap):
+            for al in alphas:
+                xn = x + al * (tgt - x)
+                Pn = P.copy()
+                Pn[np.arange(len(st)), loc] = xn[owner]
+                qe = _tet_quality(Pn, target)
+                qn = np.minimum.reduceat(qe, starts)
+                keep = np.minimum.reduceat(qe - floor, starts) >= -1e-12
+                better = keep & (qn > best_q + 1e-9)
+                best_q[better] = qn[better]
+                best_x[better] = xn[better]
+        moved = best_q > cur + 1e-9
+        if not np.any(moved):
+            continue
+        pts[sel[moved]] = best_x[moved]
+        touched = np.unique(st[moved[owner]])
+        q[touched] = _tet_quality(pts[tets[touched]], target)
+    del m
+    return mesh.replace(points=pts)
