@@ -84,8 +84,8 @@ HANDLES_INTERSECTIONS = frozenset({"tetgen", "tetgen-lib", "pytetwild"})
 #: largest coordinate extent (volumes and quality measures use up to 6th powers)
 MAX_EXTENT = 1e30
 
-# relative tolerance for "zero area": 2 x area <= _AREA_EPS x perimeter^2 (a sliver
-# of height h and base b has 2A/P^2 ~ h / 4b, so only h/b < ~4e-12 is flagged)
+# relative tolerance for "zero area": 2 x area <= _AREA_EPS x sum of squared edge lengths
+# (a sliver of height h and base b has 2A / sum l^2 ~ h / 2b: only h/b < ~2e-12 is flagged)
 _AREA_EPS = 1e-12
 # a few fixed, irrational ray directions for the inside tests (majority vote)
 _RAYS = np.array([[1.0, 0.6180339887498949, 0.41421356237309503], [-0.3090169943749474, 1.0, 0.7320508075688772],
@@ -266,7 +266,7 @@ def _check_scale(plc: PLC, backend: str | None) -> None:
     sub = c[:: max(1, len(c) // 100_000)]
     cov = np.array([[float(sub[:, i] @ sub[:, j]) for j in range(3)] for i in range(3)])
     axis = np.linalg.eigh(cov)[1][:, 0]
-    proj = c[:, 0] * axis[0] + c[:, 1] * axis[1] + c[:, 2] * axis[2]
+    proj = c @ axis
     thick = float(proj.max() - proj.min())
     thin = min(thick, float(ext.min()))
     if thin < MIN_THICKNESS_RATIO * big:
@@ -282,7 +282,7 @@ def _check_scale(plc: PLC, backend: str | None) -> None:
 
 # ---------------------------------------------------------------------------- shared geometry
 class _Geometry:
-    """Per-polygon areas and perimeters, edge uses and fan triangles, computed once.
+    """Per-polygon areas and squared edge lengths, edge uses and fan triangles, computed once.
 
     A PLC of triangles, one per facet (the common case, a million of them for
     an imported surface), takes a fast path on (t, 3) rows.
@@ -296,9 +296,11 @@ class _Geometry:
         if self.triangles_only:
             rows = pv.reshape(-1, 3)
             a, b, c = pts[rows[:, 0]], pts[rows[:, 1]], pts[rows[:, 2]]
-            ab, bc, ca = b - a, c - b, a - c
-            self.area2 = np.linalg.norm(_cross(ab, -ca), axis=1)
-            self.perim = np.linalg.norm(ab, axis=1) + np.linalg.norm(bc, axis=1) + np.linalg.norm(ca, axis=1)
+            ab, ac = b - a, c - a
+            cr = _cross(ab, ac)
+            self.area2 = np.sqrt(np.einsum("ij,ij->i", cr, cr))
+            bc = c - b
+            self.len2 = np.einsum("ij,ij->i", ab, ab) + np.einsum("ij,ij->i", ac, ac) + np.einsum("ij,ij->i", bc, bc)
             self.repeat = (rows[:, 0] == rows[:, 1]) | (rows[:, 1] == rows[:, 2]) | (rows[:, 2] == rows[:, 0])
             self.edge_a = rows.T.reshape(-1)  # edge k of every triangle, k = 0, 1, 2
             self.edge_b = rows[:, [1, 2, 0]].T.reshape(-1)
@@ -308,8 +310,8 @@ class _Geometry:
         else:
             nxt, poly = _cycle(po)
             self.area2 = np.linalg.norm(_polygon_normals(pts, pv, po), axis=1)
-            elen = np.linalg.norm(pts[pv[nxt]] - pts[pv], axis=1)
-            self.perim = np.bincount(poly, elen, minlength=len(sizes))
+            e = pts[pv[nxt]] - pts[pv]
+            self.len2 = np.bincount(poly, np.einsum("ij,ij->i", e, e), minlength=len(sizes))
             real = sizes[poly] >= 3
             self.repeat = np.zeros(len(sizes), bool)
             self.repeat[poly[(pv == pv[nxt]) & real]] = True
@@ -329,7 +331,7 @@ def _check_facets(plc: PLC, geo: _Geometry) -> None:
     # a facet is degenerate if all of its area polygons (>= 3 vertices) have (near) zero
     # area, or if one of them repeats a vertex consecutively
     real = sizes >= 3
-    flat_poly = real & (geo.area2 <= _AREA_EPS * geo.perim * geo.perim)
+    flat_poly = real & (geo.area2 <= _AREA_EPS * geo.len2)
     bad_poly = flat_poly | (geo.repeat & real)
     if not bad_poly.any():
         degenerate = np.zeros(0, np.int64)
