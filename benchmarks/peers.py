@@ -271,16 +271,27 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
 
 
 # ============================================================================ driver side
-def _spawn(spec: dict[str, Any]) -> dict[str, Any]:
-    r = subprocess.run(
+def _spawn(spec: dict[str, Any], timeout: float | None = None) -> dict[str, Any]:
+    """Run one row in a fresh process (its own session: a timeout kills its children too)."""
+    import signal
+
+    proc = subprocess.Popen(
         [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec)],
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
         cwd=str(ROOT),
+        start_new_session=True,
     )
-    line = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
-    if r.returncode != 0 or not line:
-        return {**spec, "error": (r.stderr or r.stdout)[-600:]}
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        return {**spec, "error": f"did not finish within {timeout:g} s (killed)"}
+    line = [ln for ln in out.splitlines() if ln.startswith("{")]
+    if proc.returncode != 0 or not line:
+        return {**spec, "error": (err or out)[-600:]}
     return json.loads(line[-1])
 
 
@@ -299,8 +310,9 @@ def _fit(points: list[tuple[float, int]], b0: float) -> tuple[float, float]:
     if len(points) == 1 or len({p for p, _ in points}) == 1:
         p, n = points[-1]
         return math.log(n) - b0 * math.log(p), b0
-    lp = np.log([p for p, _ in points[-2:]])
-    ln = np.log([n for _, n in points[-2:]])
+    ends = [min(points, key=lambda x: x[1]), max(points, key=lambda x: x[1])]  # the widest baseline
+    lp = np.log([p for p, _ in ends])
+    ln = np.log([n for _, n in ends])
     b = float((ln[1] - ln[0]) / (lp[1] - lp[0]))
     if not (b0 * 2.0 <= b <= b0 * 0.5):  # nonsense slope (noise): keep the guess
         b = b0
@@ -455,6 +467,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--meshers", default=",".join(MESHERS))
     ap.add_argument("--quick", action="store_true", help="~100k tets only")
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--no-reaim", action="store_true", help="no second run when the count is off by > 10 %%")
+    ap.add_argument("--row-timeout", type=float, default=None, help="seconds before a row is killed (reported)")
     ap.add_argument(
         "--optimize",
         default="c-magnet,turbocompressor,klein-bottle,pm-motor",
@@ -498,6 +512,12 @@ def main(argv: list[str] | None = None) -> int:
                     rows.append({"model": model, "size": size, "mesher": mesher, "error": str(exc)})
                     continue
                 b0 = MESHERS[mesher][1]
+                # earlier rows of the same mesh family extend the calibration (a wider baseline)
+                pts = pts + [
+                    (float(r["p"]), int(r["n_tets"]))
+                    for r in rows
+                    if "error" not in r and r["model"] == model and FAMILY.get(r["mesher"]) == FAMILY[mesher]
+                ]
                 fit = _fit(pts, b0)
                 spec = {
                     "mesher": mesher,
@@ -509,11 +529,11 @@ def main(argv: list[str] | None = None) -> int:
                     "optimize": mesher == "tetpipe tetgen" and size == sizes[-1] and model in a.optimize.split(","),
                 }
                 t0 = time.perf_counter()
-                r = _spawn(spec)
-                if "error" not in r and abs(r["n_tets"] / target - 1) > 0.10:
+                r = _spawn(spec, a.row_timeout)
+                if not a.no_reaim and "error" not in r and abs(r["n_tets"] / target - 1) > 0.10:
                     pts2 = [*pts, (spec["p"], r["n_tets"])]
                     spec["p"] = _param(_fit(pts2, b0), target)
-                    r = _spawn(spec)
+                    r = _spawn(spec, a.row_timeout)
                 r["size"] = size
                 r["wall_row"] = time.perf_counter() - t0
                 rows.append(r)
