@@ -52,6 +52,30 @@ def small_box(side=1.0, **params):
     return tp.geometry.MODELS["cube"](side=side)
 
 
+#: a volume bound far too small for a 2 s timeout, unique to this test process
+SLOW_BOUND = 1e-6 * (1 + (os.getpid() % 9973) / 1e4)
+
+
+def _tetgen_running(bound):
+    """TetGen processes meshing with volume bound `bound` (a few seconds' grace to be killed)."""
+    import psutil
+
+    from tetpipe.backends.tetgen import build_switches
+
+    switch = build_switches(max_volume=bound)
+    key = switch[switch.index("a"):].split("A")[0].split("z")[0]
+    for _ in range(50):
+        found = []
+        for p in psutil.process_iter(["cmdline"]):
+            cmd = p.info["cmdline"] or []
+            if cmd and cmd[0].endswith("tetgen") and any(key in a for a in cmd[1:]):
+                found.append(p.pid)
+        if not found:
+            return []
+        time.sleep(0.2)
+    return found
+
+
 EIGHT = [
     {"name": "cube-a", "model": "cube", "max_volume": 0.5, "radius_edge": 1.414},
     {"name": "cube-b", "model": "cube", "max_volume": 0.05, "radius_edge": 1.414},
@@ -155,7 +179,7 @@ def test_timeout_and_exceptions_are_reported_not_retried(client):
         {"name": "unknown", "model": "no-such-model"},
         {"name": "child-dies", "model": kill_worker, "params": {"code": 7}, "timeout": 60},
         # a TetGen run far too long for its case timeout: TetGen gets the time left and is killed
-        {"name": "tetgen-slow", "model": "cube", "max_volume": 1e-6, "timeout": 2},
+        {"name": "tetgen-slow", "model": "cube", "max_volume": SLOW_BOUND, "timeout": 2},
         {"name": "isolated-ok", "model": "cube", "max_volume": 0.5, "radius_edge": 1.414, "timeout": 120},
     ]
     t0 = time.perf_counter()
@@ -171,6 +195,8 @@ def test_timeout_and_exceptions_are_reported_not_retried(client):
     assert by["child-dies"]["reason"] == "crashed (exit status 7)" and by["child-dies"]["attempts"] == 2
     assert [r["name"] for r in res.rows] == ["isolated-ok"]
     _same(res.rows[0], parallel.run_case(cases[-1]))
+    # the killed case left no TetGen running (TetGen runs in a session of its own)
+    assert _tetgen_running(SLOW_BOUND) == []
 
 
 def test_refine_and_capacitor_studies_on_a_client(client):
@@ -239,3 +265,33 @@ def test_bad_input_raises_before_any_task():
     bad = Path(__file__).parent / "_no_such.yaml"
     with pytest.raises(OSError):
         parallel.load_config(bad)
+
+
+def test_cli_sweep_on_a_scheduler_address(client, tmp_path, capsys):
+    pytest.importorskip("yaml")
+    from tetpipe import cli
+
+    cfg = tmp_path / "runs.yaml"
+    cfg.write_text("steps: [mesh, quality]\ncases:\n  - {name: ok, model: cube, max_volume: 0.5}\n"
+                   "  - {name: broken, model: no-such-model}\n")
+    rc = cli.main(["sweep", str(cfg), "--scheduler", client.scheduler.address, "--csv", str(tmp_path / "r.csv"),
+                   "-o", str(tmp_path / "m")])
+    printed = capsys.readouterr().out
+    assert rc == 1  # a case failed
+    assert "| ok |" in printed and "| broken | OptionError: unknown model" in printed
+    assert (tmp_path / "m" / "ok.vtu").exists()
+    table = list(csv.DictReader((tmp_path / "r.csv").open()))
+    assert [(r["name"], r["status"]) for r in table] == [("ok", "ok"), ("broken", "failed")]
+
+
+def test_out_to_an_fsspec_url_and_a_file_url(tmp_path):
+    fsspec = pytest.importorskip("fsspec")
+    row = parallel.run_case({"name": "to/url", "model": "cube", "max_volume": 0.5}, ("mesh",), out="memory://tp-run")
+    assert row["mesh_path"] == "memory://tp-run/to_url.vtu"
+    fs = fsspec.filesystem("memory")
+    assert fs.size("/tp-run/to_url.vtu") > 0
+    local = tmp_path / "back.vtu"
+    fs.get_file("/tp-run/to_url.vtu", str(local))
+    assert tp.TetMesh.load(local).n_tets == row["n_tets"]
+    row = parallel.run_case({"name": "f", "model": "cube", "max_volume": 0.5}, ("mesh",), out=f"file://{tmp_path}/d")
+    assert Path(row["mesh_path"]) == tmp_path / "d" / "f.vtu" and Path(row["mesh_path"]).exists()

@@ -59,6 +59,8 @@ _TOP_MESH_KEYS = ("backend", "max_volume", "radius_edge", "min_dihedral")
 _CASE_KEYS = {"model", "params", "mesh", "fem", "name", "timeout", *_TOP_MESH_KEYS}
 #: seconds a case's child process gets to import tetpipe before its own timeout starts
 _STARTUP_SECONDS = 120.0
+#: seconds a case's child gets past its timeout to stop itself (and on SIGTERM) before SIGKILL
+_GRACE = 5.0
 #: deadline (time.monotonic()) of the case running in this process, set in a case child
 _DEADLINE: float | None = None
 
@@ -359,11 +361,15 @@ def _isolated(fn: Callable[..., Any], args: tuple[Any, ...], timeout: float) -> 
             # the case's clock starts when the child is ready (imports done, case unpickled)
             ready, _, _ = select.select([r], [], [], _STARTUP_SECONDS)
             if ready:
-                os.read(r, 1)
+                os.read(r, 1)  # b"r", or b"" when the child died first (handled below)
             try:
-                proc.wait(timeout=timeout if ready else 0.1)
+                # the child stops itself at `timeout` (SIGALRM, TetGen killed by its backend);
+                # the grace covers that clean-up, then its process group is ended from here
+                proc.wait(timeout=timeout + _GRACE if ready else 0.1)
             except subprocess.TimeoutExpired:
                 _kill(proc)
+                if not ready:
+                    raise _CaseTimeout(f"the case process did not start within {_STARTUP_SECONDS:g} s") from None
                 raise _CaseTimeout(f"killed after {timeout:g} s") from None
         finally:
             os.close(r)
@@ -389,10 +395,14 @@ def _isolated(fn: Callable[..., Any], args: tuple[Any, ...], timeout: float) -> 
 
 
 def _kill(proc: subprocess.Popen[bytes]) -> None:
-    with contextlib.suppress(ProcessLookupError, PermissionError):
-        os.killpg(proc.pid, signal.SIGKILL)
-    with contextlib.suppress(Exception):
-        proc.wait(timeout=10)
+    """SIGTERM to the child's group (its handler unwinds, so backends kill their own
+    programs, which run in sessions of their own), SIGKILL if it is still there."""
+    for sig, wait in ((signal.SIGTERM, _GRACE), (signal.SIGKILL, 10.0)):
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, sig)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=wait)
+            return
 
 
 def _child_main(argv: Sequence[str]) -> int:
@@ -404,7 +414,19 @@ def _child_main(argv: Sequence[str]) -> int:
 
     inp, outp, fd = argv[0], argv[1], int(argv[2])
     fn, args, timeout = pickle.loads(Path(inp).read_bytes())
+
+    def on_alarm(signum: int, frame: Any) -> None:
+        raise _CaseTimeout(f"stopped after {timeout:g} s")
+
+    def on_term(signum: int, frame: Any) -> None:
+        raise SystemExit(143)
+
+    # an exception raised in the main thread unwinds the case: TetGen's backend kills
+    # TetGen on any BaseException, so nothing is left running after the deadline
+    signal.signal(signal.SIGALRM, on_alarm)
+    signal.signal(signal.SIGTERM, on_term)
     _DEADLINE = time.monotonic() + timeout
+    signal.setitimer(signal.ITIMER_REAL, timeout)
     os.write(fd, b"r")
     os.close(fd)
     try:
@@ -415,6 +437,8 @@ def _child_main(argv: Sequence[str]) -> int:
             payload = ("error", exc, traceback.format_exc())
         except Exception:
             payload = ("error", TetpipeError(f"{type(exc).__name__}: {exc}"), traceback.format_exc())
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
     tmp = outp + ".tmp"
     Path(tmp).write_bytes(cloudpickle.dumps(payload))
     os.replace(tmp, outp)
@@ -709,6 +733,12 @@ def sweep(
     Returns
     -------
     SweepResult
+
+    Notes
+    -----
+    The local cluster's workers are started with ``spawn``: a script calling
+    ``sweep(client=None)`` needs the usual ``if __name__ == "__main__":`` guard.
+    Functions given as models are pickled (cloudpickle) to the workers.
 
     Examples
     --------
