@@ -10,6 +10,7 @@
     tetpipe crosscheck c-magnet                      # every available backend against the exact input
     tetpipe convert c.poly c.smesh                   # between formats (.poly -> mesh meshes it)
     tetpipe demo --quick                             # everything, written up in out/report.html
+    tetpipe sweep runs.yaml                          # many cases on Dask (tetpipe.parallel.load_config)
 
 A mistake of the user's (a missing file, a malformed file, a bad option, any
 :class:`~tetpipe.errors.TetpipeError`) prints one line ``tetpipe: error: ...``
@@ -415,6 +416,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--models", metavar="A,B", help="comma-separated models, default all")
     s.add_argument("--backend", default="tetgen", help="meshing backend of the studies, default tetgen")
     s.set_defaults(func=cmd_demo)
+    from .parallel import add_cli  # `tetpipe sweep CONFIG.yaml` lives beside tetpipe.sweep
+
+    add_cli(sub, [common])
     return p
 
 
