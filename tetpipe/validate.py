@@ -492,29 +492,44 @@ def _check_nesting(plc: PLC, geo: _Geometry) -> None:
     def tri_of(i: int) -> FloatArray:
         return T[bounds[i] : bounds[i + 1]]
 
-    # contains[i, j]: shell j lies inside shell i (bounding boxes first, then ray parity)
-    contains = np.zeros((m, m), bool)
+    # children[i]: shells lying inside shell i (bounding boxes first, then ray parity); sparse,
+    # since a porous part may hold thousands of shells
+    children: dict[int, np.ndarray] = {}
+    parents: dict[int, list[int]] = {}
     for i in range(m):
         cand = np.flatnonzero(np.all(lo[i] <= lo, axis=1) & np.all(hi[i] >= hi, axis=1))
         cand = cand[cand != i]
         if len(cand):
-            contains[i, cand] = _inside(probe[cand], tri_of(i))
-    nested = np.flatnonzero(contains.any(axis=0))
-    if len(nested) == 0:
+            kids = cand[_inside(probe[cand], tri_of(i))]
+            if len(kids):
+                children[i] = kids
+                for j in kids.tolist():
+                    parents.setdefault(j, []).append(i)
+    if not parents:
         return
     seeds = np.vstack([plc.holes, plc.regions[:, :3]])
-    seed_in = np.zeros((m, len(seeds)), bool)
-    for j in nested.tolist():
-        seed_in[j] = _inside(seeds, tri_of(j))
+    seed_in: dict[int, np.ndarray] = {}  # per nested shell: which seeds lie inside it
+
+    def seeds_in(j: int) -> np.ndarray:
+        if j not in seed_in:
+            box = np.all((seeds >= lo[j]) & (seeds <= hi[j]), axis=1)
+            inside = np.zeros(len(seeds), bool)
+            inside[box] = _inside(seeds[box], tri_of(j))
+            seed_in[j] = inside
+        return seed_in[j]
+
     pfacet = plc.polygon_facets
-    for j in nested.tolist():
+    for j in sorted(parents):
         # a seed counts for shell j if j is the innermost shell around it
-        inner = np.flatnonzero(contains[j])
-        own = seed_in[j] & ~seed_in[inner].any(axis=0) if len(inner) else seed_in[j]
+        own = seeds_in(j).copy()
+        inner = children.get(j, np.zeros(0, np.int64))
+        for k in inner.tolist():
+            if own.any():
+                own &= ~seeds_in(k)
         if own.any():
             continue
+        outer = parents[j][0]
         fac = np.unique(pfacet[geo.fan_poly[tshell == j]])
-        outer = int(np.flatnonzero(contains[:, j])[0])
         ofac = np.unique(pfacet[geo.fan_poly[tshell == outer]])
         hint = ""
         centre = 0.5 * (lo[j] + hi[j])
