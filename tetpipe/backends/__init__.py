@@ -93,7 +93,8 @@ def tetrahedralize(
     timeout : float, optional
         Seconds before the backend is killed (:class:`~tetpipe.errors.BackendTimeout`).
     check : bool
-        Validate the PLC before meshing: :func:`tetpipe.validate.validate_plc`
+        Validate the PLC before meshing (``False`` still runs the cheap array
+        checks: finite coordinates, indices in range, no empty facets): :func:`tetpipe.validate.validate_plc`
         and the recommendations' validity checks
         (:func:`tetpipe.recommendations.ensure_valid`) raise a
         :class:`~tetpipe.errors.GeometryError` on invalid input; recommendation
@@ -115,11 +116,16 @@ def tetrahedralize(
     _check_option("min_dihedral", min_dihedral)
     _check_option("timeout", timeout)
     mod = get(backend)
+    from .. import validate
+
     if check:
-        from .. import recommendations, validate
+        from .. import recommendations
 
         validate.validate_plc(plc, backend=backend)
         recommendations.ensure_valid(plc, stacklevel=3)
+    else:
+        # even unchecked, arrays a backend would index out of bounds never reach it
+        validate.validate_plc(plc, backend=backend, full=False)
     mesh = mod.tetrahedralize(
         plc, max_volume=max_volume, radius_edge=radius_edge, min_dihedral=min_dihedral, timeout=timeout, **options
     )
