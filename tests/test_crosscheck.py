@@ -99,10 +99,16 @@ def test_self_intersecting_input_tetgen_rejects_pytetwild_meshes():
     cc = crosscheck(plc, backends=names, max_volume=0.0015)
     assert not cc.exact.valid and "self-intersection" in cc.exact.problems[0]
     assert not cc.passed
-    tg = cc.results["tetgen"]
+    # tetpipe's validation or TetGen itself says what is wrong
+    for b in names[:-1]:
+        err = cc.results[b].error
+        assert not cc.results[b].ok and ("self-intersect" in err or "intersecting facets" in err), err
+    # and without tetpipe's checks, TetGen itself rejects it (the program aborts, the library raises)
+    raw = crosscheck(plc, backends=names[:-1], max_volume=0.0015, check=False, check_input=False)
+    tg = raw.results["tetgen"]
     assert not tg.ok and "BackendError" in tg.error and "intersecting facets" in tg.error
-    if "tetgen-lib" in cc.results:
-        assert not cc.results["tetgen-lib"].ok and "self-intersection" in cc.results["tetgen-lib"].error
+    if "tetgen-lib" in raw.results:
+        assert not raw.results["tetgen-lib"].ok and "self-intersection" in raw.results["tetgen-lib"].error
     pw = cc.results["pytetwild"]
     assert pw.ok, pw.error
     mesh = pw.mesh.validate()
