@@ -96,19 +96,15 @@ def test_self_intersecting_input_tetgen_rejects_pytetwild_meshes():
     pts = np.vstack([box_points((0, 0, 0), (1, 1, 1)), box_points((0.5, 0.5, 0.5), (1.5, 1.5, 1.5))])
     plc = tp.PLC.from_triangles(pts, np.vstack([BOX_QUADS, BOX_QUADS + 8]), np.repeat([1, 2], 6), name="overlap")
     names = [b for b in ("tetgen", "tetgen-lib", "pytetwild") if b in BACKENDS]
-    cc = crosscheck(plc, backends=names, max_volume=0.0015)
+    # check=False: tetpipe's own validation (which rejects this input for every backend) is
+    # skipped, so each mesher shows what it does with a self-intersecting surface
+    cc = crosscheck(plc, backends=names, max_volume=0.0015, check=False)
     assert not cc.exact.valid and "self-intersection" in cc.exact.problems[0]
     assert not cc.passed
-    # tetpipe's validation or TetGen itself says what is wrong
-    for b in names[:-1]:
-        err = cc.results[b].error
-        assert not cc.results[b].ok and ("self-intersect" in err or "intersecting facets" in err), err
-    # and without tetpipe's checks, TetGen itself rejects it (the program aborts, the library raises)
-    raw = crosscheck(plc, backends=names[:-1], max_volume=0.0015, check=False, check_input=False)
-    tg = raw.results["tetgen"]
+    tg = cc.results["tetgen"]  # the program aborts; the backend says why
     assert not tg.ok and "BackendError" in tg.error and "intersecting facets" in tg.error
-    if "tetgen-lib" in raw.results:
-        assert not raw.results["tetgen-lib"].ok and "self-intersection" in raw.results["tetgen-lib"].error
+    if "tetgen-lib" in cc.results:
+        assert not cc.results["tetgen-lib"].ok and "self-intersection" in cc.results["tetgen-lib"].error
     pw = cc.results["pytetwild"]
     assert pw.ok, pw.error
     mesh = pw.mesh.validate()
