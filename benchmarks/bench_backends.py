@@ -10,6 +10,9 @@ Run (not part of the default test run)::
 * ``tetgen-lib``: TetGen 1.6 meshing a unit cube into ~1M tets, isolated (the
   default) and with ``isolate=False``; the difference is the overhead, which
   ``info["seconds_isolation"]`` also reports per call.
+
+``python benchmarks/bench_backends.py [model ...]`` runs :func:`crosscheck_models`
+(the crosscheck table of every geometry model, for the issue 5 note).
 """
 
 from __future__ import annotations
@@ -72,3 +75,36 @@ def test_tetgen_lib_1m_tets(benchmark, isolate):
     benchmark.extra_info["seconds_backend"] = mesh.info["seconds_backend"]
     benchmark.extra_info["seconds_isolation"] = mesh.info.get("seconds_isolation", 0.0)
     assert mesh.n_tets > 800_000
+
+
+def crosscheck_models(names=None, out_dir=None):
+    """crosscheck every model of ``tp.geometry.MODELS`` with every available backend (issue 5 note).
+
+    ``max_volume`` is the regular tet of edge diagonal / 20 (fTetWild's default edge).
+    Prints each table; writes ``<name>.json`` (``CrossCheck.to_dict()``) to `out_dir`.
+    """
+    import json
+    import time
+    from pathlib import Path
+
+    from tetpipe.crosscheck import crosscheck
+
+    for name in names or list(tp.geometry.MODELS):
+        plc = tp.geometry.MODELS[name]().to_plc()
+        lo, hi = plc.bounding_box
+        diag = float(np.linalg.norm(hi - lo))
+        mv = (diag / 20) ** 3 / (6 * np.sqrt(2))
+        t0 = time.time()
+        cc = crosscheck(plc, backends=tp.backends.available(), max_volume=mv, timeout=1800)
+        print(f"== {name}: max_volume = {mv:.4g} (edge diag/20 = {diag / 20:.4g}); crosscheck {time.time() - t0:.1f} s")
+        print(cc, flush=True)
+        print("region agreement:", {k: f"{v:.2e}" for k, v in cc.region_agreement().items()}, flush=True)
+        if out_dir is not None:
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+            (Path(out_dir) / f"{name}.json").write_text(json.dumps(cc.to_dict(), default=str, indent=1))
+
+
+if __name__ == "__main__":  # python benchmarks/bench_backends.py [model ...]
+    import sys
+
+    crosscheck_models(sys.argv[1:] or None, out_dir="crosscheck-models")
