@@ -273,9 +273,10 @@ def test_pytetwild_region_volume_bounds_through_a_sizing_field():
     assert "sizing field" in mesh.info["note"]
     v = mesh.signed_volumes()
     v1, v2 = v[mesh.tet_regions == 1], v[mesh.tet_regions == 2]
-    # a target, not a hard bound (fTetWild sizes edges): the finer box is clearly denser,
-    # and the bulk of each box is within its bound
-    assert len(v1) > 1.5 * len(v2)
+    # a target, not a hard bound (fTetWild sizes edges, and is not deterministic): over 6 runs
+    # the count ratio was 1.4-2.7 and the mean-volume ratio 0.37-0.70 (1.03 and 0.98 with one
+    # uniform edge instead of the field), with no tet of the coarse box over its bound
+    assert len(v1) > 1.2 * len(v2)
+    assert v1.mean() < 0.85 * v2.mean()
     assert np.median(v1) < 0.0005 and np.median(v2) < 0.005
-    assert np.median(v1) < 0.75 * np.median(v2)
     assert np.mean(v2 > 0.005) <= 0.02
