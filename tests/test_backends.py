@@ -280,3 +280,12 @@ def test_pytetwild_region_volume_bounds_through_a_sizing_field():
     assert v1.mean() < 0.85 * v2.mean()
     assert np.median(v1) < 0.0005 and np.median(v2) < 0.005
     assert np.mean(v2 > 0.005) <= 0.02
+
+
+@pytest.mark.parametrize("isolate", [True, False])
+@pytest.mark.parametrize("backend", IN_PROCESS)
+def test_no_scratch_files_left_in_the_working_directory(backend, isolate, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    tp.tetrahedralize(box(), backend=backend, max_volume=0.05, isolate=isolate)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    assert os.getcwd() == str(tmp_path)

@@ -213,7 +213,16 @@ def call(
         subclass when it was one).
     """
     if not isolate:
-        out, info = run_kernel(target, arrays, options)
+        # fTetWild and pip tetgen drop scratch files (``__tracked_surface.stl``,
+        # ``tetgen-tmpfile_skipped.*``) into the working directory: give them a
+        # temporary one (this changes the process's cwd for the call's duration)
+        with tempfile.TemporaryDirectory(prefix=f"tetpipe-{backend}-") as tmp:
+            here = os.getcwd()
+            os.chdir(tmp)
+            try:
+                out, info = run_kernel(target, arrays, options)
+            finally:
+                os.chdir(here)
         info["isolated"] = False
         return out, info
     t0 = time.perf_counter()
@@ -233,6 +242,7 @@ def call(
                     start_new_session=True,  # Ctrl-C reaches us, and we kill the whole group
                     env=_env(),
                     close_fds=True,
+                    cwd=tmp,  # the backends' scratch files land here and are removed with it
                 )
             finally:
                 os.close(p2c_r)
