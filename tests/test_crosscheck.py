@@ -115,3 +115,19 @@ def test_self_intersecting_input_tetgen_rejects_pytetwild_meshes():
     assert pw.hausdorff_mesh_to_input * cc.exact.diagonal <= 2 * env
     assert mesh.markers.tolist() == [1, 2]
     assert "INVALID INPUT" in str(cc)
+
+
+@pytest.mark.skipif("pytetwild" not in tp.backends.available(), reason="pytetwild is not installed")
+def test_checked_self_intersection_rejected_for_tetgen_tolerated_for_pytetwild():
+    from tetpipe.errors import GeometryError
+    from tetpipe.recommendations import GeometryWarning
+
+    a = box((0, 0, 0), (1, 1, 1))
+    b = box((0.5, 0.5, 0.5), (1.5, 1.5, 1.5))
+    plc = tp.PLC.from_triangles(np.vstack([a.points, b.points]), np.vstack([a.polygons_of_size(4)[0], b.polygons_of_size(4)[0] + 8]))
+    with pytest.raises(GeometryError, match="intersect"):
+        tp.tetrahedralize(plc, backend="tetgen")
+    with pytest.warns(GeometryWarning, match="intersect"):
+        mesh = tp.tetrahedralize(plc, backend="pytetwild", max_volume=0.01)
+    mesh.validate()
+    assert mesh.volume() == pytest.approx(2 - 0.125, rel=2e-2)  # the union, within fTetWild's envelope

@@ -1587,6 +1587,7 @@ def apply(
 
 
 # ---------------------------------------------------------------------------- the pre-meshing hook
+import dataclasses  # noqa: E402
 import weakref  # noqa: E402
 
 #: reports of PLCs already checked (PLCs are immutable, so a report stays true)
@@ -1596,7 +1597,7 @@ _CHECKED: weakref.WeakKeyDictionary[PLC, Report] = weakref.WeakKeyDictionary()
 HOOK_SELF_INTERSECTION_MAX_TRIANGLES = 200_000
 
 
-def ensure_valid(plc: PLC, *, stacklevel: int = 3) -> Report:
+def ensure_valid(plc: PLC, *, tolerate: frozenset[str] | set[str] = frozenset(), stacklevel: int = 3) -> Report:
     """Run :func:`check` on `plc` once: raise its errors, emit its warnings.
 
     This is what ``tp.tetrahedralize(..., check=True)`` and ``Assembly.to_plc()``
@@ -1605,18 +1606,33 @@ def ensure_valid(plc: PLC, *, stacklevel: int = 3) -> Report:
     :data:`HOOK_SELF_INTERSECTION_MAX_TRIANGLES` triangles skip the
     self-intersection test (call :func:`check` yourself for it).
 
+    Parameters
+    ----------
+    tolerate : set of str
+        Error kinds the caller's backend copes with (pytetwild meshes
+        self-intersecting input within its envelope): reported as warnings.
+
     Raises
     ------
     GeometryError
         Listing the validity errors.
     """
     report = _CHECKED.get(plc)
+    fresh = report is None
     if report is None:
         n_tri = int(np.sum(np.maximum(plc.polygon_sizes - 2, 0)))
         report = check(plc, self_intersections=n_tri <= HOOK_SELF_INTERSECTION_MAX_TRIANGLES)
         _CHECKED[plc] = report
-        report.raise_for_errors()
-        report.warn(stacklevel=stacklevel)
-    else:
-        report.raise_for_errors()
-    return report
+    shown = report
+    if tolerate and any(f.kind in tolerate for f in report.errors):
+        shown = dataclasses.replace(
+            report,
+            findings=tuple(
+                dataclasses.replace(f, severity="warning") if f.severity == "error" and f.kind in tolerate else f
+                for f in report.findings
+            ),
+        )
+    shown.raise_for_errors()
+    if fresh or shown is not report:
+        shown.warn(stacklevel=stacklevel)
+    return shown

@@ -122,7 +122,7 @@ def tetrahedralize(
         from .. import recommendations
 
         validate.validate_plc(plc, backend=backend)
-        recommendations.ensure_valid(plc, stacklevel=3)
+        recommendations.ensure_valid(plc, tolerate=getattr(mod, "TOLERATES", frozenset()), stacklevel=3)
     else:
         # even unchecked, arrays a backend would index out of bounds never reach it
         validate.validate_plc(plc, backend=backend, full=False)

@@ -66,6 +66,10 @@ __all__ = [
 
 NAME = "pytetwild"
 
+#: recommendations-check errors this backend copes with (fTetWild meshes within an
+#: envelope of the input, so a self-intersecting surface still gives a valid mesh)
+TOLERATES = frozenset({"self-intersection"})
+
 
 def available() -> bool:
     import importlib.util
