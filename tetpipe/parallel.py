@@ -28,6 +28,7 @@ The other cases go on.  Dask is imported inside the functions that need it, so
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import csv
 import itertools
@@ -489,13 +490,13 @@ def _progress(total: int, enabled: bool | None, desc: str) -> Any:
     return tqdm(total=total, desc=desc, unit="case", leave=False)
 
 
-def _slots(client: Any) -> int:
-    """Worker threads on the cluster now (at least 1)."""
+def _threads(client: Any) -> dict[str, int]:
+    """Worker address -> threads, for the workers running now."""
     try:
-        workers = client.scheduler_info()["workers"].values()
-        return max(1, sum(int(w.get("nthreads", 1)) for w in workers))
-    except Exception:  # pragma: no cover - scheduler unreachable: let Dask queue
-        return 1
+        info = client.scheduler_info(n_workers=-1)["workers"]
+    except TypeError:  # pragma: no cover - older distributed without `n_workers`
+        info = client.scheduler_info()["workers"]
+    return {a: int(w.get("nthreads", 1)) for a, w in info.items() if w.get("status", "running") == "running"}
 
 
 def _run_many(
@@ -524,24 +525,44 @@ def _run_many(
     tag = uuid.uuid4().hex[:8]
     outcomes: list[dict[str, Any] | None] = [None] * len(tasks)
     failures: list[dict[str, Any]] = []
-    meta: dict[str, tuple[int, int, float]] = {}
+    meta: dict[str, tuple[int, int, float, str]] = {}
+    busy: dict[str, int] = {}  # worker -> our cases in flight there
     bar = _progress(len(tasks), progress, desc)
 
-    def submit(i: int, attempt: int) -> Any:
-        name, fn, args, timeout = tasks[i]
+    # Each case goes to a worker with a free thread, named in the submission, and no
+    # more are in flight than there are free threads: a worker holds only the cases it
+    # runs, so a case that kills its worker takes no queued bystander with it, and the
+    # cases start in the order given (put the biggest first).
+    def free_worker() -> str | None:
+        for addr, n in _threads(client).items():
+            if busy.get(addr, 0) < n:
+                return addr
+        return None
+
+    def submit(i: int, attempt: int, addr: str) -> Any:
+        _, fn, args, timeout = tasks[i]
         key = f"tetpipe_case-{tag}-{i}-a{attempt}"
-        fut = client.submit(_call, fn, args, timeout, key=key, pure=False, priority=len(tasks) - i)
-        meta[fut.key] = (i, attempt, time.perf_counter())
+        fut = client.submit(_call, fn, args, timeout, key=key, pure=False, priority=len(tasks) - i,
+                            workers=[addr], allow_other_workers=True)
+        meta[fut.key] = (i, attempt, time.perf_counter(), addr)
+        busy[addr] = busy.get(addr, 0) + 1
         return fut
 
-    # No more tasks in flight than worker threads: a worker holds only the case it
-    # runs, so a case that kills its worker takes no queued bystander with it, and
-    # the cases start in the order given (put the biggest first).
-    waiting = list(range(len(tasks)))[::-1]
-    ac = as_completed([submit(waiting.pop(), 1) for _ in range(min(_slots(client), len(tasks)))])
+    pending = collections.deque((i, 1) for i in range(len(tasks)))
+    ac = as_completed()
     try:
-        for fut in ac:
-            i, attempt, t_sub = meta.pop(fut.key)
+        while pending or ac.count():
+            while pending:
+                addr = free_worker()
+                if addr is None:
+                    break
+                ac.add(submit(*pending.popleft(), addr))
+            if not ac.count():  # every worker is restarting: wait for one
+                time.sleep(0.2)
+                continue
+            fut = next(ac)
+            i, attempt, t_sub, addr = meta.pop(fut.key)
+            busy[addr] -= 1
             name = tasks[i][0]
             try:
                 res = fut.result()
@@ -558,7 +579,7 @@ def _run_many(
                 outcomes[i] = {"value": res["value"], "attempts": attempt, "seconds": time.perf_counter() - t_sub}
             elif res["lost"] and attempt <= retries:
                 log.warning("case %s: %s (attempt %d); submitting it again", name, res["reason"], attempt)
-                ac.add(submit(i, attempt + 1))
+                pending.appendleft((i, attempt + 1))
                 continue
             else:
                 failures.append({"name": name, "reason": res["reason"], "attempts": attempt,
@@ -566,8 +587,6 @@ def _run_many(
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(failed=len(failures))
-            while waiting and ac.count() < _slots(client):
-                ac.add(submit(waiting.pop(), 1))
     finally:
         if bar is not None:
             bar.close()
