@@ -173,6 +173,29 @@ def _progress(total: int, enabled: bool | None, desc: str) -> Any:
     return tqdm(total=total, desc=desc, unit="level", leave=False)
 
 
+def _next_bound(levels: list[StudyLevel], total_volume: float | None, target: int, remaining: int) -> float:
+    """The next volume bound of a refinement schedule.
+
+    Aims at geometric growth from the last level's count to `target` over the
+    `remaining` levels, with the count modelled as ``N(b) = N_q + V / (f b)``:
+    ``N_q`` tets from TetGen's quality bound alone (the raw level) plus those the
+    volume bound `b` forces, ``f`` being the fraction of the bound a tet fills on
+    average, measured on the last bounded level (0.2 assumed before there is one).
+    """
+    assert total_volume is not None
+    prev = levels[-1]
+    want = prev.n_tets * (target / prev.n_tets) ** (1.0 / remaining)
+    n_q = levels[0].n_tets if levels[0].max_volume is None else 0
+    bounded = [lv for lv in levels if lv.max_volume is not None]
+    fill = 0.2
+    if bounded and bounded[-1].n_tets > n_q:
+        fill = total_volume / ((bounded[-1].n_tets - n_q) * bounded[-1].max_volume)
+    bound = total_volume / (fill * max(want - n_q, 0.1 * want))
+    if bounded:
+        bound = min(bound, 0.9 * bounded[-1].max_volume)  # always progress
+    return float(bound)
+
+
 def refine_study(
     model_or_plc: Any,
     levels: int = 6,
@@ -239,19 +262,9 @@ def refine_study(
     study = RefineStudy(name=name, backend=backend, options={k: v for k, v in opts.items() if v is not None})
     bar = _progress(len(bounds), progress, f"refine {name}")
     total_volume = None
-    n_raw = None
     for i, bound in enumerate(bounds):
         if i > 0 and bound is None:
-            # geometric growth of the tet count from the raw mesh to the target
-            assert n_raw is not None and total_volume is not None
-            want = n_raw * (target_tets / n_raw) ** (i / (len(bounds) - 1))
-            prev = study.levels[-1]
-            fill = (total_volume / prev.n_tets) / (prev.max_volume if prev.max_volume else total_volume / prev.n_tets)
-            bound = total_volume / (want * fill)
-            # always progress: below the previous level's mean tet volume and bound
-            bound = min(bound, 0.7 * total_volume / prev.n_tets)
-            if prev.max_volume is not None:
-                bound = min(bound, 0.5 * prev.max_volume)
+            bound = _next_bound(study.levels, total_volume, target_tets, len(bounds) - i)
         t0 = time.perf_counter()
         mesh = tetrahedralize(plc, backend=backend, max_volume=bound, **opts)
         t_mesh = time.perf_counter() - t0
@@ -260,7 +273,6 @@ def refine_study(
         t_q = time.perf_counter() - t1
         if total_volume is None:
             total_volume = mesh.volume()
-            n_raw = mesh.n_tets
         lv = StudyLevel(
             level=i,
             max_volume=bound,
