@@ -82,3 +82,24 @@ def test_meshio_and_pyvista_conversion():
     assert isinstance(grid, pv.UnstructuredGrid)
     assert grid.volume == pytest.approx(64.0)
     assert np.array_equal(tp.TetMesh.from_pyvista(grid).tet_regions, mesh.tet_regions)
+
+
+def test_unreadable_mesh_file_is_a_tetpipe_error_not_an_exit(tmp_path):
+    bad = tmp_path / "bad.vtu"
+    bad.write_text("garbage")
+    with pytest.raises(tp.PolyFormatError, match="bad.vtu"):
+        tp.TetMesh.load(bad)
+
+
+def test_written_files_have_ordinary_permissions(tmp_path):
+    import os
+
+    from tetpipe._io import atomic_write
+
+    old = os.umask(0o022)
+    try:
+        with atomic_write(tmp_path / "a.txt") as fh:
+            fh.write("x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644

@@ -94,6 +94,6 @@ def load_mesh(path: str | os.PathLike[str], **kwargs: Any) -> TetMesh:
         raise MeshError(f"{path}: no such file")
     try:
         m = meshio.read(path, **kwargs)
-    except Exception as exc:  # meshio raises anything on malformed files
+    except (Exception, SystemExit) as exc:  # meshio raises anything (even sys.exit) on malformed files
         raise PolyFormatError(f"cannot read mesh ({type(exc).__name__}: {exc})", str(path)) from None
     return TetMesh.from_meshio(m)
