@@ -199,3 +199,13 @@ def test_crosscheck_on_model_and_file(work: Path) -> None:
     r = run("crosscheck", "cube.poly", "--backends", "tetgen,tetgen-lib", "-a", "0.5", cwd=work)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "Hausdorff" in r.stdout
+
+
+def test_mesh_a_blend_scene(tmp_path):
+    pytest.importorskip("bpy", reason="bpy (tetpipe[blender]) is not installed")
+    code = "import tetpipe as tp; from tetpipe.blender import to_blend; to_blend(tp.MODELS['c-magnet'](), 'c.blend')"
+    subprocess.run([sys.executable, "-c", code], cwd=tmp_path, check=True, capture_output=True, timeout=180)
+    r = run("mesh", "c.blend", "-o", "c.vtu", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "regions [1, 2]" in r.stdout
+    assert (tmp_path / "c.vtu").exists()

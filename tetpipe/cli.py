@@ -31,7 +31,7 @@ from typing import Any, NoReturn
 __all__ = ["main", "build_parser"]
 
 PLC_SUFFIXES = (".poly", ".smesh")
-SURFACE_SUFFIXES = (".stl", ".obj", ".ply", ".off")
+SURFACE_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".blend")
 MESH_SUFFIXES = (".vtu", ".vtk", ".msh", ".xdmf", ".node", ".ele", ".face", ".mesh", ".med")
 
 
@@ -90,6 +90,10 @@ def load_source(source: str, *, allow_mesh: bool = False) -> tuple[str, Any]:
         return path.stem, poly.read_poly(path)
     if suffix == ".smesh":
         return path.stem, poly.read_smesh(path)
+    if suffix == ".blend":
+        from .blender import from_blend
+
+        return path.stem, from_blend(path).to_plc()
     if suffix in SURFACE_SUFFIXES:
         from .geometry import Assembly, from_surface
 
