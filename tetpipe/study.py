@@ -286,9 +286,12 @@ def refine_study(
             switches=str(mesh.info.get("switches", "")),
         )
         study.levels.append(lv)
-        if i == 0:
-            study.raw_quality = q
-        study.fine_quality = q
+        if i == 0 or i == len(bounds) - 1:
+            # the raw and finest qualities keep all six dihedral angles (Fig. 28's histograms)
+            qd = quality.measure(mesh, dihedrals=True)
+            if i == 0:
+                study.raw_quality = qd
+            study.fine_quality = qd
         if keep_meshes:
             study.meshes.append(mesh)
         if callback is not None:
