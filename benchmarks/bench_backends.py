@@ -87,7 +87,7 @@ def crosscheck_models(names=None, out_dir=None):
     import time
     from pathlib import Path
 
-    from tetpipe.crosscheck import crosscheck
+    from tetpipe.compare import crosscheck
 
     for name in names or list(tp.geometry.MODELS):
         plc = tp.geometry.MODELS[name]().to_plc()

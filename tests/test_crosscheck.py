@@ -9,7 +9,7 @@ import pytest
 from _shapes import BOX_QUADS, box, box_points, nested_boxes, two_boxes
 
 import tetpipe as tp
-from tetpipe.crosscheck import crosscheck, exact_input
+from tetpipe.compare import crosscheck, exact_input
 
 BACKENDS = tp.backends.available()
 needs_both = pytest.mark.skipif(

@@ -61,7 +61,7 @@ __all__ = [
 # `import tetpipe` stays fast (manifold3d, scipy, matplotlib are not touched).
 _LAZY = {
     "geometry", "quality", "fem", "study", "recommendations", "backends", "formats", "plot", "validate",
-    "blender", "parallel", "cli", "demo", "report", "render",
+    "blender", "compare", "parallel", "cli", "demo", "report", "render",
 }
 #: public names that live in a lazily imported submodule: name -> (module, attribute).
 #: A module never shares its name with a public function here: importing
@@ -71,7 +71,7 @@ _LAZY_ATTRS = {
     "Assembly": ("geometry", "Assembly"),
     "MODELS": ("geometry", "MODELS"),
     "from_surface": ("geometry", "from_surface"),
-    "crosscheck": ("crosscheck", "crosscheck"),
+    "crosscheck": ("compare", "crosscheck"),
     "optimize": ("optimize", "optimize"),
     "sweep": ("parallel", "sweep"),
 }

@@ -253,13 +253,8 @@ def cmd_capacitor(args: argparse.Namespace, out: _Out) -> int:
 
 
 def cmd_crosscheck(args: argparse.Namespace, out: _Out) -> int:
-    import importlib.util
-
     from .backends import available
-
-    if importlib.util.find_spec("tetpipe.crosscheck") is None:
-        raise UsageError("tetpipe.crosscheck is not part of this build")
-    from .crosscheck import crosscheck
+    from .compare import crosscheck
 
     backends = args.backends.split(",") if args.backends else available()
     name, plc = load_source(args.source)

@@ -6,7 +6,7 @@ refinement study (raw mesh, then smaller volume bounds up to a target number of
 tets), measure quality, render a cut through the raw and a refined mesh, and
 draw the aspect-ratio and dihedral histograms.  Then the meshing time against
 the number of tets for all models, the backends cross-checked (when
-``tetpipe.crosscheck`` exists and more than one backend is available) and the
+more than one backend is available) and the
 capacitor study (equipotential panels, capacitance).  Everything lands in one
 folder: ``report.html`` (self-contained), ``report.md``, ``figures/``,
 ``poly/``, ``meshes/`` (VTU) and ``summary.json``.
@@ -23,8 +23,6 @@ PosixPath('out/report.html')
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import json
 import logging
 import math
@@ -488,17 +486,6 @@ def _time_section(doc: Any, studies: dict[str, Any], out: Path, say: Callable[[s
     doc.table(["model", "finest tets", "end-to-end s", "TetGen s", "µs per tet", "fitted exponent b (t = a n^b)"], rows)
 
 
-def _find_crosscheck() -> Callable[..., Any] | None:
-    if importlib.util.find_spec("tetpipe.crosscheck") is None:
-        return None
-    mod = importlib.import_module("tetpipe.crosscheck")
-    for name in ("crosscheck", "cross_check", "run", "compare"):
-        fn = getattr(mod, name, None)
-        if callable(fn):
-            return fn
-    return None
-
-
 def _crosscheck_section(doc: Any, results: list[ModelResult], cfg: DemoSize, say: Callable[[str], None]) -> dict[str, Any]:
     from .backends import available
 
@@ -506,10 +493,8 @@ def _crosscheck_section(doc: Any, results: list[ModelResult], cfg: DemoSize, say
     backends = available()
     if cfg.crosscheck_backends is not None:
         backends = [b for b in backends if b in cfg.crosscheck_backends]
-    fn = _find_crosscheck()
-    if fn is None:
-        doc.paragraph(f"`tetpipe.crosscheck` is not part of this build yet; backends available here: {', '.join(backends)}.", kind="note")
-        return {"skipped": "no tetpipe.crosscheck", "backends": backends}
+    from .compare import crosscheck as fn
+
     if len(backends) < 2:
         doc.paragraph(f"Only {', '.join(backends) or 'no backend'} is available here: nothing to cross-check.", kind="note")
         return {"skipped": "fewer than two backends", "backends": backends}

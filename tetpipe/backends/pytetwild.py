@@ -35,7 +35,7 @@ and are ignored with a warning.  fTetWild's own options pass through.
 
 The geometric kernels here (:class:`TriangleLocator`, :func:`closest_points_on_triangles`,
 :func:`winding_signatures`, :func:`surface_shells`) are also used by
-:mod:`tetpipe.crosscheck`.
+:mod:`tetpipe.compare`.
 """
 
 from __future__ import annotations
