@@ -10,6 +10,7 @@ speed-up and the load average (the machine may be shared).
 
     python benchmarks/bench_sweep.py                    # 2-worker local cluster here
     python benchmarks/bench_sweep.py --target 100000    # smaller, about a minute
+    python benchmarks/bench_sweep.py --repeat 3 --ceiling  # alternate 3 times; the machine's own 2-process scaling
     python benchmarks/bench_sweep.py --scheduler tcp://head:8786 --skip-serial
 
 Not part of the default test run (it takes minutes).
@@ -63,6 +64,8 @@ def main() -> None:
     ap.add_argument("--scheduler", help="Dask scheduler address; default a LocalCluster here")
     ap.add_argument("--workers", type=int, default=os.cpu_count(), help="local workers (default: cores)")
     ap.add_argument("--skip-serial", action="store_true", help="only the cluster run")
+    ap.add_argument("--ceiling", action="store_true",
+                    help="first time the biggest case alone and two copies at once on the cluster")
     ap.add_argument("--repeat", type=int, default=1, help="alternate serial and cluster runs this many times")
     ap.add_argument("--json", help="write the numbers there")
     args = ap.parse_args()
@@ -94,6 +97,20 @@ def main() -> None:
     # warm the workers' imports (a real sweep pays this once per worker, not per case)
     client.run(_warm)
     n_workers = len(client.scheduler_info()["workers"])
+
+    ceiling = None
+    if args.ceiling:
+        # what the machine gives right now: the biggest case alone, then two copies at once
+        big = cases[0]
+        t0 = time.perf_counter()
+        tp.sweep([big], steps=steps, client=client, progress=False)
+        t_one = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        tp.sweep([big, {**big, "name": big["name"] + "-copy"}], steps=steps, client=client, progress=False)
+        t_two = time.perf_counter() - t0
+        ceiling = 2 * t_one / t_two
+        print(f"ceiling: {big['name']} alone {t_one:.1f} s, two copies at once {t_two:.1f} s -> "
+              f"{ceiling:.2f}x is the most two workers can give now (load {os.getloadavg()[0]:.2f})", flush=True)
 
     # serial and cluster runs alternate, so a change in the machine's load hits both
     runs = []
@@ -131,7 +148,7 @@ def main() -> None:
               f"pooled (total serial / total cluster) {pooled:.2f}x")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"runs": runs, "cluster_start_s": t_start, "n_workers": n_workers,
+            json.dump({"runs": runs, "ceiling": ceiling, "cluster_start_s": t_start, "n_workers": n_workers,
                        "rows": res.rows, "failures": res.failures}, fh, indent=1, default=str)
 
 
