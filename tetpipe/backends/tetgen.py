@@ -155,7 +155,7 @@ def run(args: list[str], cwd: str, timeout: float) -> tuple[int, str, float, flo
     reader = threading.Thread(target=lambda: chunks.append(proc.stdout.read()), daemon=True)  # type: ignore[union-attr]
     reader.start()
     try:
-        status, usage = _wait(proc, t0 + timeout)
+        status, peak_mb = _wait(proc, t0 + timeout)
     except BaseException:  # timeout or Ctrl-C: never leave TetGen running
         _kill(proc)
         with contextlib.suppress(ChildProcessError):
@@ -171,16 +171,35 @@ def run(args: list[str], cwd: str, timeout: float) -> tuple[int, str, float, flo
     if proc.stdout:
         proc.stdout.close()
     out = b"".join(chunks).decode("utf-8", "replace")
-    return proc.returncode, out, secs, usage.ru_maxrss / 1024.0
+    return proc.returncode, out, secs, peak_mb
 
 
-def _wait(proc: subprocess.Popen[bytes], deadline: float) -> tuple[int, Any]:
-    """Wait for `proc` (polling ``wait4``), raising BackendTimeout past `deadline`."""
+def _vm_hwm_mb(pid: int) -> float:
+    """Peak resident memory (VmHWM) of a live process in MB, 0 if unknown."""
+    try:
+        with open(f"/proc/{pid}/status", "rb") as fh:
+            for line in fh:
+                if line.startswith(b"VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0.0
+
+
+def _wait(proc: subprocess.Popen[bytes], deadline: float) -> tuple[int, float]:
+    """Wait for `proc` (polling ``wait4``), raising BackendTimeout past `deadline`.
+
+    Returns the wait status and TetGen's peak resident memory in MB: the largest
+    VmHWM seen while polling (``wait4``'s ``ru_maxrss`` would include the memory
+    of the Python parent at fork time, which Linux hands down to the child).
+    """
     delay = 0.001
+    peak = 0.0
     while True:
         pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
         if pid:
-            return status, usage
+            return status, peak if peak > 0 else usage.ru_maxrss / 1024.0
+        peak = max(peak, _vm_hwm_mb(proc.pid))
         now = time.perf_counter()
         if now >= deadline:
             raise BackendTimeout("TetGen did not finish within its timeout and was killed", "", NAME)
