@@ -209,12 +209,13 @@ def test_refine_and_capacitor_studies_on_a_client(client):
     assert [lv.max_volume for lv in dist.levels] == [lv.max_volume for lv in serial.levels]
     assert dist.levels[-1].summary == pytest.approx(serial.levels[-1].summary, rel=1e-12)
     assert dist.fine_quality.mesh.n_tets == serial.fine_quality.mesh.n_tets
-    # calibrated bounds: the first refined level is chosen exactly as in the serial path
+    # calibrated bounds: raw and level 1 run first, later levels are planned from level 1's fill;
+    # with three levels that is exactly the serial schedule (level 2 is aimed from level 1 there too)
     auto_s = refine_study("cube", levels=3, target_tets=20_000, progress=False)
     auto_d = refine_study("cube", levels=3, target_tets=20_000, client=client, progress=False)
-    assert auto_d.levels[1].max_volume == pytest.approx(auto_s.levels[1].max_volume, rel=1e-12)
-    assert auto_d.levels[1].n_tets == auto_s.levels[1].n_tets
-    assert 8_000 < auto_d.levels[2].n_tets < 50_000
+    assert [lv.max_volume for lv in auto_d.levels] == pytest.approx([lv.max_volume for lv in auto_s.levels], rel=1e-12)
+    assert [lv.n_tets for lv in auto_d.levels] == [lv.n_tets for lv in auto_s.levels]
+    assert auto_d.fine_quality.dihedral_angles is not None  # kept like the serial path's
 
     cs = capacitor_study((148, 3_251), keep_solutions=1, progress=False)
     cd = capacitor_study((148, 3_251), keep_solutions=1, client=client, progress=False)

@@ -280,7 +280,8 @@ def run_case(
             from . import quality
 
             t0 = time.perf_counter()
-            q = quality.measure(mesh)
+            # a kept Quality carries all six dihedral angles, like the serial study's raw/fine ones
+            q = quality.measure(mesh, dihedrals=True) if keep_quality else quality.measure(mesh)
             row["quality"] = q.summary()
             row["seconds_quality"] = time.perf_counter() - t0
             if keep_quality:
@@ -831,9 +832,13 @@ def refine_study_on(
     """:func:`tetpipe.study.refine_study` with its levels as tasks on `client` (see there).
 
     With explicit `max_volumes` every level runs at once.  Otherwise the raw mesh
-    runs first, and every bound is chosen from it: the serial path calibrates
-    each level on the one before, here on the raw mesh and the previous level's
-    *planned* count, so the counts land a little differently.  The raw and
+    and the first bounded level run first (that bound is exactly the serial
+    path's), and the remaining bounds are planned at once from the same count
+    model (:func:`tetpipe.study._next_bound`) with the fill measured on level 1:
+    the serial path re-aims at each level from the counts reached, so the later
+    counts land a little differently.  Most of a study's time is its finest
+    level, so a study gains little from a cluster by itself; many studies (or a
+    :func:`sweep` over models) do.  The raw and
     finest Quality objects (with their meshes) come back, as in the serial path.
     """
     from .study import RefineStudy, StudyLevel, resolve_model
@@ -858,22 +863,32 @@ def refine_study_on(
             got = run([(i, b, i in (0, len(bounds) - 1)) for i, b in enumerate(bounds)], cl)
             rows = list(zip(bounds, got))
         else:
+            # the raw level and the first bounded one run first (the first bound is the serial
+            # path's own); the rest are planned with the count model of study._next_bound and
+            # the fill measured on level 1, then run at once
+            from types import SimpleNamespace
+
+            from .study import _next_bound
+
             raw = run([(0, None, True)], cl)[0]
             rows.append((None, raw))
-            total, n_raw = float(raw["volume"]), int(raw["n_tets"])
-            planned: list[tuple[float, float | None]] = [(float(n_raw), None)]
-            for i in range(1, levels):
-                want = n_raw * (target_tets / n_raw) ** (i / (levels - 1))
-                n_prev, b_prev = planned[-1]
-                fill = (total / n_prev) / (b_prev if b_prev else total / n_prev)
-                bound = min(total / (want * fill), 0.7 * total / n_prev)
-                if b_prev is not None:
-                    bound = min(bound, 0.5 * b_prev)
-                planned.append((want, bound))
-            bounds = [b for _, b in planned]
-            if levels > 1:
-                got = run([(i, bounds[i], i == levels - 1) for i in range(1, levels)], cl)
-                rows += list(zip(bounds[1:], got))
+            total = float(raw["volume"])
+            done: list[Any] = [SimpleNamespace(n_tets=int(raw["n_tets"]), max_volume=None)]
+            if levels >= 2:
+                b1 = _next_bound(done, total, target_tets, levels - 1)
+                r1 = run([(1, b1, levels == 2)], cl)[0]
+                rows.append((b1, r1))
+                done.append(SimpleNamespace(n_tets=int(r1["n_tets"]), max_volume=b1))
+                n_q = done[0].n_tets
+                fill = total / ((done[1].n_tets - n_q) * b1) if done[1].n_tets > n_q else 0.2
+                later: list[float] = []
+                for i in range(2, levels):
+                    b = _next_bound(done, total, target_tets, levels - i)
+                    done.append(SimpleNamespace(n_tets=n_q + total / (fill * b), max_volume=b))
+                    later.append(b)
+                if later:
+                    got = run([(i, b, i == levels - 1) for i, b in enumerate(later, start=2)], cl)
+                    rows += list(zip(later, got))
     for i, (bound, r) in enumerate(rows):
         lv = StudyLevel(level=i, max_volume=bound, n_points=r["n_points"], n_tets=r["n_tets"],
                         seconds_backend=float(r["seconds_backend"] if r["seconds_backend"] is not None else r["seconds_mesh"]),
