@@ -53,8 +53,8 @@ def main() -> None:
         series[name] = ([lv.n_tets for lv in study.levels], [lv.seconds_total for lv in study.levels])
         plot.aspect_histograms(study.raw_quality, study.fine_quality, out / f"{name}-aspect.png",
                                title=f"{name}: aspect ratio, raw vs finest")
-        plot.dihedral_histograms({f"raw, {study.levels[0].n_tets:,} tets": study.raw_quality,
-                                  f"finest, {fine.n_tets:,} tets": study.fine_quality},
+        plot.dihedral_histograms({"raw": study.raw_quality,
+                                  "finest": study.fine_quality},
                                  out / f"{name}-dihedral.png", title=f"{name}: dihedral angles",
                                  reference=(5.9, 166.7))
         a, b = study.power_law()
