@@ -306,15 +306,18 @@ def _guess(model: str, mesher: str, target: int) -> float:
 
 
 def _fit(points: list[tuple[float, int]], b0: float) -> tuple[float, float]:
-    """(log a, b) of n = a p^b through the calibration points (b fixed to b0 with one point)."""
+    """(log a, b) of n = a p^b through the two calibration points of largest count (b0 with one)."""
     if len(points) == 1 or len({p for p, _ in points}) == 1:
         p, n = points[-1]
         return math.log(n) - b0 * math.log(p), b0
-    ends = [min(points, key=lambda x: x[1]), max(points, key=lambda x: x[1])]  # the widest baseline
-    lp = np.log([p for p, _ in ends])
-    ln = np.log([n for _, n in ends])
+    # the two largest counts: the local slope, where the extrapolation starts
+    top = sorted({p: n for p, n in points}.items(), key=lambda x: x[1])[-2:]
+    if len(top) < 2:
+        return math.log(top[-1][1]) - b0 * math.log(top[-1][0]), b0
+    lp = np.log([p for p, _ in top])
+    ln = np.log([n for _, n in top])
     b = float((ln[1] - ln[0]) / (lp[1] - lp[0]))
-    if not (b0 * 2.0 <= b <= b0 * 0.5):  # nonsense slope (noise): keep the guess
+    if not (b0 * 4.0 <= b <= b0 * 0.25):  # nonsense slope (noise): keep the guess
         b = b0
     return float(ln[1] - b * lp[1]), b
 
@@ -397,6 +400,7 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 
 def ratios(rows: list[dict[str, Any]]) -> str:
+    """The goal ratios, each from rows of one run (one size is run in one go)."""
     lines = []
     by = {(r["model"], r["size"], r["mesher"]): r for r in rows if "error" not in r}
     for (model, size, mesher), r in sorted(by.items()):
@@ -404,19 +408,28 @@ def ratios(rows: list[dict[str, Any]]) -> str:
             continue
         prog = by.get((model, size, "TetGen program"))
         hxt = by.get((model, size, "Gmsh HXT (surface)"))
-        fastest = min(
-            (x for (mo, si, me), x in by.items() if mo == model and si == size and me.startswith("tetpipe ")),
-            key=lambda x: x["seconds"],
-        )
-        s = f"- {model} {size}: tetpipe tetgen / TetGen program = {r['seconds'] / prog['seconds']:.3f}" if prog else ""
+        mine = [x for (mo, si, me), x in by.items() if mo == model and si == size and me.startswith("tetpipe ")]
+        fastest = min(mine, key=lambda x: x["seconds"] / x["n_tets"])
+        s = f"- **{model} {size}**: tetpipe tetgen end to end / its own TetGen run (same call) = "
+        s += f"{r['seconds_total'] / r['seconds_backend']:.3f}"
+        if prog:
+            per = (r["seconds"] / r["n_tets"]) / (prog["seconds"] / prog["n_tets"])
+            s += f"; / the TetGen program row = {r['seconds'] / prog['seconds']:.3f} ({per:.3f} per tet)"
         if hxt:
+            per = (fastest["seconds"] / fastest["n_tets"]) / (hxt["seconds"] / hxt["n_tets"])
             s += (
-                f"; tetpipe fastest ({fastest['mesher']}) / Gmsh HXT (surface) = "
-                f"{fastest['seconds'] / hxt['seconds']:.2f}"
+                f"; tetpipe's fastest per tet ({fastest['mesher']}) / Gmsh HXT (surface) = "
+                f"{fastest['seconds'] / hxt['seconds']:.2f} in time, {per:.2f} per tet"
             )
         if "optimized" in r:
             o = r["optimized"]
-            s += f"; optimized: {o['min_dihedral']:.1f}° / {o['max_dihedral']:.1f}° (boundary: {r['optimized_boundary']})"
+            b = r["optimized_boundary"]
+            s += (
+                f"; optimized ({', '.join(CHAIN)}, {r['seconds_optimize']:.0f} s): {o['min_dihedral']:.1f}° / "
+                f"{o['max_dihedral']:.1f}° (was {r['min_dihedral']:.1f}° / {r['max_dihedral']:.1f}°; boundary: same "
+                f"vertices {b['same_vertices']}, faces off the old ones by {b['max_distance']:.1e} x diagonal, marker "
+                f"areas changed by {b['max_area_change']:.1e}, same triangles {b['same_triangles']})"
+            )
         lines.append(s)
     return "\n".join(lines)
 
@@ -476,6 +489,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--merge", action="store_true", help="keep rows of other sizes from the last BENCHMARKS run")
     ap.add_argument("--calibration", default=str(Path(tempfile.gettempdir()) / "tetpipe-peers-calibration.json"))
+    ap.add_argument("--report-only", action="store_true", help="rewrite BENCHMARKS.md from the last results")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.worker:
@@ -499,6 +513,11 @@ def main(argv: list[str] | None = None) -> int:
         rows = [r for r in old if r["size"] not in sizes or r["model"] not in models]
         prev = (ROOT / "BENCHMARKS.md").read_text().split("Command(s):", 1)[-1].split("Started", 1)[0]
         commands = [c.strip("- `") for c in prev.strip().splitlines() if c.strip()] + commands
+    if a.report_only:
+        rows = json.loads(res_path.read_text())
+        commands = commands[:-1]
+        sizes = []
+    same_p: dict[tuple[str, str, str], float] = {}
     for size in sizes:
         target = SIZES[size]
         for model in models:
@@ -518,12 +537,14 @@ def main(argv: list[str] | None = None) -> int:
                     for r in rows
                     if "error" not in r and r["model"] == model and FAMILY.get(r["mesher"]) == FAMILY[mesher]
                 ]
-                fit = _fit(pts, b0)
+                fam = (model, FAMILY[mesher], size)
+                if fam not in same_p:  # one parameter per family and size: paired rows run the same switches
+                    same_p[fam] = _param(_fit(pts, b0), target)
                 spec = {
                     "mesher": mesher,
                     "model": model,
                     "size": size,
-                    "p": _param(fit, target),
+                    "p": same_p[fam],
                     "reps": a.reps,
                     "single_above": SINGLE_ABOVE,
                     "optimize": mesher == "tetpipe tetgen" and size == sizes[-1] and model in a.optimize.split(","),
@@ -532,7 +553,7 @@ def main(argv: list[str] | None = None) -> int:
                 r = _spawn(spec, a.row_timeout)
                 if not a.no_reaim and "error" not in r and abs(r["n_tets"] / target - 1) > 0.10:
                     pts2 = [*pts, (spec["p"], r["n_tets"])]
-                    spec["p"] = _param(_fit(pts2, b0), target)
+                    spec["p"] = same_p[fam] = _param(_fit(pts2, b0), target)
                     r = _spawn(spec, a.row_timeout)
                 r["size"] = size
                 r["wall_row"] = time.perf_counter() - t0
