@@ -16,8 +16,10 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
+PEERS ?= --quick
 bench: $(STAMP)
 	$(PY) -m pytest benchmarks -q --benchmark-only
+	$(PY) benchmarks/peers.py $(PEERS)   # writes BENCHMARKS.md; PEERS= for every size (hours here)
 
 lint: $(STAMP)
 	$(PY) -m ruff check tetpipe tests benchmarks

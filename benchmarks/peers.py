@@ -256,7 +256,7 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
         if times[-1] > spec.get("single_above", 1e9):
             break  # slow rows: fewer repetitions (reported)
     if spec.get("optimize") and prep is not None:
-        from tetpipe.optimize import optimize
+        from tetpipe.optimization import optimize
 
         t1 = time.perf_counter()
         opt = optimize(prep, CHAIN)

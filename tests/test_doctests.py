@@ -22,3 +22,10 @@ def test_module_doctests(name):
     mod = importlib.import_module(name)
     result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.failed == 0, f"{result.failed} doctest(s) failed in {name}"
+
+
+@pytest.mark.parametrize("name, module", [("crosscheck", "compare"), ("optimize", "optimization"), ("sweep", "parallel")])
+def test_public_functions_survive_their_module_being_imported(name, module):
+    importlib.import_module(f"tetpipe.{module}")
+    fn = getattr(tetpipe, name)
+    assert callable(fn) and fn.__module__ == f"tetpipe.{module}"

@@ -12,7 +12,7 @@ from conftest import requires_tetgen
 import tetpipe as tp
 from tetpipe.backends import gmsh as gb
 from tetpipe.errors import OptionError
-from tetpipe.optimize import boundary_changes, boundary_key, optimize
+from tetpipe.optimization import boundary_changes, boundary_key, optimize
 
 needs_gmsh = pytest.mark.skipif(not gb.available(), reason="gmsh is not installed")
 
@@ -107,7 +107,7 @@ def test_options_are_checked():
 
 
 def test_own_smoothing_never_worsens_a_bad_tet_and_keeps_the_boundary():
-    from tetpipe.optimize import _tet_quality, smooth
+    from tetpipe.optimization import _tet_quality, smooth
 
     m = raw("nested")
     s = smooth(m, sweeps=10)
@@ -123,7 +123,7 @@ def test_own_smoothing_never_worsens_a_bad_tet_and_keeps_the_boundary():
 
 
 def test_tet_quality_matches_the_quality_module():
-    from tetpipe.optimize import _tet_quality
+    from tetpipe.optimization import _tet_quality
 
     m = raw("two")
     q = tp.quality.measure(m, dihedrals=True)

@@ -55,13 +55,20 @@ __all__ = [
     "BackendTimeout",
     "BackendUnavailable",
     "SolverError",
+    "Part",
+    "Assembly",
+    "MODELS",
+    "from_surface",
+    "crosscheck",
+    "optimize",
+    "sweep",
 ]
 
 # Submodules with heavier imports load on first attribute access, so that
 # `import tetpipe` stays fast (manifold3d, scipy, matplotlib are not touched).
 _LAZY = {
     "geometry", "quality", "fem", "study", "recommendations", "backends", "formats", "plot", "validate",
-    "blender", "compare", "parallel", "cli", "demo", "report", "render",
+    "blender", "compare", "optimization", "parallel", "cli", "demo", "report", "render",
 }
 #: public names that live in a lazily imported submodule: name -> (module, attribute).
 #: A module never shares its name with a public function here: importing
@@ -72,7 +79,7 @@ _LAZY_ATTRS = {
     "MODELS": ("geometry", "MODELS"),
     "from_surface": ("geometry", "from_surface"),
     "crosscheck": ("compare", "crosscheck"),
-    "optimize": ("optimize", "optimize"),
+    "optimize": ("optimization", "optimize"),
     "sweep": ("parallel", "sweep"),
 }
 

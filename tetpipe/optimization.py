@@ -283,7 +283,7 @@ def _gmsh(mesh: TetMesh, name: str, niter: int, timeout: float | None, isolate: 
         "surf_vols": np.unique(skey, axis=0)[:, 1:],
     }
     opts = {"method": name, "niter": niter}
-    out, _ = _isolate.call("tetpipe.optimize:_gmsh_kernel", arrays, opts, backend="gmsh", isolate=isolate, timeout=timeout)
+    out, _ = _isolate.call("tetpipe.optimization:_gmsh_kernel", arrays, opts, backend="gmsh", isolate=isolate, timeout=timeout)
     pts, tets, faces = out["points"], out["tets"], out["faces"]
     used = np.zeros(len(pts), bool)
     used[tets.reshape(-1)] = True
