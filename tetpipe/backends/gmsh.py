@@ -37,7 +37,6 @@ Gmsh can abort on bad input).
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from typing import Any
@@ -48,6 +47,7 @@ from .. import poly
 from ..errors import BackendError, BackendUnavailable, OptionError
 from ..mesh import TetMesh
 from . import _isolate
+from ._common import edge_length_for_volume, package_available, package_version
 
 __all__ = ["tetrahedralize", "available", "version", "ALGORITHMS", "surface_cells"]
 
@@ -58,23 +58,11 @@ ALGORITHMS = {"delaunay": 1, "hxt": 10}
 
 
 def available() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("gmsh") is not None
+    return package_available("gmsh")
 
 
 def version() -> str:
-    try:
-        from importlib.metadata import version as _v
-
-        return f"gmsh {_v('gmsh')}"
-    except Exception:
-        return "unknown"
-
-
-def edge_length_for_volume(volume: float) -> float:
-    """Edge of the regular tetrahedron of `volume`: ``V = a^3 / (6 sqrt 2)``."""
-    return float((6.0 * math.sqrt(2.0) * float(volume)) ** (1.0 / 3.0))
+    return package_version("gmsh", "{name} {version}")
 
 
 # ============================================================================ cells of the PLC

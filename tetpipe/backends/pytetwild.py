@@ -51,6 +51,7 @@ from .. import poly
 from ..errors import BackendError, BackendUnavailable, OptionError
 from ..mesh import TET_FACES, TetMesh, boundary_faces
 from . import _isolate
+from ._common import edge_length_for_volume, package_available, package_version
 
 __all__ = [
     "tetrahedralize",
@@ -72,23 +73,11 @@ TOLERATES = frozenset({"self-intersection"})
 
 
 def available() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("pytetwild") is not None
+    return package_available("pytetwild")
 
 
 def version() -> str:
-    try:
-        from importlib.metadata import version as _v
-
-        return f"pytetwild {_v('pytetwild')} (fTetWild)"
-    except Exception:
-        return "unknown"
-
-
-def edge_length_for_volume(volume: float) -> float:
-    """Edge of the regular tetrahedron of `volume`: ``V = a^3 / (6 sqrt 2)``."""
-    return float((6.0 * math.sqrt(2.0) * float(volume)) ** (1.0 / 3.0))
+    return package_version("pytetwild", "{name} {version} (fTetWild)")
 
 
 # ============================================================================ geometry kernels

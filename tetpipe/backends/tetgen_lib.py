@@ -26,6 +26,7 @@ from .. import poly
 from ..errors import BackendError, BackendUnavailable, OptionError
 from ..mesh import TetMesh
 from . import _isolate
+from ._common import package_available, package_version
 
 __all__ = ["tetrahedralize", "available", "version"]
 
@@ -33,19 +34,12 @@ NAME = "tetgen-lib"
 
 
 def available() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("tetgen") is not None
+    return package_available("tetgen")
 
 
 def version() -> str:
     """The pip package's version (it embeds TetGen 1.6)."""
-    try:
-        from importlib.metadata import version as _v
-
-        return f"tetgen {_v('tetgen')} (TetGen 1.6)"
-    except Exception:
-        return "unknown"
+    return package_version("tetgen", "{name} {version} (TetGen 1.6)")
 
 
 def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
