@@ -209,3 +209,12 @@ def test_mesh_a_blend_scene(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "regions [1, 2]" in r.stdout
     assert (tmp_path / "c.vtu").exists()
+
+
+def test_output_into_a_closed_pipe_is_quiet(tmp_path):
+    p = subprocess.Popen([sys.executable, "-m", "tetpipe", "models"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.readline()
+    p.stdout.close()  # like `tetpipe models | head -1`
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 0
+    assert "Traceback" not in err and "error" not in err

@@ -21,7 +21,9 @@ Progress bars go to stderr, only when it is a terminal and ``--quiet`` is not gi
 from __future__ import annotations
 
 import argparse
+import contextlib
 import inspect
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -455,6 +457,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args, out) or 0)
     except SystemExit as exc:  # --help, --version
         return int(exc.code or 0) if isinstance(exc.code, int) else 0
+    except BrokenPipeError:  # `tetpipe models | head`: the reader left, nothing to report
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (so the interpreter's final flush is quiet)
+        return 0
     except KeyboardInterrupt:
         print("tetpipe: interrupted", file=sys.stderr)
         return 130
