@@ -23,13 +23,18 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import tetpipe as tp
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' shapes, also when run as a script
+from _shapes import cube_sphere  # noqa: E402
 
 TARGET_TETS = int(os.environ.get("TETPIPE_BENCH_TETS", "1000000"))
 ROUNDS = int(os.environ.get("TETPIPE_BENCH_ROUNDS", "2"))
@@ -37,34 +42,11 @@ RTOL = 1e-8
 _RESULTS: dict[str, dict[str, float]] = {}
 
 
-def _cube_sphere(n: int) -> tuple[np.ndarray, np.ndarray]:
-    t = np.tan(np.linspace(-np.pi / 4, np.pi / 4, n + 1))
-    u, v = (a.ravel() for a in np.meshgrid(t, t, indexing="ij"))
-    blocks = []
-    for ax in range(3):
-        for s in (1.0, -1.0):
-            p = np.empty((len(u), 3))
-            p[:, ax] = s
-            p[:, (ax + 1) % 3] = u
-            p[:, (ax + 2) % 3] = s * v
-            blocks.append(p)
-    pts = np.concatenate(blocks)
-    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-    tri = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
-    tri = np.concatenate([tri + k * len(u) for k in range(6)])
-    uq, inv = np.unique(np.round(pts, 12), axis=0, return_inverse=True)
-    tri = inv.reshape(-1)[tri]
-    pts = uq / np.linalg.norm(uq, axis=1)[:, None]
-    nrm = np.cross(pts[tri[:, 1]] - pts[tri[:, 0]], pts[tri[:, 2]] - pts[tri[:, 0]])
-    flip = np.einsum("ij,ij->i", nrm, pts[tri].mean(1)) < 0
-    tri[flip] = tri[flip][:, [0, 2, 1]]
-    return pts, tri
 
 
 def _shell(n: int) -> tp.TetMesh:
-    pi, ti = _cube_sphere(n)
-    po, to = _cube_sphere(int(round(1.5 * n)))
+    pi, ti = cube_sphere(n)
+    po, to = cube_sphere(int(round(1.5 * n)))
     plc = tp.PLC.from_triangles(
         np.concatenate([pi, 1.5 * po]),
         np.concatenate([ti, to + len(pi)]),

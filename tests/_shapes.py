@@ -55,3 +55,29 @@ def two_boxes(max_left: float, max_right: float) -> tp.PLC:
     marks.append(3)
     regs = [(0.5, 0.5, 0.5, 1, max_left), (1.5, 0.5, 0.5, 2, max_right)]
     return tp.PLC.from_triangles(pts, np.array(quads), np.array(marks), regions=regs)
+
+
+def cube_sphere(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unit sphere triangulated as an equiangular cube sphere: (6 n^2 + 2, 3) points, outward triangles."""
+    t = np.tan(np.linspace(-np.pi / 4, np.pi / 4, n + 1))
+    u, v = (a.ravel() for a in np.meshgrid(t, t, indexing="ij"))
+    blocks = []
+    for ax in range(3):
+        for s in (1.0, -1.0):
+            p = np.empty((len(u), 3))
+            p[:, ax] = s
+            p[:, (ax + 1) % 3] = u
+            p[:, (ax + 2) % 3] = s * v
+            blocks.append(p)
+    pts = np.concatenate(blocks)
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = (idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel())
+    tri = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    tri = np.concatenate([tri + k * len(u) for k in range(6)])
+    uq, inv = np.unique(np.round(pts, 12), axis=0, return_inverse=True)  # merge the cube's edges
+    tri = inv.reshape(-1)[tri]
+    pts = uq / np.linalg.norm(uq, axis=1)[:, None]
+    nrm = np.cross(pts[tri[:, 1]] - pts[tri[:, 0]], pts[tri[:, 2]] - pts[tri[:, 0]])
+    flip = np.einsum("ij,ij->i", nrm, pts[tri].mean(1)) < 0
+    tri[flip] = tri[flip][:, [0, 2, 1]]
+    return pts, tri
