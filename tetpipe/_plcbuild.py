@@ -536,8 +536,15 @@ def seed_inside(points: FloatArray, tris: IntArray, n_try: int = 16) -> FloatArr
     return best
 
 
-def _ray_hits(o: FloatArray, d: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -> FloatArray:
-    """Ray parameters of all hits of ray o + t d with triangles (a, b, c) (Moller-Trumbore)."""
+def ray_triangle_params(
+    o: FloatArray, d: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray]:
+    """Moller-Trumbore for the ray ``o + t d`` against triangles (a, b, c), all (k, 3).
+
+    Returns per triangle the ray parameter `t`, the barycentric `u`, `v` of the
+    crossing of the triangle's plane, and `ok` (the ray is not parallel to it);
+    each caller decides what counts as a hit.
+    """
     e1, e2 = b - a, c - a
     p = np.cross(d, e2)
     det = np.einsum("ij,ij->i", e1, p)
@@ -549,6 +556,12 @@ def _ray_hits(o: FloatArray, d: FloatArray, a: FloatArray, b: FloatArray, c: Flo
     q = np.cross(s, e1)
     v = (q @ d) * inv
     t = np.einsum("ij,ij->i", e2, q) * inv
+    return t, u, v, ok
+
+
+def _ray_hits(o: FloatArray, d: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -> FloatArray:
+    """Ray parameters of all hits of ray o + t d with triangles (a, b, c), edges included."""
+    t, u, v, ok = ray_triangle_params(o, d, a, b, c)
     eps = 1e-12
     hit = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps)
     return t[hit]
@@ -558,17 +571,7 @@ def _inside_parity(p: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -
     """Odd crossing count along an irrational direction (no hit exactly on an edge expected)."""
     d = np.array([0.5773502691896258, 0.6324555320336759, 0.5163977794943222])
     d /= np.linalg.norm(d)
-    e1, e2 = b - a, c - a
-    pp = np.cross(d, e2)
-    det = np.einsum("ij,ij->i", e1, pp)
-    ok = np.abs(det) > 1e-300
-    inv = np.zeros_like(det)
-    inv[ok] = 1.0 / det[ok]
-    s = p - a
-    u = np.einsum("ij,ij->i", s, pp) * inv
-    q = np.cross(s, e1)
-    v = (q @ d) * inv
-    t = np.einsum("ij,ij->i", e2, q) * inv
+    t, u, v, ok = ray_triangle_params(p, d, a, b, c)
     hit = ok & (u > 0) & (v > 0) & (u + v < 1) & (t > 0)
     return bool(np.count_nonzero(hit) % 2 == 1)
 

@@ -501,16 +501,9 @@ def _check_closed(name: str, points: FloatArray, pv: IntArray, po: IntArray) -> 
 
 def _ray_hits(o: FloatArray, d: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -> FloatArray:
     """Parameters t > 0 of the hits of the ray ``o + t d`` with triangles (a, b, c) (Moller-Trumbore)."""
-    e1, e2 = b - a, c - a
-    p = np.cross(d, e2)
-    det = np.einsum("ij,ij->i", e1, p)
-    ok = np.abs(det) > 1e-300
-    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-    s = o - a
-    uu = np.einsum("ij,ij->i", s, p) * inv
-    q = np.cross(s, e1)
-    vv = (q @ d) * inv
-    t = np.einsum("ij,ij->i", q, e2) * inv
+    from ._plcbuild import ray_triangle_params
+
+    t, uu, vv, ok = ray_triangle_params(o, d, a, b, c)
     hit = ok & (uu >= 0) & (vv >= 0) & (uu + vv <= 1) & (t > 0)
     return t[hit]
 
