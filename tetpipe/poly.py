@@ -715,22 +715,28 @@ def read_ele(path: str | os.PathLike[str], node_base: int | None = None, n_nodes
     return TableData(ids, arr[:, 1 + k :].astype(np.float64), first)
 
 
+def _marked_width(items: str, n_ids: int) -> Any:
+    """Header check of a ``.face``/``.edge`` file: '<# of items> [<boundary marker (0 or 1)>]'."""
+
+    def width(h: list[int], path: str, line: int) -> tuple[int, int]:
+        if not h:
+            raise PolyFormatError(f"expected '<# of {items}> <boundary marker (0 or 1)>'", path, line)
+        mark = h[1] if len(h) > 1 else 0
+        if mark not in (0, 1):
+            raise PolyFormatError(f"boundary-marker flag must be 0 or 1, got {mark}", path, line)
+        return h[0], n_ids + mark
+
+    return width
+
+
 def read_face(path: str | os.PathLike[str], node_base: int | None = None, n_nodes: int | None = None) -> TableData:
     """Read a TetGen ``.face`` file; ``attributes[:, 0]`` holds the markers (if any).
 
     TetGen may append two adjacent-tet columns (``-nn``); they are dropped.
     """
 
-    def width(h: list[int], path: str, line: int) -> tuple[int, int]:
-        if not h:
-            raise PolyFormatError("expected '<# of faces> <boundary marker (0 or 1)>'", path, line)
-        mark = h[1] if len(h) > 1 else 0
-        if mark not in (0, 1):
-            raise PolyFormatError(f"boundary-marker flag must be 0 or 1, got {mark}", path, line)
-        return h[0], 3 + mark
-
     path = str(path)
-    arr, first, line_of = _read_table(path, "face", width)
+    arr, first, line_of = _read_table(path, "face", _marked_width("faces", 3))
     base = first if node_base is None else node_base
     ids = _to_ids(arr[:, 1:4], base, n_nodes, path, "face", line_of)
     _check_int_column(arr[:, 4:], path, "a face's boundary marker", line_of)
@@ -740,16 +746,8 @@ def read_face(path: str | os.PathLike[str], node_base: int | None = None, n_node
 def read_edge(path: str | os.PathLike[str], node_base: int | None = None, n_nodes: int | None = None) -> TableData:
     """Read a TetGen ``.edge`` file; ``attributes[:, 0]`` holds the markers (if any)."""
 
-    def width(h: list[int], path: str, line: int) -> tuple[int, int]:
-        if not h:
-            raise PolyFormatError("expected '<# of edges> <boundary marker (0 or 1)>'", path, line)
-        mark = h[1] if len(h) > 1 else 0
-        if mark not in (0, 1):
-            raise PolyFormatError(f"boundary-marker flag must be 0 or 1, got {mark}", path, line)
-        return h[0], 2 + mark
-
     path = str(path)
-    arr, first, line_of = _read_table(path, "edge", width)
+    arr, first, line_of = _read_table(path, "edge", _marked_width("edges", 2))
     base = first if node_base is None else node_base
     ids = _to_ids(arr[:, 1:3], base, n_nodes, path, "edge", line_of)
     _check_int_column(arr[:, 3:], path, "an edge's boundary marker", line_of)
