@@ -23,9 +23,26 @@ __all__ = ["TetMesh", "signed_volumes", "boundary_faces"]
 TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]], dtype=np.int64)
 
 
+class Handover:
+    """An array handed to :class:`TetMesh` without its defensive copy.
+
+    For readers that built the array themselves and keep no reference to it
+    (copying a few hundred MB of fresh memory costs a noticeable share of a
+    read).  The array is made read-only in place.
+    """
+
+    __slots__ = ("array",)
+
+    def __init__(self, array: np.ndarray) -> None:
+        self.array = array
+
+
 def _arr(name: str, value: Any, dtype: Any, cols: int | None) -> np.ndarray:
     try:
-        a = np.array(value, dtype=dtype, copy=True)
+        if isinstance(value, Handover):
+            a = np.ascontiguousarray(value.array, dtype=dtype)
+        else:
+            a = np.array(value, dtype=dtype, copy=True)
     except (TypeError, ValueError) as exc:
         raise MeshError(f"`{name}` must be numeric: {exc}") from None
     if cols is not None:
@@ -118,14 +135,14 @@ class TetMesh:
         s(self, "points", _arr("points", self.points, np.float64, 3))
         s(self, "tets", _arr("tets", self.tets, np.int64, 4))
         m = len(self.tets)
-        regions = np.zeros(m, np.int32) if self.tet_regions is None else self.tet_regions
+        regions = Handover(np.zeros(m, np.int32)) if self.tet_regions is None else self.tet_regions
         s(self, "tet_regions", _arr("tet_regions", regions, np.int32, None))
         if len(self.tet_regions) != m:
             raise MeshError(f"`tet_regions` must have length {m} (one per tet), got {len(self.tet_regions)}")
-        faces = np.zeros((0, 3), np.int64) if self.faces is None else self.faces
+        faces = Handover(np.zeros((0, 3), np.int64)) if self.faces is None else self.faces
         s(self, "faces", _arr("faces", faces, np.int64, 3))
         k = len(self.faces)
-        markers = np.zeros(k, np.int32) if self.face_markers is None else self.face_markers
+        markers = Handover(np.zeros(k, np.int32)) if self.face_markers is None else self.face_markers
         s(self, "face_markers", _arr("face_markers", markers, np.int32, None))
         if len(self.face_markers) != k:
             raise MeshError(f"`face_markers` must have length {k} (one per face), got {len(self.face_markers)}")

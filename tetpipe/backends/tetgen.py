@@ -23,13 +23,14 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from .. import poly
 from ..errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
 from ..mesh import TetMesh
+from ._follow import Follower
 
 __all__ = ["tetrahedralize", "available", "version", "executable", "build_switches", "run"]
 
@@ -132,8 +133,13 @@ def default_timeout(plc: poly.PLC, max_volume: float | None) -> float:
     return max(120.0, 10 * 2e-5 * est)
 
 
-def run(args: list[str], cwd: str, timeout: float) -> tuple[int, str, float, float]:
+def run(
+    args: list[str], cwd: str, timeout: float, poll: Callable[[], None] | None = None
+) -> tuple[int, str, float, float]:
     """Run TetGen unbuffered in its own process group; kill the group on timeout.
+
+    `poll`, if given, is called while TetGen runs, about every 10 ms (the
+    streaming reader of :mod:`._follow` parses TetGen's outputs there).
 
     Returns (returncode, combined output, seconds, peak resident memory in MB of
     the TetGen process, from ``wait4``'s rusage).
@@ -155,7 +161,7 @@ def run(args: list[str], cwd: str, timeout: float) -> tuple[int, str, float, flo
     reader = threading.Thread(target=lambda: chunks.append(proc.stdout.read()), daemon=True)  # type: ignore[union-attr]
     reader.start()
     try:
-        status, peak_mb = _wait(proc, t0 + timeout)
+        status, peak_mb = _wait(proc, t0 + timeout, poll)
     except BaseException:  # timeout or Ctrl-C: never leave TetGen running
         _kill(proc)
         with contextlib.suppress(ChildProcessError):
@@ -186,7 +192,7 @@ def _vm_hwm_mb(pid: int) -> float:
     return 0.0
 
 
-def _wait(proc: subprocess.Popen[bytes], deadline: float) -> tuple[int, float]:
+def _wait(proc: subprocess.Popen[bytes], deadline: float, poll: Callable[[], None] | None = None) -> tuple[int, float]:
     """Wait for `proc` (polling ``wait4``), raising BackendTimeout past `deadline`.
 
     Returns the wait status and TetGen's peak resident memory in MB: the largest
@@ -200,11 +206,13 @@ def _wait(proc: subprocess.Popen[bytes], deadline: float) -> tuple[int, float]:
         if pid:
             return status, peak if peak > 0 else usage.ru_maxrss / 1024.0
         peak = max(peak, _vm_hwm_mb(proc.pid))
+        if poll is not None:
+            poll()
         now = time.perf_counter()
         if now >= deadline:
             raise BackendTimeout("TetGen did not finish within its timeout and was killed", "", NAME)
         time.sleep(min(delay, deadline - now))
-        delay = min(delay * 2, 0.05)
+        delay = min(delay * 2, 0.01 if poll is not None else 0.05)
 
 
 def _kill(proc: subprocess.Popen[bytes]) -> None:
@@ -274,18 +282,25 @@ def tetrahedralize(
         src = Path(tmp) / "plc.poly"
         poly.write_poly(plc, src, first_index=0, markers=True)
         t_write = time.perf_counter() - t0
+        follower = Follower(Path(tmp) / "plc.1")  # parses the outputs while TetGen writes them
         try:
-            rc, out, secs, peak_mb = run([exe, "-" + sw, src.name], tmp, timeout)
-        except BackendTimeout as exc:
-            raise BackendTimeout(
-                f"TetGen did not finish within {timeout:g} s and was killed (switches -{sw}); "
-                "raise `timeout` or coarsen the mesh",
-                exc.output,
-                NAME,
-            ) from None
-        _raise_for_failure(rc, out, Path(tmp))
-        t1 = time.perf_counter()
-        mesh = read_output(Path(tmp) / "plc.1")
+            try:
+                rc, out, secs, peak_mb = run([exe, "-" + sw, src.name], tmp, timeout, poll=follower.poll)
+            except BackendTimeout as exc:
+                raise BackendTimeout(
+                    f"TetGen did not finish within {timeout:g} s and was killed (switches -{sw}); "
+                    "raise `timeout` or coarsen the mesh",
+                    exc.output,
+                    NAME,
+                ) from None
+            _raise_for_failure(rc, out, Path(tmp))
+            t1 = time.perf_counter()
+            mesh = follower.result()
+        finally:
+            follower.close()
+        streamed = mesh is not None
+        if mesh is None:  # not TetGen's usual layout: the strict readers say what is wrong
+            mesh = read_output(Path(tmp) / "plc.1")
         t_read = time.perf_counter() - t1
         if keep_files is not None:
             dest = Path(keep_files)
@@ -300,6 +315,7 @@ def tetrahedralize(
         peak_memory_mb=peak_mb,
         seconds_write=t_write,
         seconds_read=t_read,
+        read_while_running=streamed,
         n_steiner=max(mesh.n_points - plc.n_points, 0),
         output=out if verbose else out[-2000:],
     )
