@@ -45,7 +45,7 @@ import numpy as np
 
 from .. import poly
 from ..errors import BackendError, BackendUnavailable, OptionError
-from ..mesh import TetMesh
+from ..mesh import Handover, TetMesh
 from . import _isolate
 from ._common import edge_length_for_volume, package_available, package_version
 
@@ -468,16 +468,20 @@ def tetrahedralize(
     if len(out["tets"]) == 0:
         raise BackendError("Gmsh returned no tetrahedra", info.get("output", ""), NAME)
     pts, tets, faces = out["points"], out["tets"], out["faces"]
+    markers = surf_marker[out["face_surf"]].astype(np.int32)
     used = np.zeros(len(pts), bool)
     used[tets.reshape(-1)] = True
-    new = np.cumsum(used) - 1
-    fkeep = used[faces].all(axis=1)
+    if not used.all():  # nodes of no tet (Gmsh keeps the input's): drop them
+        new = np.cumsum(used) - 1
+        fkeep = used[faces].all(axis=1)
+        pts, tets, faces, markers = pts[used], new[tets], new[faces[fkeep]], markers[fkeep]
+    # the arrays are this call's own (from the worker's pipe or the kernel): no defensive copies
     mesh = TetMesh(
-        points=pts[used],
-        tets=new[tets],
-        tet_regions=attr[out["tet_cell"]].astype(np.int32),
-        faces=new[faces[fkeep]],
-        face_markers=surf_marker[out["face_surf"][fkeep]].astype(np.int32),
+        points=Handover(pts),
+        tets=Handover(tets),
+        tet_regions=Handover(attr[out["tet_cell"]].astype(np.int32)),
+        faces=Handover(faces),
+        face_markers=Handover(markers),
     ).oriented()
     info_opts = {k: v for k, v in opts.items() if k not in ("n_loops", "_test_hook")}
     info_opts["algorithm"] = algorithm
