@@ -27,6 +27,16 @@ def test_fields_are_read_only_and_coerced():
         tp.TetMesh(REG_TET, [[0, 1, 2]])
 
 
+def test_handover_skips_the_copy_and_still_checks():
+    pts = REG_TET.copy()
+    m = tp.TetMesh(points=tp.mesh.Handover(pts), tets=[[0, 1, 2, 3]])
+    assert np.shares_memory(m.points, pts) and not m.points.flags.writeable
+    plain = tp.TetMesh(points=pts, tets=[[0, 1, 2, 3]])
+    assert not np.shares_memory(plain.points, pts)
+    with pytest.raises(MeshError, match=r"shape \(n, 4\), got \(1, 3\)"):
+        tp.TetMesh(REG_TET, tp.mesh.Handover(np.array([[0, 1, 2]])))
+
+
 def test_validate_catches_each_violation():
     m = single()
     assert m.volume() == pytest.approx(8 / 3)
