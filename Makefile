@@ -16,10 +16,10 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
-PEERS ?= --quick
+PEERS ?= --quick --merge
 bench: $(STAMP)
 	$(PY) -m pytest benchmarks -q --benchmark-only
-	$(PY) benchmarks/peers.py $(PEERS)   # writes BENCHMARKS.md; PEERS= for every size (hours here)
+	$(PY) benchmarks/peers.py $(PEERS)   # writes BENCHMARKS.md, keeping recorded rows it does not redo; PEERS=--merge for every size (hours here)
 
 lint: $(STAMP)
 	$(PY) -m ruff check tetpipe tests benchmarks

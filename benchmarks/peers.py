@@ -274,7 +274,9 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
         del opt
     prep = None
     q = _quality(pts, tets)
-    peak = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+    peak = max(
+        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    )
     return {**spec, "times": times, "seconds": statistics.median(times), **q, "peak_memory_mb": peak / 1024.0, **extra}
 
 
@@ -384,25 +386,28 @@ def versions() -> str:
 
 def table(rows: list[dict[str, Any]]) -> str:
     out = [
-        "| model | size | mesher | tets | off target | seconds (runs) | tets/s | peak MB | min dih. | max dih. | AR <= 5 |",
-        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| model | size | mesher | tets | off target | seconds (runs) | tets/s | peak MB | min dih. | max dih. | AR <= 5 | run (UTC) |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
         if "error" in r:
-            out.append(f"| {r['model']} | {r['size']} | {r['mesher']} | failed: {r['error'][-120:].strip()!r} |||||||| |")
+            out.append(
+                f"| {r['model']} | {r['size']} | {r['mesher']} | failed: {r['error'][-120:].strip()!r} ||||||||| |"
+            )
             continue
         off = r["n_tets"] / SIZES[r["size"]] - 1
         out.append(
             f"| {r['model']} | {r['size']} | {r['mesher']} | {r['n_tets']:,} | {100 * off:+.0f}% | "
             f"{r['seconds']:.2f} ({len(r['times'])}) | {r['n_tets'] / r['seconds']:,.0f} | {r['peak_memory_mb']:.0f} | "
-            f"{r['min_dihedral']:.1f} | {r['max_dihedral']:.1f} | {100 * r['frac_aspect_le_5']:.1f}% |"
+            f"{r['min_dihedral']:.1f} | {r['max_dihedral']:.1f} | {100 * r['frac_aspect_le_5']:.1f}% | "
+            f"{(r.get('date') or '2026-12-13 before 22:10')[5:]} |"
         )
         if "optimized" in r:
             o = r["optimized"]
             out.append(
                 f"| {r['model']} | {r['size']} | tetpipe tetgen + optimize ({', '.join(CHAIN)}) | {o['n_tets']:,} | | "
                 f"+{r['seconds_optimize']:.2f} (1) | | | {o['min_dihedral']:.1f} | {o['max_dihedral']:.1f} | "
-                f"{100 * o['frac_aspect_le_5']:.1f}% |"
+                f"{100 * o['frac_aspect_le_5']:.1f}% | |"
             )
     return "\n".join(out)
 
@@ -580,7 +585,11 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(r)
                 print(
                     f"{size:>6} {model:<16} {mesher:<26} "
-                    + (f"{r['n_tets']:>9,} {r['seconds']:8.2f} s" if "error" not in r else "failed " + r["error"][-200:]),
+                    + (
+                        f"{r['n_tets']:>9,} {r['seconds']:8.2f} s"
+                        if "error" not in r
+                        else "failed " + r["error"][-200:]
+                    ),
                     flush=True,
                 )
                 write_report(rows, commands, started, mach, vers)

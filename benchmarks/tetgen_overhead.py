@@ -51,8 +51,11 @@ def main() -> None:
             t1 = time.perf_counter()
             subprocess.run([tetgen.executable(), switches, "plc.poly"], cwd=keep, check=True, capture_output=True)
             alone.append(time.perf_counter() - t1)
-            print(f"  run: tetpipe {ours[-1]:.2f} s (read after TetGen exited {tails[-1]:.3f} s), TetGen alone {alone[-1]:.2f} s, "
-                  f"ratio {ours[-1] / alone[-1]:.3f}", flush=True)
+            print(
+                f"  run: tetpipe {ours[-1]:.2f} s (read after TetGen exited {tails[-1]:.3f} s), TetGen alone {alone[-1]:.2f} s, "
+                f"ratio {ours[-1] / alone[-1]:.3f}",
+                flush=True,
+            )
     med = statistics.median
     print(
         f"{args.model}: {n_tets:,} tets ({switches}); {args.reps} alternating runs; tetpipe end to end median {med(ours):.2f} s "

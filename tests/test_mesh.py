@@ -51,7 +51,9 @@ def test_validate_catches_each_violation():
     with pytest.raises(MeshError, match="repeat a vertex"):
         tp.TetMesh(REG_TET, [[0, 1, 1, 3]]).validate()
     with pytest.raises(MeshError, match="not faces of any tet"):
-        tp.TetMesh(np.vstack([REG_TET, [[2, 2, 2]]]), [[0, 1, 2, 3], [0, 1, 2, 4]], faces=[[1, 2, 4], [0, 3, 4]]).oriented().validate()
+        tp.TetMesh(
+            np.vstack([REG_TET, [[2, 2, 2]]]), [[0, 1, 2, 3], [0, 1, 2, 4]], faces=[[1, 2, 4], [0, 3, 4]]
+        ).oriented().validate()
     faces, _ = single().boundary_faces()
     with pytest.raises(MeshError, match="missing"):
         tp.TetMesh(REG_TET, [[0, 1, 2, 3]], faces=faces[:3]).validate()

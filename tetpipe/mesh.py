@@ -411,10 +411,14 @@ class TetMesh:
         if show and _in_notebook():
             from IPython.display import Image
 
-            return Image(data=render.png_bytes(self, normal=normal, origin=origin, labels=labels,
-                                               window_size=window_size, **kwargs))
-        p = render.cut_plotter(self, normal=normal, origin=origin, labels=labels, window_size=window_size,
-                               off_screen=not show, **kwargs)
+            return Image(
+                data=render.png_bytes(
+                    self, normal=normal, origin=origin, labels=labels, window_size=window_size, **kwargs
+                )
+            )
+        p = render.cut_plotter(
+            self, normal=normal, origin=origin, labels=labels, window_size=window_size, off_screen=not show, **kwargs
+        )
         if show:
             p.show()
         return p

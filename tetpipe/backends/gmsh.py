@@ -66,9 +66,7 @@ def version() -> str:
 
 
 # ============================================================================ cells of the PLC
-def surface_cells(
-    plc: poly.PLC, tris: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def surface_cells(plc: poly.PLC, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The cells of the PLC's triangulated surface and what each one is.
 
     Parameters
