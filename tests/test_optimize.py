@@ -105,7 +105,6 @@ def test_options_are_checked():
         optimize(m.replace(faces=np.zeros((0, 3), np.int64), face_markers=np.zeros(0, np.int32)))
 
 
-
 def test_own_smoothing_never_worsens_a_bad_tet_and_keeps_the_boundary():
     from tetpipe.optimization import _tet_quality, smooth
 
@@ -129,3 +128,161 @@ def test_tet_quality_matches_the_quality_module():
     q = tp.quality.measure(m, dihedrals=True)
     ref = np.minimum(q.metric("min_dihedral") / 15, (180 - q.metric("max_dihedral")) / 30)
     np.testing.assert_allclose(_tet_quality(m.points[m.tets], (15.0, 150.0)), ref, rtol=0, atol=1e-10)
+
+
+# ----------------------------------------------------------------------------- "improve": flips and insertion
+_T = (15.0, 150.0)
+_S3 = np.sqrt(3.0) / 2.0
+_TRI = np.array([[1.0, 0.0, 0.0], [-0.5, _S3, 0.0], [-0.5, -_S3, 0.0]])
+
+
+def _tetset(tets) -> set[tuple[int, ...]]:
+    return {tuple(sorted(t)) for t in np.asarray(tets).tolist()}
+
+
+def _flip_only(points, tets, regions=None, faces=None):
+    from tetpipe import _flips
+    from tetpipe.mesh import boundary_faces
+
+    tets = np.asarray(tets, np.int64)
+    regions = np.zeros(len(tets), np.int32) if regions is None else np.asarray(regions, np.int32)
+    faces = boundary_faces(tets, regions)[0] if faces is None else np.asarray(faces, np.int64)
+    p, t, r, f, st = _flips.improve_topology(points, tets, regions, faces, _T, insert=False)
+    return tp.TetMesh(points=p, tets=t, tet_regions=r, faces=f), st
+
+
+def _flat_pair(h: float = 0.1):
+    """Two flat tets on an equilateral triangle, apexes at +-h: their shared face is bad."""
+    return np.r_[_TRI, [[0.0, 0.0, h], [0.0, 0.0, -h]]], np.array([[0, 1, 2, 3], [0, 2, 1, 4]])
+
+
+def _wide_ring(h: float = 0.8):
+    """Three tets around the edge 3-4 whose ring 0, 1, 2 makes a 169 degree dihedral at that edge."""
+    p = np.array([[1.0, 0.0, 0.0], [-1.0, 0.15, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, h], [0.0, 0.0, -h]])
+    return p, np.array([[4, 3, 0, 1], [4, 3, 1, 2], [4, 3, 2, 0]])
+
+
+def test_a_2_3_flip_replaces_a_bad_shared_face():
+    from tetpipe import _flips
+
+    p, t = _flat_pair()
+    assert tp.mesh.signed_volumes(p, t).min() > 0
+    assert _flips.tet_quality(p[t], _T).max() < 1
+    out, st = _flip_only(p, t)
+    assert st["flips"] == 1
+    assert _tetset(out.tets) == {(0, 1, 3, 4), (1, 2, 3, 4), (0, 2, 3, 4)}
+    out.validate()
+    assert _flips.tet_quality(out.points[out.tets], _T).min() > 1  # from 0.65 to 1.5
+    assert out.volume() == pytest.approx(tp.mesh.signed_volumes(p, t).sum(), rel=1e-14)
+
+
+def test_a_3_2_flip_removes_the_edge():
+    from tetpipe import _flips
+
+    p, t = _wide_ring()
+    assert tp.mesh.signed_volumes(p, t).min() > 0
+    out, st = _flip_only(p, t)
+    assert st["flips"] == 1
+    assert _tetset(out.tets) == {(0, 1, 2, 3), (0, 1, 2, 4)}
+    out.validate()
+    assert _flips.tet_quality(out.points[out.tets], _T).min() > _flips.tet_quality(p[t], _T).min() + 1
+
+
+def test_edge_removal_picks_the_best_triangulation_of_the_ring():
+    from tetpipe import _flips
+
+    assert [len(_flips._triangulations(k)) for k in range(3, 8)] == [1, 2, 5, 14, 42]  # Catalan numbers
+    # five tets around the edge 5-6, the last one with a 160 degree dihedral there: a 5-6 flip
+    ang = np.radians([0, 70, 140, 180, 200])
+    p = np.r_[np.c_[np.cos(ang), np.sin(ang), np.zeros(5)], [[0.0, 0.0, 0.5], [0.0, 0.0, -0.5]]]
+    t = np.array([[6, 5, i, (i + 1) % 5] for i in range(5)])
+    assert tp.mesh.signed_volumes(p, t).min() > 0
+    out, st = _flip_only(p, t)
+    assert st["flips"] == 1
+    # brute force over the five triangulations of the pentagon: the best is the fan from vertex 0
+    best, expect = -np.inf, None
+    for tri in _flips._triangulations(5):
+        new = np.r_[np.c_[tri, np.full(3, 5)], np.c_[tri[:, [0, 2, 1]], np.full(3, 6)]]
+        qn = _flips.tet_quality(p[new], _T).min()
+        if qn > best:
+            best, expect = qn, new
+    assert (
+        _tetset(out.tets)
+        == _tetset(expect)
+        == {(0, 1, 2, 5), (0, 1, 2, 6), (0, 2, 3, 5), (0, 2, 3, 6), (0, 3, 4, 5), (0, 3, 4, 6)}
+    )
+    out.validate()
+    assert _flips.tet_quality(out.points[out.tets], _T).min() == pytest.approx(best)
+    assert best > _flips.tet_quality(p[t], _T).min()
+
+
+@pytest.mark.parametrize("config", ["pair", "ring"])
+@pytest.mark.parametrize("why", ["interface", "marked face"])
+def test_no_flip_across_an_interface_or_a_marked_face(config, why):
+    from tetpipe.mesh import boundary_faces
+
+    p, t = _flat_pair() if config == "pair" else _wide_ring()
+    regions = np.zeros(len(t), np.int32)
+    faces = None
+    if why == "interface":
+        regions[0] = 1
+    else:  # the face between tets 0 and 1 is listed (an internal facet of one region)
+        shared = set(t[0]) & set(t[1])
+        faces = np.r_[boundary_faces(t)[0], [sorted(shared)]]
+    out, st = _flip_only(p, t, regions, faces)
+    assert st["flips"] == 0
+    assert _tetset(out.tets) == _tetset(t)
+    # the same configurations do flip when nothing protects them
+    assert _flip_only(p, t)[1]["flips"] == 1
+
+
+def test_insertion_in_a_sliver_between_two_boundary_planes():
+    """A slab 0 <= z <= 0.7 whose eight vertices are on its top or bottom: its worst tet gets a point inside."""
+    import scipy.spatial
+
+    from tetpipe import _flips
+    from tetpipe.mesh import boundary_faces
+
+    # bottom square and the top square turned by 0.15 rad: seven tets, all corners on the two planes
+    ang = np.arange(4) * np.pi / 2
+    p = np.r_[
+        np.c_[np.cos(ang), np.sin(ang), np.zeros(4)], np.c_[np.cos(ang + 0.15), np.sin(ang + 0.15), np.full(4, 0.7)]
+    ]
+    t = scipy.spatial.Delaunay(p).simplices.astype(np.int64)
+    v = tp.mesh.signed_volumes(p, t)
+    t[v < 0] = t[v < 0][:, [0, 1, 3, 2]]
+    assert len(t) == 7 and np.abs(v).min() > 1e-3
+    faces = boundary_faces(t)[0]
+    L = _flips._Local(p, t, np.zeros(len(t), np.int32), np.unique(_flips._pack3(faces, 100)), _T, 100)
+    assert L.q.min() < 0.6 and L.prot.sum() == 12 and len(faces) == 12
+    worst = int(np.argmin(L.q))
+    rem, new, reg, newp = _flips.insert_pass(L, np.array([worst]))
+    # every tet's circumsphere holds the centroid of the worst: the cavity is the slab, its star 12 tets
+    assert sorted(rem.tolist()) == list(range(7)) and len(new) == 12 and len(newp) == 1
+    x = newp[0]
+    assert 0 < x[2] < 0.7 and np.hypot(x[0], x[1]) < 0.7
+    assert np.all(new[:, 3] == len(p))
+    assert _tetset(new[:, :3]) == _tetset(faces)  # the boundary triangles are kept, each gets the new point
+    pts = np.r_[p, newp]
+    assert tp.mesh.signed_volumes(pts, new).min() > 0
+    assert tp.mesh.signed_volumes(pts, new).sum() == pytest.approx(tp.mesh.signed_volumes(p, t).sum(), rel=1e-13)
+    assert _flips.tet_quality(pts[new], _T).min() > 1.2  # from 0.57: every tet within 15 / 150 degrees
+
+
+@pytest.mark.parametrize("shape", ["two", "nested"])
+def test_improve_raises_both_angles_and_keeps_the_very_boundary(shape):
+    m = raw(shape)
+    o = optimize(m, "improve")
+    lo0, hi0 = _angles(m)
+    lo1, hi1 = _angles(o)
+    assert lo1 > lo0 + 3 and hi1 < hi0 - 3
+    _same_geometry(m, o)
+    assert o.info["boundary"]["same_triangles"]
+    k0, k1 = boundary_key(m), boundary_key(o)
+    np.testing.assert_array_equal(k0[0], k1[0])
+    np.testing.assert_array_equal(k0[1], k1[1])
+    step = o.info["optimize"][-1]
+    assert step["method"] == "improve" and step["flips"] > 0
+    b = np.unique(m.faces)
+    ob = np.unique(o.faces)
+    np.testing.assert_array_equal(np.sort(m.points[b], axis=0), np.sort(o.points[ob], axis=0))

@@ -39,6 +39,13 @@ the very same ones too; Gmsh keeps them.
     star (or their neighbours' mean) when that raises their star's worst tet;
     no flips (chain it with ``"tetgen"`` for those).
 
+``"improve"``
+    tetpipe's own topological improvement (:func:`improve`, :mod:`tetpipe._flips`):
+    2-3 flips, edge removal (3-2, 4-4, 5-6, 6-8, 7-10 with the best triangulation
+    of the ring) and interior vertex insertion in slivers whose corners are all on
+    the boundary, alternated with :func:`smooth`; never across a boundary or
+    interface face, so the very same boundary triangles are kept.
+
 Methods chain: ``method=("tetgen", "smooth", "gmsh", "tetgen")``.
 """
 
@@ -53,13 +60,13 @@ from typing import Any
 
 import numpy as np
 
-from . import poly
+from . import _flips, poly
 from .errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
 from .mesh import TetMesh
 
-__all__ = ["optimize", "smooth", "METHODS", "boundary_key", "boundary_changes"]
+__all__ = ["optimize", "smooth", "improve", "METHODS", "boundary_key", "boundary_changes"]
 
-METHODS = ("tetgen", "gmsh", "smooth")
+METHODS = ("tetgen", "gmsh", "smooth", "improve")
 
 
 def boundary_key(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray]:
@@ -103,7 +110,7 @@ def optimize(
     mesh : TetMesh
         With ``faces``/``face_markers`` on its boundary and region interfaces
         (every backend's output has them).
-    method : {"tetgen", "gmsh", "smooth"} or sequence of them
+    method : {"tetgen", "gmsh", "smooth", "improve"} or sequence of them
         See the module docstring; a sequence runs one after the other.
     level : int
         TetGen's optimization level ``-O`` (0-9).
@@ -116,8 +123,8 @@ def optimize(
     niter : int
         Gmsh optimizer iterations.
     sweeps, min_target, max_target
-        For ``"smooth"`` (:func:`smooth`): sweeps, and the dihedral bounds
-        (degrees) a tet should meet.
+        For ``"smooth"`` and ``"improve"`` (:func:`smooth`, :func:`improve`):
+        sweeps, and the dihedral bounds (degrees) a tet should meet.
     timeout : float, optional
         Seconds per run before the optimizer is killed.
     isolate : bool
@@ -159,6 +166,9 @@ def optimize(
         elif m == "smooth":
             out = smooth(out, sweeps=int(sweeps), target=(float(min_target), float(max_target)))
             steps.append({"method": m, "sweeps": int(sweeps), "seconds": time.perf_counter() - t0})
+        elif m == "improve":
+            out, st = improve(out, sweeps=int(sweeps), target=(float(min_target), float(max_target)))
+            steps.append({"method": m, "sweeps": int(sweeps), "seconds": time.perf_counter() - t0, **st})
         else:
             out = _gmsh(out, "", int(niter), timeout, isolate)
             steps.append({"method": m, "niter": int(niter), "seconds": time.perf_counter() - t0})
@@ -203,7 +213,12 @@ def boundary_changes(before: TetMesh, after: TetMesh) -> dict[str, Any]:
     area = max((abs(a1.get(m, 0.0) - a) / a for m, a in a0.items() if a > 0), default=0.0)
     if sorted(a0) != sorted(a1):
         area = np.inf
-    return {"same_triangles": bool(same_tris), "same_vertices": bool(same_v), "max_distance": dist, "max_area_change": area}
+    return {
+        "same_triangles": bool(same_tris),
+        "same_vertices": bool(same_v),
+        "max_distance": dist,
+        "max_area_change": area,
+    }
 
 
 def _check_same(before: TetMesh, after: TetMesh, vol0: dict[int, float]) -> dict[str, Any]:
@@ -218,7 +233,9 @@ def _check_same(before: TetMesh, after: TetMesh, vol0: dict[int, float]) -> dict
 
 
 # ----------------------------------------------------------------------------- TetGen
-def _tetgen(mesh: TetMesh, level: int, max_dihedral: float, radius_edge: float, timeout: float | None) -> tuple[TetMesh, str]:
+def _tetgen(
+    mesh: TetMesh, level: int, max_dihedral: float, radius_edge: float, timeout: float | None
+) -> tuple[TetMesh, str]:
     from .backends import tetgen as tg
 
     exe = tg.executable()
@@ -283,7 +300,9 @@ def _gmsh(mesh: TetMesh, name: str, niter: int, timeout: float | None, isolate: 
         "surf_vols": np.unique(skey, axis=0)[:, 1:],
     }
     opts = {"method": name, "niter": niter}
-    out, _ = _isolate.call("tetpipe.optimization:_gmsh_kernel", arrays, opts, backend="gmsh", isolate=isolate, timeout=timeout)
+    out, _ = _isolate.call(
+        "tetpipe.optimization:_gmsh_kernel", arrays, opts, backend="gmsh", isolate=isolate, timeout=timeout
+    )
     pts, tets, faces = out["points"], out["tets"], out["faces"]
     used = np.zeros(len(pts), bool)
     used[tets.reshape(-1)] = True
@@ -297,7 +316,9 @@ def _gmsh(mesh: TetMesh, name: str, niter: int, timeout: float | None, isolate: 
     ).oriented()
 
 
-def _gmsh_kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+def _gmsh_kernel(
+    arrays: dict[str, np.ndarray], options: dict[str, Any]
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Child side: the mesh as a discrete Gmsh model, optimized; points keep their numbering."""
     import gmsh
 
@@ -364,33 +385,10 @@ def _gmsh_kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tupl
 
 
 # ----------------------------------------------------------------------------- own smoothing
-def _tet_quality(p: np.ndarray, target: tuple[float, float]) -> np.ndarray:
-    """(m,) quality of tets with corners ``p`` (m, 4, 3): min(min dihedral / lo, (180 - max) / (180 - hi)).
-
-    1 means the tet meets both bounds; inverted or flat tets get -1.  The
-    dihedral angle at the edge between faces i and j is pi minus the angle of
-    their outward normals.
-    """
-    e1, e2, e3 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
-    vol = np.einsum("ij,ij->i", e1, np.cross(e2, e3))
-    # outward normals of the faces opposite each corner (for vol > 0)
-    n0 = np.cross(p[:, 2] - p[:, 1], p[:, 3] - p[:, 1])
-    n1 = np.cross(e2, e3)
-    n2 = np.cross(e3, e1)
-    n3 = np.cross(e1, e2)
-    ns = np.stack([n0, -n1, -n2, -n3], axis=1)
-    ns /= np.maximum(np.linalg.norm(ns, axis=2, keepdims=True), 1e-300)
-    i, j = np.array([0, 0, 0, 1, 1, 2]), np.array([1, 2, 3, 2, 3, 3])
-    c = np.clip(-np.einsum("mkd,mkd->mk", ns[:, i], ns[:, j]), -1.0, 1.0)
-    ang = np.degrees(np.arccos(c))
-    lo, hi = target
-    q = np.minimum(ang.min(axis=1) / lo, (180.0 - ang.max(axis=1)) / (180.0 - hi))
-    return np.where(vol > 0, q, -1.0)
+_tet_quality = _flips.tet_quality
 
 
-def smooth(
-    mesh: TetMesh, *, sweeps: int = 30, target: tuple[float, float] = (15.0, 150.0), seed: int = 0
-) -> TetMesh:
+def smooth(mesh: TetMesh, *, sweeps: int = 30, target: tuple[float, float] = (15.0, 150.0), seed: int = 0) -> TetMesh:
     """Relocate interior vertices of bad tets to raise their worst neighbour (vectorized).
 
     Every sweep takes the interior vertices of the tets below `target` (min and
@@ -425,32 +423,17 @@ def smooth(
     from .mesh import boundary_faces
 
     fixed[boundary_faces(tets, mesh.tet_regions)[0].reshape(-1)] = True
-    m = len(tets)
-    flat = tets.reshape(-1)
-    order = np.argsort(flat, kind="stable")
-    v_sorted = flat[order]
-    start = np.searchsorted(v_sorted, np.arange(len(pts) + 1))
+    stars = _flips.Stars(tets, len(pts))
     rng = np.random.default_rng(seed)
     q = _tet_quality(pts[tets], target)
     alphas = np.array([1.0, 0.6, 0.3, 0.1])
     for _ in range(int(sweeps)):
-        bad = np.flatnonzero(q < 1.0)
-        if len(bad) == 0:
+        sel = stars.independent_bad(q, fixed, rng)
+        if len(sel) == 0:
             break
-        cand = np.unique(tets[bad].reshape(-1))
-        cand = cand[~fixed[cand]]
-        if len(cand) == 0:
-            break
-        prio = np.full(len(pts), -1.0)
-        prio[cand] = rng.random(len(cand))
-        tmax = prio[tets].max(axis=1)
-        vmax = np.full(len(pts), -1.0)
-        np.maximum.at(vmax, flat, np.repeat(tmax, 4))
-        sel = cand[prio[cand] >= vmax[cand]]
         # star entries of the selected vertices
-        cnt = start[sel + 1] - start[sel]
+        cnt, ent = stars.entries(sel)
         owner = np.repeat(np.arange(len(sel)), cnt)
-        ent = order[np.repeat(start[sel], cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))]
         st, loc = ent // 4, ent % 4
         P = pts[tets[st]]  # (e, 4, 3)
         x = pts[sel]
@@ -460,8 +443,11 @@ def smooth(
         cen = a.mean(axis=1)
         nrm = np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0])
         nrm = -nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-        el = (np.linalg.norm(a[:, 1] - a[:, 0], axis=1) + np.linalg.norm(a[:, 2] - a[:, 1], axis=1)
-              + np.linalg.norm(a[:, 0] - a[:, 2], axis=1)) / 3.0
+        el = (
+            np.linalg.norm(a[:, 1] - a[:, 0], axis=1)
+            + np.linalg.norm(a[:, 2] - a[:, 1], axis=1)
+            + np.linalg.norm(a[:, 0] - a[:, 2], axis=1)
+        ) / 3.0
         ideal = cen + nrm * (math.sqrt(2.0 / 3.0) * el)[:, None]
         starts = np.r_[0, np.cumsum(cnt)[:-1]]
         k = np.maximum(cnt, 1)[:, None]
@@ -487,5 +473,90 @@ def smooth(
         pts[sel[moved]] = best_x[moved]
         touched = np.unique(st[moved[owner]])
         q[touched] = _tet_quality(pts[tets[touched]], target)
-    del m
     return mesh.replace(points=pts)
+
+
+def improve(
+    mesh: TetMesh,
+    *,
+    rounds: int = 8,
+    sweeps: int = 30,
+    target: tuple[float, float] = (15.0, 150.0),
+    insert: bool = True,
+    search: bool = True,
+    seed: int = 0,
+) -> tuple[TetMesh, dict[str, Any]]:
+    """Flips, edge removal and vertex insertion around the tets below `target`, alternated with :func:`smooth`.
+
+    Each round runs :func:`tetpipe._flips.improve_topology` (2-3 flips and edge
+    removal until none improves, insertion of an interior point in each bad tet
+    whose corners are all on the boundary, flips again) and then :func:`smooth`;
+    rounds stop when one makes no flip and no insertion.  Every change raises
+    the worst quality of the tets it replaces, never removes a face of
+    ``mesh.faces`` or a face between two regions: the boundary triangles, their
+    markers and the region volumes stay the same.
+
+    Returns
+    -------
+    TetMesh
+    dict
+        ``rounds``, ``flips``, ``inserted``, ``removed_points`` (interior points
+        swallowed by an insertion cavity).
+    """
+    total = {"rounds": 0, "flips": 0, "inserted": 0, "removed_points": 0, "moves": 0}
+    out, _ = _smooth_near_bad(mesh, target, sweeps, seed, False)
+    for r in range(int(rounds)):
+        pts, tets, reg, faces, st = _flips.improve_topology(
+            out.points, out.tets, out.tet_regions, out.faces, target, insert=insert, seed=seed + r
+        )
+        out = out.replace(points=pts, tets=tets, tet_regions=reg, faces=faces)
+        out, mv = _smooth_near_bad(out, target, sweeps, seed + r + 1, search)
+        total["rounds"] += 1
+        total["moves"] += mv
+        for k in ("flips", "inserted", "removed_points"):
+            total[k] += st[k]
+        if st["flips"] == 0 and st["inserted"] == 0 and mv == 0:
+            break
+    return out, total
+
+
+def _smooth_near_bad(
+    mesh: TetMesh, target: tuple[float, float], sweeps: int, seed: int, search: bool
+) -> tuple[TetMesh, int]:
+    """:func:`smooth` (then :func:`tetpipe._flips.search_smooth`) on the tets sharing a vertex with a bad tet.
+
+    The submesh's outer vertices stay fixed, so every vertex that moves has its
+    whole star in it: the same as smoothing the whole mesh, at the cost of the
+    bad tets' neighbourhood only.
+    """
+    q = _tet_quality(mesh.points[mesh.tets], target)
+    bad = q < 1.0
+    if not np.any(bad):
+        return mesh, 0
+    vb = np.zeros(mesh.n_points, bool)
+    vb[mesh.tets[bad].reshape(-1)] = True
+    sub = np.flatnonzero(vb[mesh.tets].any(axis=1))
+    gids, lt = np.unique(mesh.tets[sub], return_inverse=True)
+    loc = np.full(mesh.n_points, -1, np.int64)
+    loc[gids] = np.arange(len(gids))
+    lf = loc[mesh.faces]
+    lf = lf[(lf >= 0).all(axis=1)]
+    part = TetMesh(points=mesh.points[gids], tets=lt.reshape(-1, 4), tet_regions=mesh.tet_regions[sub], faces=lf)
+    part = smooth(part, sweeps=sweeps, target=target, seed=seed)
+    moves = 0
+    pts = part.points
+    if search:
+        pts, moves = _flips.search_smooth(pts, part.tets, _fixed(part), target, sweeps=sweeps, seed=seed)
+    out = mesh.points.copy()
+    out[gids] = pts
+    return mesh.replace(points=out), moves
+
+
+def _fixed(mesh: TetMesh) -> np.ndarray:
+    """(n,) bool: vertices on the boundary or on a region interface (listed in ``faces`` or not)."""
+    from .mesh import boundary_faces
+
+    fixed = np.zeros(mesh.n_points, bool)
+    fixed[mesh.faces.reshape(-1)] = True
+    fixed[boundary_faces(mesh.tets, mesh.tet_regions)[0].reshape(-1)] = True
+    return fixed

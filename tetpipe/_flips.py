@@ -1,0 +1,519 @@
+"""Topological tet improvement for :func:`tetpipe.optimization.optimize` (method ``"improve"``).
+
+Three operations, each accepted only when the worst quality (:func:`tet_quality`)
+of the tets it makes beats the worst of those it removes, and none ever touches a
+protected face -- a face listed in ``mesh.faces``, a face between two regions, or
+a face of the boundary of the tet set -- so the boundary, the interfaces and
+every region's volume stay exactly as they are:
+
+- the 2-3 flip of an unprotected face shared by two tets;
+- edge removal (Shewchuk, "Two discrete optimization algorithms for the
+  topological improvement of tetrahedral meshes", 2002): the k tets (3 <= k <= 7)
+  around an interior edge replaced by the best of the triangulations of their
+  ring (all Catalan(k - 2) of them tried); k = 3 is the 3-2 flip;
+- vertex insertion (Klingner & Shewchuk 2007, section 3): a new interior point in
+  a bad tet, the cavity of the tets whose circumsphere holds it (grown across
+  unprotected faces only), its star, and the new point moved to the best of a few
+  positions.
+
+Flips are vectorized: every candidate around the bad tets is evaluated at once
+and an independent set of the winners (no two sharing a tet) applied per pass.
+Insertion loops in Python over the few bad tets left after the flips.
+All of it runs on the submesh of the tets sharing a vertex with a bad tet, whose
+own outer faces are protected.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .mesh import TET_FACES
+
+# local edges (i, j) of a tet with the other two corners (p, q), (i, j, p, q) an even
+# permutation of (0, 1, 2, 3): orient(t[i], t[j], t[p], t[q]) = orient(t) > 0
+_EDGES = np.array([[0, 1, 2, 3], [0, 2, 3, 1], [0, 3, 1, 2], [1, 2, 0, 3], [1, 3, 2, 0], [2, 3, 0, 1]])
+_EPS = 1e-9  # least quality gain that counts as an improvement
+
+
+def tet_quality(p: np.ndarray, target: tuple[float, float]) -> np.ndarray:
+    """(m,) quality of tets with corners ``p`` (m, 4, 3): min(min dihedral / lo, (180 - max) / (180 - hi)).
+
+    1 means the tet meets both bounds; inverted or flat tets get -1.  The
+    dihedral angle at the edge between faces i and j is pi minus the angle of
+    their outward normals.
+    """
+    e1, e2, e3 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
+    vol = np.einsum("ij,ij->i", e1, np.cross(e2, e3))
+    # outward normals of the faces opposite each corner (for vol > 0)
+    n0 = np.cross(p[:, 2] - p[:, 1], p[:, 3] - p[:, 1])
+    n1 = np.cross(e2, e3)
+    n2 = np.cross(e3, e1)
+    n3 = np.cross(e1, e2)
+    ns = np.stack([n0, -n1, -n2, -n3], axis=1)
+    ns /= np.maximum(np.linalg.norm(ns, axis=2, keepdims=True), 1e-300)
+    i, j = np.array([0, 0, 0, 1, 1, 2]), np.array([1, 2, 3, 2, 3, 3])
+    c = np.clip(-np.einsum("mkd,mkd->mk", ns[:, i], ns[:, j]), -1.0, 1.0)
+    ang = np.degrees(np.arccos(c))
+    lo, hi = target
+    q = np.minimum(ang.min(axis=1) / lo, (180.0 - ang.max(axis=1)) / (180.0 - hi))
+    return np.where(vol > 0, q, -1.0)
+
+
+def _triangulations(k: int) -> np.ndarray:
+    """(Catalan(k - 2), k - 2, 3) int64: every triangulation of the convex polygon 0..k-1, corners ascending."""
+
+    def rec(i: int, j: int) -> list[list[tuple[int, int, int]]]:
+        if j - i < 2:
+            return [[]]
+        out = []
+        for m in range(i + 1, j):
+            for left in rec(i, m):
+                for right in rec(m, j):
+                    out.append([(i, m, j), *left, *right])
+        return out
+
+    return np.array(rec(0, k - 1), dtype=np.int64).reshape(-1, k - 2, 3)
+
+
+_TRIS = {k: _triangulations(k) for k in range(3, 8)}
+
+
+def _pack3(rows: np.ndarray, n: int) -> np.ndarray:
+    """int64 key of sorted vertex triples (n < 2,097,152 keeps it in int63)."""
+    r = np.sort(rows, axis=-1).astype(np.int64)
+    return (r[..., 0] * n + r[..., 1]) * n + r[..., 2]
+
+
+class _Local:
+    """Adjacency of a tet set: face neighbours and which faces are protected."""
+
+    def __init__(
+        self,
+        pts: np.ndarray,
+        tets: np.ndarray,
+        reg: np.ndarray,
+        prot_keys: np.ndarray,
+        target: tuple[float, float],
+        n: int,
+        q: np.ndarray | None = None,
+    ) -> None:
+        self.pts, self.tets, self.reg, self.target = pts, tets, reg, target
+        m = len(tets)
+        self.n = n  # the packing base of vertex keys (> every vertex id)
+        key = _pack3(tets[:, TET_FACES], n).reshape(-1)  # (4m,)
+        order = np.argsort(key, kind="stable")
+        ks = key[order]
+        same = np.flatnonzero(ks[1:] == ks[:-1])
+        nbr = np.full(4 * m, -1, np.int64)
+        nbr[order[same]] = order[same + 1] // 4
+        nbr[order[same + 1]] = order[same] // 4
+        nbr = nbr.reshape(m, 4)
+        prot = nbr < 0
+        prot |= np.isin(key, prot_keys).reshape(m, 4)
+        prot |= (nbr >= 0) & (reg[np.maximum(nbr, 0)] != reg[:, None])
+        self.nbr, self.prot = nbr, prot
+        self.q = tet_quality(pts[tets], target) if q is None else q
+
+
+def _flip23(L: _Local, bad: np.ndarray):
+    """2-3 candidates on the unprotected faces of the `bad` tets: (old tets (c, 2), new tets (c, 3, 4))."""
+    t1, f = np.nonzero(~L.prot[bad])
+    t1 = bad[t1]
+    t2 = L.nbr[t1, f]
+    tt = L.tets
+    face = np.take_along_axis(tt[t1], TET_FACES[f], axis=1)  # outward from t1
+    d = tt[t1, f]
+    j = np.argmax(L.nbr[t2] == t1[:, None], axis=1)
+    e = tt[t2, j]
+    f0, f1, f2 = face.T
+    new = np.stack([np.c_[f0, f1, d, e], np.c_[f1, f2, d, e], np.c_[f2, f0, d, e]], axis=1)
+    return np.c_[t1, t2], new
+
+
+def _edge_removal(L: _Local, bad: np.ndarray):
+    """Edge-removal candidates on the edges of the `bad` tets: list of (old tets (c, k), new tets (c, 2k-4, 4))."""
+    tt, n = L.tets, L.n
+    m = len(tt)
+    a = tt[:, _EDGES[:, 0]].reshape(-1)
+    b = tt[:, _EDGES[:, 1]].reshape(-1)
+    lp = np.tile(_EDGES[:, 2], m)
+    lq = np.tile(_EDGES[:, 3], m)
+    tet = np.repeat(np.arange(m), 6)
+    sw = a > b
+    a, b = np.where(sw, b, a), np.where(sw, a, b)
+    lp, lq = np.where(sw, lq, lp), np.where(sw, lp, lq)  # swapping a, b flips the orientation: swap p, q
+    c, d = tt[tet, lp], tt[tet, lq]
+    # protected faces around the edge: (a, b, q) is opposite p, (a, b, p) opposite q
+    pr = L.prot[tet, lp] | L.prot[tet, lq]
+    key = a * n + b
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    cand = np.unique(key.reshape(m, 6)[bad].reshape(-1))
+    s0 = np.searchsorted(ks, cand)
+    cnt = np.searchsorted(ks, cand, side="right") - s0
+    out = []
+    for k in range(3, 8):
+        sel = cnt == k
+        if not np.any(sel):
+            continue
+        occ = order[s0[sel][:, None] + np.arange(k)]  # (ne, k)
+        ok = ~pr[occ].any(axis=1)
+        occ = occ[ok]
+        if len(occ) == 0:
+            continue
+        C, D, T = c[occ], d[occ], tet[occ]
+        A, B = a[occ[:, 0]], b[occ[:, 0]]
+        rows = np.arange(len(occ))
+        ring = np.zeros((len(occ), k), np.int64)
+        ring[:, 0], ring[:, 1] = C[:, 0], D[:, 0]
+        good = np.ones(len(occ), bool)
+        for s in range(1, k):
+            hit = C == ring[:, s][:, None]
+            good &= hit.sum(axis=1) == 1
+            nxt = D[rows, np.argmax(hit, axis=1)]
+            if s < k - 1:
+                ring[:, s + 1] = nxt
+            else:
+                good &= nxt == ring[:, 0]
+        rs = np.sort(ring, axis=1)
+        good &= np.all(rs[:, 1:] != rs[:, :-1], axis=1)
+        if not np.any(good):
+            continue
+        ring, T, A, B = ring[good], T[good], A[good], B[good]
+        tri = _TRIS[k]  # (nt, k-2, 3)
+        # distinct triangles (i < j < l) of the ring and their two tets: (vi, vj, vl, b) and (vi, vl, vj, a)
+        uniq, inv = np.unique(tri.reshape(-1, 3), axis=0, return_inverse=True)
+        inv = inv.reshape(tri.shape[:2])
+        V = ring[:, uniq]  # (ne, u, 3)
+        up = np.concatenate([V, np.broadcast_to(B[:, None, None], V.shape[:2] + (1,))], axis=2)
+        lo = np.concatenate([V[:, :, [0, 2, 1]], np.broadcast_to(A[:, None, None], V.shape[:2] + (1,))], axis=2)
+        qu = tet_quality(L.pts[up.reshape(-1, 4)], L.target).reshape(V.shape[:2])
+        ql = tet_quality(L.pts[lo.reshape(-1, 4)], L.target).reshape(V.shape[:2])
+        qt = np.minimum(qu, ql)  # (ne, u)
+        qtri = qt[:, inv].min(axis=2)  # (ne, nt)
+        best = np.argmax(qtri, axis=1)
+        tsel = inv[best]  # (ne, k-2)
+        r2 = np.arange(len(ring))[:, None]
+        new = np.concatenate([up[r2, tsel], lo[r2, tsel]], axis=1)  # (ne, 2k-4, 4)
+        out.append((T, new))
+    return out
+
+
+def flip_pass(L: _Local, bad: np.ndarray, rng: np.random.Generator):
+    """One pass of 2-3 flips and edge removals around the `bad` tets; an independent set of the improving ones.
+
+    Returns the indices of the removed tets, the new tets (r, 4), their regions and the number of flips.
+    """
+    olds, news = [], []
+    o, nw = _flip23(L, bad)
+    olds.append(o)
+    news.append(nw)
+    for o, nw in _edge_removal(L, bad):
+        olds.append(o)
+        news.append(nw)
+    q = L.q
+    oid, ot, gain, nid, nt = [], [], [], [], []
+    base = 0
+    for o, nw in zip(olds, news):
+        if len(o) == 0:
+            continue
+        qold = q[o].min(axis=1)
+        qn = tet_quality(L.pts[nw.reshape(-1, 4)], L.target).reshape(nw.shape[:2]).min(axis=1)
+        acc = qn > qold + _EPS
+        o, nw, qn = o[acc], nw[acc], qn[acc]
+        ids = base + np.arange(len(o))
+        base += len(o)
+        oid.append(np.repeat(ids, o.shape[1]))
+        ot.append(o.reshape(-1))
+        gain.append(qn)
+        nid.append(np.repeat(ids, nw.shape[1]))
+        nt.append(nw.reshape(-1, 4))
+    if base == 0:
+        return np.zeros(0, np.int64), np.zeros((0, 4), np.int64), np.zeros(0, L.reg.dtype), 0
+    oid, ot, nid, nt = map(np.concatenate, (oid, ot, nid, nt))
+    # a flip never crosses a protected face, so all its tets are in one region: that of its first old tet
+    creg = np.zeros(base, L.reg.dtype)
+    creg[oid] = L.reg[ot]
+    # priority: the best resulting worst quality, random ties; a candidate wins where it is the best on all its tets
+    prio = np.concatenate(gain) + 1e-7 * rng.random(base)
+    tbest = np.full(len(L.tets), -np.inf)
+    np.maximum.at(tbest, ot, prio[oid])
+    lose = np.zeros(base, bool)
+    lose[oid[tbest[ot] > prio[oid]]] = True
+    win = ~lose
+    return ot[win[oid]], nt[win[nid]], creg[nid[win[nid]]], int(win.sum())
+
+
+def _circumcentres(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Circumcentres (m, 3) and squared circumradii (m,) of tets with corners ``p`` (m, 4, 3)."""
+    a, b, c = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
+    bc, ca, ab = np.cross(b, c), np.cross(c, a), np.cross(a, b)
+    den = 2.0 * np.einsum("ij,ij->i", a, bc)
+    num = (a * a).sum(1)[:, None] * bc + (b * b).sum(1)[:, None] * ca + (c * c).sum(1)[:, None] * ab
+    off = num / np.where(np.abs(den) > 1e-300, den, 1e-300)[:, None]
+    return p[:, 0] + off, (off * off).sum(1)
+
+
+def insert_pass(L: _Local, targets: np.ndarray, max_cavity: int = 48, max_new: int = 1 << 30):
+    """Insert one interior point in each of the `targets` tets where it raises the local worst quality.
+
+    Returns the removed tets, the new tets (referring to new points ``len(L.pts) + i``),
+    their regions, the new points (i, 3).
+    """
+    tt, pts, nbr, prot, q = L.tets, L.pts, L.nbr, L.prot, L.q
+    cc, r2 = _circumcentres(pts[tt])
+    used = np.zeros(len(tt), bool)
+    rem, new, newp = [], [], []
+    alphas = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    for t in targets.tolist():
+        if used[t] or len(newp) >= max_new:
+            continue
+        seed = pts[tt[t]].mean(axis=0)
+        cav, stack, seen = [t], [t], {t}
+        while stack and len(cav) <= max_cavity:
+            u = stack.pop()
+            for f in range(4):
+                if prot[u, f]:
+                    continue
+                w = int(nbr[u, f])
+                if w in seen:
+                    continue
+                seen.add(w)
+                dd = seed - cc[w]
+                if not used[w] and float(dd @ dd) < r2[w] * (1 - 1e-9):
+                    cav.append(w)
+                    stack.append(w)
+        if len(cav) > max_cavity:
+            continue
+        cav = np.array(cav)
+        inside = np.isin(nbr[cav], cav) & ~prot[cav]
+        ci, cf = np.nonzero(~inside)
+        face = np.take_along_axis(tt[cav[ci]], TET_FACES[cf], axis=1)[:, [0, 2, 1]]  # p on the positive side
+        fp = pts[face]  # (nf, 3, 3)
+        # candidate positions: the seed, the cavity's centroid, the mean ideal apex over the cavity faces, blends
+        cen = fp.mean(axis=1)
+        nrm = np.cross(fp[:, 1] - fp[:, 0], fp[:, 2] - fp[:, 0])
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+        el = np.linalg.norm(fp - fp[:, [1, 2, 0]], axis=2).mean(axis=1)
+        ideal = (cen + nrm * (np.sqrt(2.0 / 3.0) * el)[:, None]).mean(axis=0)
+        mid = pts[np.unique(tt[cav])].mean(axis=0)
+        cands = np.concatenate([seed + alphas[:, None] * (ideal - seed), mid + alphas[1:, None] * (ideal - mid)])
+        P = np.concatenate(
+            [
+                np.broadcast_to(fp[None], (len(cands),) + fp.shape),
+                np.broadcast_to(cands[:, None, None, :], (len(cands), len(fp), 1, 3)),
+            ],
+            axis=2,
+        )
+        qc = tet_quality(P.reshape(-1, 4, 3), L.target).reshape(len(cands), len(fp)).min(axis=1)
+        best = int(np.argmax(qc))
+        if qc[best] <= q[cav].min() + _EPS:
+            continue
+        used[cav] = True
+        rem.append(cav)
+        new.append(np.c_[face, np.full(len(face), len(pts) + len(newp))])
+        newp.append(cands[best])
+    if not rem:
+        return np.zeros(0, np.int64), np.zeros((0, 4), np.int64), np.zeros(0, L.reg.dtype), np.zeros((0, 3))
+    reg = np.concatenate([np.full(len(x), L.reg[c[0]]) for x, c in zip(new, rem)]).astype(L.reg.dtype)
+    return np.concatenate(rem), np.concatenate(new), reg, np.array(newp)
+
+
+def improve_topology(
+    points: np.ndarray,
+    tets: np.ndarray,
+    regions: np.ndarray,
+    faces: np.ndarray,
+    target: tuple[float, float],
+    *,
+    passes: int = 20,
+    insert: bool = True,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, int]]:
+    """Flips and insertions around the tets below `target`; returns points, tets, regions, faces, counts.
+
+    Only the tets sharing a vertex with a bad tet are taken out and changed; the
+    faces in `faces`, region interfaces and the outer faces of that submesh are
+    never removed.  Points no tet uses any more (interior points swallowed by an
+    insertion cavity) are dropped.
+    """
+    rng = np.random.default_rng(seed)
+    q = tet_quality(points[tets], target)
+    bad = q < 1.0
+    stats = {"flips": 0, "inserted": 0, "removed_points": 0}
+    if not np.any(bad):
+        return points, tets, regions, faces, stats
+    vbad = np.zeros(len(points), bool)
+    vbad[tets[bad].reshape(-1)] = True
+    insub = vbad[tets].any(axis=1)
+    sub = np.flatnonzero(insub)
+    gids, lt = np.unique(tets[sub], return_inverse=True)
+    lt = lt.reshape(-1, 4)
+    loc = np.full(len(points), -1, np.int64)
+    loc[gids] = np.arange(len(gids))
+    lf = loc[faces]
+    lf = lf[(lf >= 0).all(axis=1)]
+    lpts = points[gids]
+    lreg = regions[sub]
+    n_cap = len(gids) + min(len(lt), 200_000)  # room for the inserted points in the packed keys
+    if n_cap >= 2_097_152:
+        raise ValueError("the submesh of the bad tets has too many vertices for the packed face keys")
+    prot_keys = np.unique(_pack3(lf, n_cap))
+    fixed = np.zeros(len(gids), bool)
+    fixed[lf.reshape(-1)] = True
+
+    lq = q[sub]
+
+    def local() -> tuple[_Local, np.ndarray]:
+        """The tets sharing a vertex with a bad one (their outer faces protected), and their indices in `lt`."""
+        vb = np.zeros(len(lpts), bool)
+        vb[lt[lq < 1.0].reshape(-1)] = True
+        act = np.flatnonzero(vb[lt].any(axis=1))
+        return _Local(lpts, lt[act], lreg[act], prot_keys, target, n_cap, lq[act]), act
+
+    def apply(rem: np.ndarray, add: np.ndarray, reg_of: np.ndarray) -> None:
+        nonlocal lt, lreg, lq
+        keep = np.ones(len(lt), bool)
+        keep[rem] = False
+        lt = np.concatenate([lt[keep], add])
+        lreg = np.concatenate([lreg[keep], reg_of])
+        lq = np.concatenate([lq[keep], tet_quality(lpts[add], target)])
+
+    def flips() -> int:
+        done = 0
+        for _ in range(passes):
+            L, act = local()
+            lbad = np.flatnonzero(L.q < 1.0)
+            if len(lbad) == 0:
+                break
+            rem, add, nreg, k = flip_pass(L, lbad, rng)
+            if k == 0:
+                break
+            apply(act[rem], add, nreg)
+            done += k
+        return done
+
+    stats["flips"] += flips()
+    if insert:
+        L, act = local()
+        # slivers with all corners on the boundary first (no smoothing can move them), then the other bad tets
+        tg = np.flatnonzero(L.q < 1.0)
+        tg = tg[np.lexsort((L.q[tg], ~fixed[L.tets[tg]].all(axis=1)))]
+        rem, add, reg_new, newp = insert_pass(L, tg, max_new=n_cap - len(lpts))
+        if len(newp):
+            lpts = np.concatenate([lpts, newp])
+            fixed = np.r_[fixed, np.zeros(len(newp), bool)]
+            apply(act[rem], add, reg_new)
+            stats["inserted"] += len(newp)
+            stats["flips"] += flips()
+    # splice back: the submesh's tets replace those taken out, the inserted points go at the end
+    n_old = len(gids)
+    gids = np.r_[gids, len(points) + np.arange(len(lpts) - n_old)]
+    pts = np.concatenate([points, lpts[n_old:]])
+    tets_out = np.concatenate([tets[~insub], gids[lt]])
+    reg_out = np.concatenate([regions[~insub], lreg])
+    used = np.zeros(len(pts), bool)
+    used[tets_out.reshape(-1)] = True
+    faces_out = faces
+    if not np.all(used):
+        ren = np.cumsum(used) - 1
+        pts, tets_out, faces_out = pts[used], ren[tets_out], ren[faces]
+    stats["removed_points"] = int((~used).sum())
+    return pts, tets_out, reg_out.astype(regions.dtype), faces_out, stats
+
+
+def search_smooth(
+    points: np.ndarray,
+    tets: np.ndarray,
+    fixed: np.ndarray,
+    target: tuple[float, float],
+    *,
+    sweeps: int = 20,
+    seed: int = 0,
+) -> tuple[np.ndarray, int]:
+    """Move free vertices of bad tets to maximize the worst quality of their star (vectorized pattern search).
+
+    Each sweep takes an independent set (no two in one tet) of the free vertices
+    of the tets below `target` and tries, for each, the current point moved by
+    three step lengths (fractions of the star's mean edge length) along twelve
+    random directions and towards the mean ideal apex of its star; the best
+    position is kept when it raises the star's worst tet.  Unlike
+    :func:`tetpipe.optimization.smooth` a good tet may get worse, never below the
+    star's new worst.  Returns the new points and the number of moves.
+    """
+    pts = points.copy()
+    rng = np.random.default_rng(seed)
+    stars = Stars(tets, len(pts))
+    q = tet_quality(pts[tets], target)
+    steps = np.array([0.3, 0.1, 0.03])
+    moves = 0
+    for _ in range(int(sweeps)):
+        sel = stars.independent_bad(q, fixed, rng)
+        if len(sel) == 0:
+            break
+        cnt, ent = stars.entries(sel)
+        owner = np.repeat(np.arange(len(sel)), cnt)
+        st, loc = ent // 4, ent % 4
+        starts = np.r_[0, np.cumsum(cnt)[:-1]]
+        P = pts[tets[st]]
+        x = pts[sel]
+        opp = TET_FACES[loc]
+        a = np.take_along_axis(P, opp[:, :, None], axis=1)
+        cen = a.mean(axis=1)
+        nrm = np.cross(a[:, 2] - a[:, 0], a[:, 1] - a[:, 0])  # towards the vertex (TET_FACES is outward)
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+        el = np.linalg.norm(a - a[:, [1, 2, 0]], axis=2).mean(axis=1)
+        ideal = np.add.reduceat(cen + nrm * (np.sqrt(2.0 / 3.0) * el)[:, None], starts, axis=0) / cnt[:, None]
+        h = np.add.reduceat(el, starts) / cnt
+        dirs = rng.normal(size=(12, 3))
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        offs = [(s * h)[:, None] * d for s in steps for d in dirs]
+        offs += [al * (ideal - x) for al in (1.0, 0.5, 0.25)]
+        cur = np.minimum.reduceat(q[st], starts)
+        best_q, best_x = cur.copy(), x.copy()
+        for off in offs:
+            xn = x + off
+            Pn = P.copy()
+            Pn[np.arange(len(st)), loc] = xn[owner]
+            qn = np.minimum.reduceat(tet_quality(Pn, target), starts)
+            better = qn > best_q
+            best_q[better] = qn[better]
+            best_x[better] = xn[better]
+        moved = best_q > cur + _EPS
+        if not np.any(moved):
+            continue
+        moves += int(moved.sum())
+        pts[sel[moved]] = best_x[moved]
+        touched = np.unique(st[moved[owner]])
+        q[touched] = tet_quality(pts[tets[touched]], target)
+    return pts, moves
+
+
+class Stars:
+    """Vertex -> (tet, corner) incidence of a tet array, for the smoothers."""
+
+    def __init__(self, tets: np.ndarray, n: int) -> None:
+        self.tets = tets
+        flat = tets.reshape(-1)
+        self.order = np.argsort(flat, kind="stable")
+        self.start = np.searchsorted(flat[self.order], np.arange(n + 1))
+
+    def entries(self, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Star sizes (v,) and the flat entries ``4 * tet + corner`` of the stars of `verts`, star after star."""
+        cnt = self.start[verts + 1] - self.start[verts]
+        off = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        return cnt, self.order[np.repeat(self.start[verts], cnt) + off]
+
+    def independent_bad(self, q: np.ndarray, fixed: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Free vertices of the tets with ``q < 1``, no two in one tet (random priorities)."""
+        cand = np.unique(self.tets[q < 1.0].reshape(-1))
+        cand = cand[~fixed[cand]]
+        if len(cand) == 0:
+            return cand
+        prio = rng.random(len(cand))
+        cnt, ent = self.entries(cand)
+        tmax = np.full(len(self.tets), -1.0)
+        np.maximum.at(tmax, ent // 4, np.repeat(prio, cnt))
+        # a candidate is selected when it has the top priority in every tet of its star
+        ok = np.minimum.reduceat(tmax[ent // 4] <= np.repeat(prio, cnt), np.r_[0, np.cumsum(cnt)[:-1]])
+        return cand[ok.astype(bool)]
