@@ -25,9 +25,14 @@ own outer faces are protected.
 
 from __future__ import annotations
 
+import logging
+import time
+
 import numpy as np
 
 from .mesh import TET_FACES
+
+log = logging.getLogger(__name__)
 
 # local edges (i, j) of a tet with the other two corners (p, q), (i, j, p, q) an even
 # permutation of (0, 1, 2, 3): orient(t[i], t[j], t[p], t[q]) = orient(t) > 0
@@ -254,65 +259,106 @@ def _circumcentres(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return p[:, 0] + off, (off * off).sum(1)
 
 
-def insert_pass(L: _Local, targets: np.ndarray, max_cavity: int = 48, max_new: int = 1 << 30):
+def _cavity(L: _Local, t: int, x: np.ndarray, cc: np.ndarray, r2: np.ndarray, used: np.ndarray, cap: int):
+    """Tets whose circumsphere holds `x`, grown from `t` across unprotected faces (Bowyer-Watson); None if > cap."""
+    cav, stack, seen = [t], [t], {t}
+    while stack:
+        u = stack.pop()
+        for f in range(4):
+            if L.prot[u, f]:
+                continue
+            w = int(L.nbr[u, f])
+            if w in seen:
+                continue
+            seen.add(w)
+            dd = x - cc[w]
+            if not used[w] and float(dd @ dd) < r2[w] * (1 - 1e-9):
+                cav.append(w)
+                stack.append(w)
+                if len(cav) > cap:
+                    return None
+    return np.array(cav)
+
+
+def _star_quality(fp: np.ndarray, xs: np.ndarray, target: tuple[float, float]) -> np.ndarray:
+    """(c,) worst quality of the star of each point `xs` (c, 3) on the faces `fp` (f, 3, 3)."""
+    P = np.concatenate(
+        [
+            np.broadcast_to(fp[None], (len(xs),) + fp.shape),
+            np.broadcast_to(xs[:, None, None, :], (len(xs), len(fp), 1, 3)),
+        ],
+        axis=2,
+    )
+    return tet_quality(P.reshape(-1, 4, 3), target).reshape(len(xs), len(fp)).min(axis=1)
+
+
+def _best_point(fp: np.ndarray, seed: np.ndarray, mid: np.ndarray, target, rng) -> tuple[float, np.ndarray]:
+    """The best apex for the cavity faces `fp`: blends of seed, centroid and mean ideal apex, then a pattern search."""
+    cen = fp.mean(axis=1)
+    nrm = np.cross(fp[:, 1] - fp[:, 0], fp[:, 2] - fp[:, 0])
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+    el = np.linalg.norm(fp - fp[:, [1, 2, 0]], axis=2).mean(axis=1)
+    ideal = (cen + nrm * (np.sqrt(2.0 / 3.0) * el)[:, None]).mean(axis=0)
+    al = np.array([0.0, 0.25, 0.5, 0.75, 1.0])[:, None]
+    cands = np.concatenate([seed + al * (ideal - seed), mid + al[1:] * (ideal - mid)])
+    qc = _star_quality(fp, cands, target)
+    k = int(np.argmax(qc))
+    best_q, best_x = float(qc[k]), cands[k]
+    h = float(el.mean())
+    for step in (0.2, 0.1, 0.05, 0.02):
+        dirs = rng.normal(size=(16, 3))
+        xs = best_x + step * h * dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+        qc = _star_quality(fp, xs, target)
+        k = int(np.argmax(qc))
+        if qc[k] > best_q:
+            best_q, best_x = float(qc[k]), xs[k]
+    return best_q, best_x
+
+
+def insert_pass(
+    L: _Local, targets: np.ndarray, max_cavity: int = 48, max_new: int = 1 << 30, seed: int = 0, fixed=None
+):
     """Insert one interior point in each of the `targets` tets where it raises the local worst quality.
 
-    Returns the removed tets, the new tets (referring to new points ``len(L.pts) + i``),
-    their regions, the new points (i, 3).
+    For each target, its centroid and its circumcentre (and, when all its
+    corners are `fixed`, the midpoints of its edges) seed Bowyer-Watson cavities; the star of the best point found for each
+    (:func:`_best_point`) replaces the cavity when its worst tet beats the
+    cavity's worst.  Returns the removed tets, the new tets (referring to new
+    points ``len(L.pts) + i``), their regions, the new points (i, 3).
     """
-    tt, pts, nbr, prot, q = L.tets, L.pts, L.nbr, L.prot, L.q
+    tt, pts, q = L.tets, L.pts, L.q
+    rng = np.random.default_rng(seed)
     cc, r2 = _circumcentres(pts[tt])
     used = np.zeros(len(tt), bool)
     rem, new, newp = [], [], []
-    alphas = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
     for t in targets.tolist():
         if used[t] or len(newp) >= max_new:
             continue
-        seed = pts[tt[t]].mean(axis=0)
-        cav, stack, seen = [t], [t], {t}
-        while stack and len(cav) <= max_cavity:
-            u = stack.pop()
-            for f in range(4):
-                if prot[u, f]:
-                    continue
-                w = int(nbr[u, f])
-                if w in seen:
-                    continue
-                seen.add(w)
-                dd = seed - cc[w]
-                if not used[w] and float(dd @ dd) < r2[w] * (1 - 1e-9):
-                    cav.append(w)
-                    stack.append(w)
-        if len(cav) > max_cavity:
+        found = None
+        corners = pts[tt[t]]
+        seeds = [corners.mean(axis=0), cc[t]]
+        if fixed is not None and fixed[tt[t]].all():  # a sliver no smoothing can reach: the edge midpoints too
+            seeds += list(0.5 * (corners[_EDGES[:, 0]] + corners[_EDGES[:, 1]]))
+        for x0 in seeds:
+            cav = _cavity(L, t, x0, cc, r2, used, max_cavity)
+            if cav is None:
+                continue
+            inside = np.isin(L.nbr[cav], cav) & ~L.prot[cav]
+            ci, cf = np.nonzero(~inside)
+            face = np.take_along_axis(tt[cav[ci]], TET_FACES[cf], axis=1)[:, [0, 2, 1]]  # apex on the positive side
+            qb, xb = _best_point(
+                pts[face], pts[tt[t]].mean(axis=0), pts[np.unique(tt[cav])].mean(axis=0), L.target, rng
+            )
+            gain = qb - q[cav].min()
+            if gain > _EPS and (found is None or gain > found[0]):
+                found = (gain, cav, face, xb)
+        if found is None:
             continue
-        cav = np.array(cav)
-        inside = np.isin(nbr[cav], cav) & ~prot[cav]
-        ci, cf = np.nonzero(~inside)
-        face = np.take_along_axis(tt[cav[ci]], TET_FACES[cf], axis=1)[:, [0, 2, 1]]  # p on the positive side
-        fp = pts[face]  # (nf, 3, 3)
-        # candidate positions: the seed, the cavity's centroid, the mean ideal apex over the cavity faces, blends
-        cen = fp.mean(axis=1)
-        nrm = np.cross(fp[:, 1] - fp[:, 0], fp[:, 2] - fp[:, 0])
-        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-        el = np.linalg.norm(fp - fp[:, [1, 2, 0]], axis=2).mean(axis=1)
-        ideal = (cen + nrm * (np.sqrt(2.0 / 3.0) * el)[:, None]).mean(axis=0)
-        mid = pts[np.unique(tt[cav])].mean(axis=0)
-        cands = np.concatenate([seed + alphas[:, None] * (ideal - seed), mid + alphas[1:, None] * (ideal - mid)])
-        P = np.concatenate(
-            [
-                np.broadcast_to(fp[None], (len(cands),) + fp.shape),
-                np.broadcast_to(cands[:, None, None, :], (len(cands), len(fp), 1, 3)),
-            ],
-            axis=2,
-        )
-        qc = tet_quality(P.reshape(-1, 4, 3), L.target).reshape(len(cands), len(fp)).min(axis=1)
-        best = int(np.argmax(qc))
-        if qc[best] <= q[cav].min() + _EPS:
-            continue
+        _, cav, face, xb = found
         used[cav] = True
         rem.append(cav)
         new.append(np.c_[face, np.full(len(face), len(pts) + len(newp))])
-        newp.append(cands[best])
+        newp.append(xb)
     if not rem:
         return np.zeros(0, np.int64), np.zeros((0, 4), np.int64), np.zeros(0, L.reg.dtype), np.zeros((0, 3))
     reg = np.concatenate([np.full(len(x), L.reg[c[0]]) for x, c in zip(new, rem)]).astype(L.reg.dtype)
@@ -386,7 +432,11 @@ def improve_topology(
             lbad = np.flatnonzero(L.q < 1.0)
             if len(lbad) == 0:
                 break
+            t0 = time.perf_counter()
             rem, add, nreg, k = flip_pass(L, lbad, rng)
+            log.debug(
+                "flip pass: %d tets near %d bad, %d flips, %.2f s", len(act), len(lbad), k, time.perf_counter() - t0
+            )
             if k == 0:
                 break
             apply(act[rem], add, nreg)
@@ -399,7 +449,9 @@ def improve_topology(
         # slivers with all corners on the boundary first (no smoothing can move them), then the other bad tets
         tg = np.flatnonzero(L.q < 1.0)
         tg = tg[np.lexsort((L.q[tg], ~fixed[L.tets[tg]].all(axis=1)))]
-        rem, add, reg_new, newp = insert_pass(L, tg, max_new=n_cap - len(lpts))
+        t0 = time.perf_counter()
+        rem, add, reg_new, newp = insert_pass(L, tg, max_new=n_cap - len(lpts), seed=seed, fixed=fixed)
+        log.debug("insertion: %d targets, %d points, %.2f s", len(tg), len(newp), time.perf_counter() - t0)
         if len(newp):
             lpts = np.concatenate([lpts, newp])
             fixed = np.r_[fixed, np.zeros(len(newp), bool)]

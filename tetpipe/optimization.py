@@ -51,6 +51,7 @@ Methods chain: ``method=("tetgen", "smooth", "gmsh", "tetgen")``.
 
 from __future__ import annotations
 
+import logging
 import math
 import tempfile
 import time
@@ -63,6 +64,8 @@ import numpy as np
 from . import _flips, poly
 from .errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
 from .mesh import TetMesh
+
+log = logging.getLogger(__name__)
 
 __all__ = ["optimize", "smooth", "improve", "METHODS", "boundary_key", "boundary_changes"]
 
@@ -504,13 +507,15 @@ def improve(
         swallowed by an insertion cavity).
     """
     total = {"rounds": 0, "flips": 0, "inserted": 0, "removed_points": 0, "moves": 0}
-    out, _ = _smooth_near_bad(mesh, target, sweeps, seed, False)
+    out = mesh
     for r in range(int(rounds)):
         pts, tets, reg, faces, st = _flips.improve_topology(
             out.points, out.tets, out.tet_regions, out.faces, target, insert=insert, seed=seed + r
         )
         out = out.replace(points=pts, tets=tets, tet_regions=reg, faces=faces)
+        t0 = time.perf_counter()
         out, mv = _smooth_near_bad(out, target, sweeps, seed + r + 1, search)
+        log.debug("round %d: %s, smoothing %.2f s, %d moves", r, st, time.perf_counter() - t0, mv)
         total["rounds"] += 1
         total["moves"] += mv
         for k in ("flips", "inserted", "removed_points"):
