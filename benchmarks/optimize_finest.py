@@ -22,7 +22,9 @@ from pathlib import Path
 import numpy as np
 
 import tetpipe as tp
-from tetpipe.optimization import optimize
+from tetpipe.optimization import _tet_quality, optimize
+
+TARGET = (15.0, 150.0)
 
 #: volume bound giving about the paper's finest count with -q1.414/10 (measured here)
 FINEST = {
@@ -50,6 +52,16 @@ def finest_mesh(name: str, cache: Path | None) -> tp.TetMesh:
     return m
 
 
+def face_angles(mesh: tp.TetMesh) -> tuple[np.ndarray, np.ndarray]:
+    """(k,) smallest and largest angle (degrees) of each boundary / interface triangle."""
+    p = mesh.points[mesh.faces]
+    u = p[:, [1, 2, 0]] - p
+    v = p[:, [2, 0, 1]] - p
+    c = np.einsum("kij,kij->ki", u, v) / (np.linalg.norm(u, axis=2) * np.linalg.norm(v, axis=2))
+    a = np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+    return a.min(axis=1), a.max(axis=1)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", nargs="*", default=list(FINEST))
@@ -71,19 +83,31 @@ def main() -> None:
         v0, v1 = m.region_volumes(), o.region_volumes()
         dv = max(abs(v1[r] - v0[r]) / abs(v0[r]) for r in v0)
         bnd = o.info["boundary"]
+        q0, q1 = _tet_quality(m.points[m.tets], TARGET), _tet_quality(o.points[o.tets], TARGET)
+        lo, hi = face_angles(m)
+        # the range over the tets sharing no vertex with an input tet flatter than 1 degree
+        q0m = tp.quality.measure(m, dihedrals=True)
+        flat = {tuple(x) for x in m.points[np.unique(m.tets[q0m.metric("min_dihedral") < 1.0])].tolist()}
+        near = np.array([tuple(x) in flat for x in o.points.tolist()]) if flat else np.zeros(o.n_points, bool)
+        away = ~near[o.tets].any(axis=1)
+        qa = tp.quality.measure(o, dihedrals=True)
+        rest = f"{qa.metric('min_dihedral')[away].min():.2f} / {qa.metric('max_dihedral')[away].max():.2f}"
+        rest += f" ({int((q1[away] < 1).sum())} outside)"
         row = (
             f"| {name} | {m.n_tets:,} | {o.n_tets:,} | {s0['min_dihedral']:.2f} / {s0['max_dihedral']:.2f} "
-            f"| {s1['min_dihedral']:.2f} / {s1['max_dihedral']:.2f} | {secs:.1f} | {bnd['same_triangles']} "
+            f"| {s1['min_dihedral']:.2f} / {s1['max_dihedral']:.2f} | {int((q0 < 1).sum()):,} | {int((q1 < 1).sum()):,} "
+            f"| {rest} | {lo.min():.2f} / {hi.max():.1f} | {secs:.1f} | {bnd['same_triangles']} "
             f"| {dv:.1e} | {s1['min_dihedral'] >= 15 and s1['max_dihedral'] <= 150} |"
         )
         print(row, flush=True)
         rows.append(row)
     print()
     print(
-        "| model | tets before | tets after | min / max dihedral before | after | seconds | same triangles "
-        "| region volume change | 15 / 150 met |"
+        "| model | tets before | tets after | min / max dihedral before | after | tets outside 15 / 150 before "
+        "| after | after, away from input tets flatter than 1 deg | boundary triangle angles min / max | seconds "
+        "| same triangles | region volume change | 15 / 150 met |"
     )
-    print("|---|---:|---:|---:|---:|---:|:---:|---:|:---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|:---:|")
     print("\n".join(rows))
 
 

@@ -224,8 +224,9 @@ def test_no_flip_across_an_interface_or_a_marked_face(config, why):
     p, t = _flat_pair() if config == "pair" else _wide_ring()
     regions = np.zeros(len(t), np.int32)
     faces = None
-    if why == "interface":
+    if why == "interface":  # tet 0 in another region, the face between them not even listed in `faces`
         regions[0] = 1
+        faces = boundary_faces(t)[0]
     else:  # the face between tets 0 and 1 is listed (an internal facet of one region)
         shared = set(t[0]) & set(t[1])
         faces = np.r_[boundary_faces(t)[0], [sorted(shared)]]

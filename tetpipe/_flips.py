@@ -316,12 +316,13 @@ def _best_point(fp: np.ndarray, seed: np.ndarray, mid: np.ndarray, target, rng) 
 
 
 def insert_pass(
-    L: _Local, targets: np.ndarray, max_cavity: int = 48, max_new: int = 1 << 30, seed: int = 0, fixed=None
+    L: _Local, targets: np.ndarray, max_cavity: int = 64, max_new: int = 1 << 30, seed: int = 0, fixed=None
 ):
     """Insert one interior point in each of the `targets` tets where it raises the local worst quality.
 
     For each target, its centroid and its circumcentre (and, when all its
-    corners are `fixed`, the midpoints of its edges) seed Bowyer-Watson cavities; the star of the best point found for each
+    corners are `fixed`, the midpoints of its edges) seed Bowyer-Watson cavities;
+    the target with one and with two layers of face neighbours are two more; the star of the best point found for each
     (:func:`_best_point`) replaces the cavity when its worst tet beats the
     cavity's worst.  Returns the removed tets, the new tets (referring to new
     points ``len(L.pts) + i``), their regions, the new points (i, 3).
@@ -339,8 +340,14 @@ def insert_pass(
         seeds = [corners.mean(axis=0), cc[t]]
         if fixed is not None and fixed[tt[t]].all():  # a sliver no smoothing can reach: the edge midpoints too
             seeds += list(0.5 * (corners[_EDGES[:, 0]] + corners[_EDGES[:, 1]]))
-        for x0 in seeds:
-            cav = _cavity(L, t, x0, cc, r2, used, max_cavity)
+        # Bowyer-Watson cavities of the seeds, then the tet with its face neighbours (one and two layers): a flat
+        # tet's circumsphere is meaningless, its neighbours are the cavity an off-plane point can see
+        cavs = [_cavity(L, t, x0, cc, r2, used, max_cavity) for x0 in seeds]
+        ring = np.array([t])
+        for _ in range(2):
+            ring = np.unique(np.r_[ring, L.nbr[ring][~L.prot[ring]]])
+            cavs.append(ring if len(ring) <= max_cavity and not used[ring].any() else None)
+        for cav in cavs:
             if cav is None:
                 continue
             inside = np.isin(L.nbr[cav], cav) & ~L.prot[cav]
