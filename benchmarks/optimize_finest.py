@@ -100,6 +100,7 @@ def main() -> None:
             f"| {dv:.1e} | {s1['min_dihedral'] >= 15 and s1['max_dihedral'] <= 150} |"
         )
         print(row, flush=True)
+        print("    steps:", [{k: v for k, v in st.items() if k != "seconds"} for st in o.info["optimize"]], flush=True)
         rows.append(row)
     print()
     print(

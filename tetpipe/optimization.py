@@ -42,9 +42,12 @@ the very same ones too; Gmsh keeps them.
 ``"improve"``
     tetpipe's own topological improvement (:func:`improve`, :mod:`tetpipe._flips`):
     2-3 flips, edge removal (3-2, 4-4, 5-6, 6-8, 7-10 with the best triangulation
-    of the ring) and interior vertex insertion in slivers whose corners are all on
-    the boundary, alternated with :func:`smooth`; never across a boundary or
-    interface face, so the very same boundary triangles are kept.
+    of the ring) and interior vertex insertion (first in slivers whose corners are
+    all on the boundary), alternated with :func:`smooth` and a pattern-search
+    smoother; never across a boundary or interface face, so the very same
+    boundary triangles are kept.  On TetGen's ``-q1.414/10`` meshes of the paper's
+    models at 1.7-2.7M tets it reaches 15 / 150 degrees in 50-70 s
+    (``benchmarks/optimize_finest.py``), except where TetGen left zero-volume tets.
 
 Methods chain: ``method=("tetgen", "smooth", "gmsh", "tetgen")``.
 """
