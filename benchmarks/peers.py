@@ -99,7 +99,7 @@ FAMILY = {
     "Gmsh Delaunay (OCC)": "occ-delaunay",
 }
 #: the optimization chain of the ``+ optimize`` rows
-CHAIN = ("tetgen", "smooth", "gmsh", "tetgen", "smooth")
+CHAIN = ("improve",)
 #: HXT gets both cores (the issue's anchor: "HXT on 2 threads"); fTetWild its default
 HXT_THREADS = 2
 

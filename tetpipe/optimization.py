@@ -8,7 +8,9 @@ TetGen, interior Steiner points may be added.
 
 Methods
 -------
-``"tetgen"`` (default)
+``"improve"`` (default)
+    tetpipe's own topological improvement; see below.
+``"tetgen"``
     The TetGen program in refine mode on the mesh: ``.node``, ``.ele`` (region
     attribute) and ``.face`` (markers) in, ``-r`` (reconstruct), ``-YY`` (no
     boundary or interface face is split or changed), ``-q<radius_edge>`` with a
@@ -96,7 +98,7 @@ def boundary_key(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray]:
 
 def optimize(
     mesh: TetMesh,
-    method: str | Sequence[str] = "tetgen",
+    method: str | Sequence[str] = "improve",
     *,
     level: int = 9,
     max_dihedral: float = 140.0,
