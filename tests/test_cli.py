@@ -80,6 +80,16 @@ def test_mesh_model_writes_mesh_and_poly(work: Path) -> None:
     assert tp.poly.read_poly(work / "c.poly").n_facets > 10
 
 
+def test_mesh_optimize_writes_the_improved_mesh(work: Path) -> None:
+    r = run("mesh", "c-magnet", "-a", "0.05", "--optimize", "-o", "c.vtu", cwd=work)
+    assert r.returncode == 0, r.stderr
+    assert "optimized in" in r.stdout and "boundary triangles kept: True" in r.stdout
+    m = tp.TetMesh.load(work / "c.vtu")
+    s = tp.quality.measure(m).summary()
+    assert s["min_dihedral"] >= 15.0 - 1e-9 and s["max_dihedral"] <= 150.0 + 1e-9  # c-magnet reaches the targets
+    assert f"{s['min_dihedral']:.2f} .. {s['max_dihedral']:.2f} degrees" in r.stdout
+
+
 def test_mesh_poly_and_stl_files(work: Path) -> None:
     r = run("mesh", "cube.poly", "-a", "0.01", "--min-dihedral", "12", "-o", "cube.msh", cwd=work)
     assert r.returncode == 0, r.stderr

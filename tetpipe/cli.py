@@ -183,12 +183,29 @@ def cmd_mesh(args: argparse.Namespace, out: _Out) -> int:
     t0 = time.perf_counter()
     mesh = tetrahedralize(plc, backend=args.backend, **_mesh_options(args))
     seconds = time.perf_counter() - t0
-    q = quality.measure(mesh).summary()
+    raw_tets = mesh.n_tets
     backend_s = mesh.info.get("seconds_backend")
+    switches = mesh.info.get("switches")
+    opt_line = None
+    if args.optimize:
+        from .optimization import optimize
+
+        before = quality.measure(mesh).summary()
+        t1 = time.perf_counter()
+        mesh = optimize(mesh)
+        after = quality.measure(mesh).summary()
+        opt_line = (
+            f"  optimized in {time.perf_counter() - t1:.2f} s: {raw_tets:,} -> {mesh.n_tets:,} tets, dihedral "
+            f"{before['min_dihedral']:.2f} .. {before['max_dihedral']:.2f} -> {after['min_dihedral']:.2f} .. "
+            f"{after['max_dihedral']:.2f} degrees, boundary triangles kept: {mesh.info['boundary']['same_triangles']}"
+        )
+    q = quality.measure(mesh).summary()
     out.result(f"{name}: {mesh.n_points:,} points, {mesh.n_tets:,} tets, {len(mesh.faces):,} boundary/interface faces, "
                f"regions {mesh.regions.tolist()}")
     out.result(f"  {seconds:.2f} s end to end" + (f" ({args.backend} {backend_s:.2f} s)" if backend_s is not None else "")
-               + (f", switches {mesh.info['switches']}" if mesh.info.get("switches") else ""))
+               + (f", switches {switches}" if switches else ""))
+    if opt_line:
+        out.result(opt_line)
     for line in _summary_lines(q):
         out.result(line)
     if args.output:
@@ -362,6 +379,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("source", metavar="MODEL|FILE")
     s.add_argument("-o", "--output", metavar="OUT", help="write the mesh (.vtu, .msh, .xdmf, .node = .node/.ele/.face)")
     s.add_argument("--poly", metavar="OUT.poly", help="also write the PLC that was meshed")
+    s.add_argument("--optimize", action="store_true",
+                   help="improve the dihedral angles afterwards (tp.optimize: flips, insertion, smoothing; same boundary)")
     s.set_defaults(func=cmd_mesh)
 
     s = sub.add_parser("check", parents=[common], help="check a PLC against the paper's recommendations",
