@@ -100,6 +100,8 @@ FAMILY = {
 }
 #: the optimization chain of the ``+ optimize`` rows
 CHAIN = ("improve",)
+#: the chain of rows recorded before the chain was kept in each row
+OLD_CHAIN = ("tetgen", "smooth", "gmsh", "tetgen", "smooth")
 #: HXT gets both cores (the issue's anchor: "HXT on 2 threads"); fTetWild its default
 HXT_THREADS = 2
 
@@ -180,7 +182,9 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
             mesh = tp.tetrahedralize(plc, backend=name, check=False, **kw)
             times.append(time.perf_counter() - t0)
             pts, tets = mesh.points, mesh.tets
-            extra = {k: v for k, v in mesh.info.items() if k.startswith("seconds") or k == "switches"}
+            extra = {
+                k: v for k, v in mesh.info.items() if k.startswith("seconds") or k in ("switches", "read_while_running")
+            }
             prep = mesh
         elif mesher == "TetGen program":
             from tetpipe import poly
@@ -269,6 +273,7 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
         t1 = time.perf_counter()
         opt = optimize(prep, CHAIN)
         extra["seconds_optimize"] = time.perf_counter() - t1
+        extra["optimize_chain"] = list(CHAIN)
         extra["optimized"] = _quality(opt.points, opt.tets)
         extra["optimized_boundary"] = opt.info["boundary"]
         del opt
@@ -405,7 +410,7 @@ def table(rows: list[dict[str, Any]]) -> str:
         if "optimized" in r:
             o = r["optimized"]
             out.append(
-                f"| {r['model']} | {r['size']} | tetpipe tetgen + optimize ({', '.join(CHAIN)}) | {o['n_tets']:,} | | "
+                f"| {r['model']} | {r['size']} | tetpipe tetgen + optimize ({', '.join(r.get('optimize_chain', OLD_CHAIN))}) | {o['n_tets']:,} | | "
                 f"+{r['seconds_optimize']:.2f} (1) | | | {o['min_dihedral']:.1f} | {o['max_dihedral']:.1f} | "
                 f"{100 * o['frac_aspect_le_5']:.1f}% | |"
             )
@@ -423,11 +428,12 @@ def ratios(rows: list[dict[str, Any]]) -> str:
         hxt = by.get((model, size, "Gmsh HXT (surface)"))
         mine = [x for (mo, si, me), x in by.items() if mo == model and si == size and me.startswith("tetpipe ")]
         fastest = min(mine, key=lambda x: x["seconds"] / x["n_tets"])
-        s = f"- **{model} {size}**: tetpipe tetgen end to end / its own TetGen run (same call) = "
-        s += f"{r['seconds_total'] / r['seconds_backend']:.3f}"
+        s = f"- **{model} {size}**: tetpipe tetgen end to end"
         if prog:
             per = (r["seconds"] / r["n_tets"]) / (prog["seconds"] / prog["n_tets"])
-            s += f"; / the TetGen program row = {r['seconds'] / prog['seconds']:.3f} ({per:.3f} per tet)"
+            s += f" / the TetGen program row = **{r['seconds'] / prog['seconds']:.3f}** ({per:.3f} per tet)"
+        s += f" (same call: end to end / its TetGen subprocess = {r['seconds_total'] / r['seconds_backend']:.3f}"
+        s += ", the output read while TetGen writes it)" if r.get("read_while_running") else ")"
         if hxt:
             per = (fastest["seconds"] / fastest["n_tets"]) / (hxt["seconds"] / hxt["n_tets"])
             s += (
@@ -438,7 +444,7 @@ def ratios(rows: list[dict[str, Any]]) -> str:
             o = r["optimized"]
             b = r["optimized_boundary"]
             s += (
-                f"; optimized ({', '.join(CHAIN)}, {r['seconds_optimize']:.0f} s): {o['min_dihedral']:.1f}° / "
+                f"; optimized ({', '.join(r.get('optimize_chain', OLD_CHAIN))}, {r['seconds_optimize']:.0f} s): {o['min_dihedral']:.1f}° / "
                 f"{o['max_dihedral']:.1f}° (was {r['min_dihedral']:.1f}° / {r['max_dihedral']:.1f}°; boundary: same "
                 f"vertices {b['same_vertices']}, faces off the old ones by {b['max_distance']:.1e} x diagonal, marker "
                 f"areas changed by {b['max_area_change']:.1e}, same triangles {b['same_triangles']})"
