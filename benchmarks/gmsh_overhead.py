@@ -18,31 +18,10 @@ import statistics
 import time
 import warnings
 
+from peers import _gmsh_arrays  # benchmarks/ is on sys.path when run as a script
+
 import tetpipe as tp
 from tetpipe.backends import _isolate
-from tetpipe.backends import gmsh as gb
-
-
-def _arrays(plc: tp.poly.PLC, size: float, threads: int) -> tuple[dict, dict]:
-    """The discrete model's arrays exactly as the backend hands them to its kernel."""
-    captured: dict = {}
-
-    class Captured(Exception):
-        pass
-
-    def fake_call(target, arrays, options, **kw):
-        captured["a"], captured["o"] = arrays, options
-        raise Captured
-
-    real = _isolate.call
-    _isolate.call = fake_call
-    try:
-        gb.tetrahedralize(plc, mesh_size=size, algorithm="hxt", num_threads=threads)
-    except Captured:
-        pass
-    finally:
-        _isolate.call = real
-    return captured["a"], captured["o"]
 
 
 def main() -> None:
@@ -55,7 +34,7 @@ def main() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         plc = tp.MODELS[args.model]().to_plc()
-    arrays, options = _arrays(plc, args.size, args.threads)
+    arrays, options = _gmsh_arrays(plc, args.size, "hxt", args.threads)
     kw = dict(backend="gmsh", mesh_size=args.size, algorithm="hxt", num_threads=args.threads, check=False)
     rows: dict[str, list[tuple[float, int]]] = {
         "tetpipe gmsh": [],

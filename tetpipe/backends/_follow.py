@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..mesh import Handover, TetMesh, signed_volumes
+from ._common import drop_unused
 
 __all__ = ["Follower"]
 
@@ -281,13 +282,7 @@ class Follower:
             if faces.size and (faces.min() < 0 or faces.max() >= n):
                 raise OSError("face index out of range")  # -> strict readers
             markers = fc[:, 4].astype(np.int32) if fc.shape[1] > 4 else None
-        if not used.all():  # TetGen jettisons unused input points by default; compact if some remain
-            new = np.cumsum(used) - 1
-            points = points[used]
-            tets = new[tets]
-            if faces is not None:
-                keep = used[faces].all(axis=1)
-                faces = new[faces[keep]]
-                markers = None if markers is None else markers[keep]
+        # TetGen jettisons unused input points by default; compact if some remain
+        points, tets, faces, markers = drop_unused(points, tets, faces, markers, used)
         own = [None if a is None else Handover(a) for a in (points, tets, regions, faces, markers)]
         return TetMesh(points=own[0], tets=own[1], tet_regions=own[2], faces=own[3], face_markers=own[4])

@@ -47,7 +47,7 @@ from .. import poly
 from ..errors import BackendError, BackendUnavailable, OptionError
 from ..mesh import Handover, TetMesh
 from . import _isolate
-from ._common import edge_length_for_volume, package_available, package_version
+from ._common import drop_unused, edge_length_for_volume, package_available, package_version
 
 __all__ = ["tetrahedralize", "available", "version", "ALGORITHMS", "surface_cells"]
 
@@ -467,12 +467,7 @@ def tetrahedralize(
         raise BackendError("Gmsh returned no tetrahedra", info.get("output", ""), NAME)
     pts, tets, faces = out["points"], out["tets"], out["faces"]
     markers = surf_marker[out["face_surf"]].astype(np.int32)
-    used = np.zeros(len(pts), bool)
-    used[tets.reshape(-1)] = True
-    if not used.all():  # nodes of no tet (Gmsh keeps the input's): drop them
-        new = np.cumsum(used) - 1
-        fkeep = used[faces].all(axis=1)
-        pts, tets, faces, markers = pts[used], new[tets], new[faces[fkeep]], markers[fkeep]
+    pts, tets, faces, markers = drop_unused(pts, tets, faces, markers)  # nodes of no tet (Gmsh keeps the input's)
     # the arrays are this call's own (from the worker's pipe or the kernel): no defensive copies
     mesh = TetMesh(
         points=Handover(pts),

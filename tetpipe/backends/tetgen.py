@@ -31,6 +31,7 @@ import numpy as np
 from .. import poly
 from ..errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
 from ..mesh import TetMesh
+from ._common import drop_unused
 from ._follow import Follower
 
 __all__ = ["tetrahedralize", "available", "version", "executable", "build_switches", "run"]
@@ -367,14 +368,5 @@ def read_output(base: Path) -> TetMesh:
     tets = ele.cells[:, :4]
     points = nd.points
     # TetGen jettisons unused input points by default; compact if some remain anyway
-    used = np.zeros(n, bool)
-    used[tets.reshape(-1)] = True
-    if not used.all():
-        new = np.cumsum(used) - 1
-        points = points[used]
-        tets = new[tets]
-        if faces is not None:
-            keep = used[faces].all(axis=1)
-            faces = new[faces[keep]]
-            markers = None if markers is None else markers[keep]
+    points, tets, faces, markers = drop_unused(points, tets, faces, markers)
     return TetMesh(points=points, tets=tets, tet_regions=regions, faces=faces, face_markers=markers).oriented()
