@@ -320,21 +320,28 @@ def _guess(model: str, mesher: str, target: int) -> float:
     return v if MESHERS[mesher][0] == "volume" else (6 * math.sqrt(2) * v) ** (1 / 3) * 1.2
 
 
-def _fit(points: list[tuple[float, int]], b0: float) -> tuple[float, float]:
-    """(log a, b) of n = a p^b through the two calibration points of largest count (b0 with one)."""
-    if len(points) == 1 or len({p for p, _ in points}) == 1:
-        p, n = points[-1]
-        return math.log(n) - b0 * math.log(p), b0
-    # the two largest counts: the local slope, where the extrapolation starts
-    top = sorted({p: n for p, n in points}.items(), key=lambda x: x[1])[-2:]
-    if len(top) < 2:
-        return math.log(top[-1][1]) - b0 * math.log(top[-1][0]), b0
-    lp = np.log([p for p, _ in top])
-    ln = np.log([n for _, n in top])
-    b = float((ln[1] - ln[0]) / (lp[1] - lp[0]))
-    if not (b0 * 4.0 <= b <= b0 * 0.25):  # nonsense slope (noise): keep the guess
-        b = b0
-    return float(ln[1] - b * lp[1]), b
+def _fit(points: list[tuple[float, int]], b0: float, target: int | None = None) -> tuple[float, float]:
+    """(log a, b) of n = a p^b through the calibration points.
+
+    Far beyond the largest count (`target` over twice it) the asymptotic exponent `b0`
+    is used through the largest point: at small counts TetGen's quality refinement
+    flattens the slope, and extrapolating that slope overshoots by orders of magnitude
+    (measured: a 0.44 slope on the Klein bottle asked for ~150M tets instead of 2.75M).
+    Otherwise the slope through the largest point and the largest one whose parameter
+    differs by at least 1.5x, kept within [1.5 b0, b0 / 1.5].
+    """
+    by_n = sorted({p: n for p, n in points}.items(), key=lambda x: x[1])
+    p1, n1 = by_n[-1]
+    if target is not None and target > 2 * n1:
+        return math.log(n1) - b0 * math.log(p1), b0
+    far = [(p, n) for p, n in by_n[:-1] if max(p, p1) / min(p, p1) >= 1.5]
+    if not far:
+        return math.log(n1) - b0 * math.log(p1), b0
+    p0, n0 = far[-1]
+    b = (math.log(n1) - math.log(n0)) / (math.log(p1) - math.log(p0))
+    lo, hi = sorted((1.5 * b0, b0 / 1.5))
+    b = min(max(b, lo), hi)
+    return math.log(n1) - b * math.log(p1), b
 
 
 def _param(fit: tuple[float, float], target: int) -> float:
@@ -351,7 +358,7 @@ def calibrate(model: str, mesher: str, cache: dict[str, Any]) -> list[tuple[floa
     pts: list[tuple[float, int]] = []
     for target in (15_000, 60_000):
         if pts:
-            p = _param(_fit(pts, b0), target)
+            p = _param(_fit(pts, b0, target), target)
         r = _spawn({"mesher": mesher, "model": model, "p": p, "reps": 1})
         if "error" in r:
             raise RuntimeError(f"calibration of {mesher} on {model} failed: {r['error']}")
@@ -568,7 +575,7 @@ def main(argv: list[str] | None = None) -> int:
                 ]
                 fam = (model, FAMILY[mesher], size)
                 if fam not in same_p:  # one parameter per family and size: paired rows run the same switches
-                    same_p[fam] = _param(_fit(pts, b0), target)
+                    same_p[fam] = _param(_fit(pts, b0, target), target)
                 spec = {
                     "mesher": mesher,
                     "model": model,
@@ -582,7 +589,7 @@ def main(argv: list[str] | None = None) -> int:
                 r = _spawn(spec, a.row_timeout)
                 if not a.no_reaim and "error" not in r and abs(r["n_tets"] / target - 1) > 0.10:
                     pts2 = [*pts, (spec["p"], r["n_tets"])]
-                    spec["p"] = same_p[fam] = _param(_fit(pts2, b0), target)
+                    spec["p"] = same_p[fam] = _param(_fit(pts2, b0, target), target)
                     r = _spawn(spec, a.row_timeout)
                 r["size"] = size
                 r["wall_row"] = time.perf_counter() - t0
