@@ -491,6 +491,10 @@ of tets with aspect ratio (circumradius / 3 inradius) at most 5.  "off target":
 the tet count against the size's nominal count (every mesher is calibrated to it).
 HXT runs on {HXT_THREADS} threads; TetGen, Delaunay and the rest on one.
 
+The three goals of issue 10, measured as repeated alternating pairs on a quiet machine, are in
+[`benchmarks/results/goals.md`](benchmarks/results/goals.md) (`benchmarks/tetgen_overhead.py`,
+`benchmarks/gmsh_overhead.py`, `benchmarks/optimize_finest.py`).
+
 ## Ratios (same run)
 
 {ratios(rows)}
