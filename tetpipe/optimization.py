@@ -330,6 +330,8 @@ def _gmsh_kernel(
     """Child side: the mesh as a discrete Gmsh model, optimized; points keep their numbering."""
     import gmsh
 
+    from .backends import gmsh as gb
+
     pts, tets, treg = arrays["points"], np.asarray(arrays["tets"], np.int64), np.asarray(arrays["tet_vol"], np.int64)
     faces, fsurf, svols = np.asarray(arrays["faces"], np.int64), arrays["face_surf"], arrays["surf_vols"]
     n = len(pts)
@@ -362,32 +364,17 @@ def _gmsh_kernel(
         t0 = time.perf_counter()
         gmsh.model.mesh.optimize(options["method"], force=True, niter=int(options["niter"]))
         secs = time.perf_counter() - t0
-        ntags, xyz, _ = gmsh.model.mesh.getNodes()
-        ntags = np.asarray(ntags, np.int64)
-        idx = np.full(int(ntags.max()) + 1, -1, np.int64)  # Gmsh may renumber its nodes
-        idx[ntags] = np.arange(len(ntags))
-        out_pts = np.asarray(xyz, np.float64).reshape(-1, 3)
-        parts, vols, fparts, fs = [], [], [], []
-        for v in range(n_vol):
-            _, en = gmsh.model.mesh.getElementsByType(4, v + 1)
-            tt = idx[np.asarray(en, np.int64)].reshape(-1, 4)
-            parts.append(tt)
-            vols.append(np.full(len(tt), v, np.int64))
-        for s in range(n_surf):
-            _, en = gmsh.model.mesh.getElementsByType(2, s + 1)
-            ff = idx[np.asarray(en, np.int64)].reshape(-1, 3)
-            fparts.append(ff)
-            fs.append(np.full(len(ff), s, np.int64))
+        got = gb.read_mesh(gmsh, [(v, v + 1) for v in range(n_vol)], [(f, f + 1) for f in range(n_surf)])
         gmsh.model.remove()
     finally:
         if own:
             gmsh.finalize()
     out = {
-        "points": out_pts,
-        "tets": np.concatenate(parts),
-        "tet_vol": np.concatenate(vols),
-        "faces": np.concatenate(fparts),
-        "face_surf": np.concatenate(fs),
+        "points": got["points"],
+        "tets": got["tets"],
+        "tet_vol": got["tet_label"],
+        "faces": got["faces"],
+        "face_surf": got["face_label"],
     }
     return out, {"seconds_backend": secs}
 

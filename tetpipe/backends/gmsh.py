@@ -176,6 +176,31 @@ def _surface_groups(
 
 
 # ============================================================================ the kernel (child side)
+def read_mesh(gmsh: Any, volumes: list[tuple[int, int]], surfaces: list[tuple[int, int]]) -> dict[str, np.ndarray]:
+    """Gmsh's current mesh as arrays (0-based node ids, Gmsh may renumber its nodes).
+
+    `volumes` and `surfaces` are ``(label, entity tag)`` pairs: the tets of each volume
+    and the triangles of each surface are taken out with their entity's label.
+    Returns ``points``, ``tets``, ``tet_label``, ``faces``, ``face_label``.
+    """
+    ntags, xyz, _ = gmsh.model.mesh.getNodes()
+    ntags = np.asarray(ntags, np.int64)
+    idx = np.full(int(ntags.max()) + 1 if len(ntags) else 1, -1, np.int64)
+    idx[ntags] = np.arange(len(ntags))
+    out = {"points": np.asarray(xyz, np.float64).reshape(-1, 3)}
+    # Gmsh element types: 4 = 4-node tet, 2 = 3-node triangle
+    for etype, k, name, pairs in ((4, 4, "tet", volumes), (2, 3, "face", surfaces)):
+        elems, labels = [np.zeros((0, k), np.int64)], [np.zeros(0, np.int32)]
+        for label, tag in pairs:
+            _, en = gmsh.model.mesh.getElementsByType(etype, tag)
+            e = idx[np.asarray(en, np.int64)].reshape(-1, k)
+            elems.append(e)
+            labels.append(np.full(len(e), label, np.int32))
+        out[f"{name}s"] = np.concatenate(elems)
+        out[f"{name}_label"] = np.concatenate(labels)
+    return out
+
+
 def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Build the discrete model, mesh it in 3D, return nodes, tets per volume and triangles per surface."""
     import resource
@@ -279,33 +304,17 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         gmsh.model.mesh.generate(3)
         t_gen = time.perf_counter() - t1
         t2 = time.perf_counter()
-        ntags, xyz, _ = gmsh.model.mesh.getNodes()
-        ntags = np.asarray(ntags, np.int64)
-        idx = np.full(int(ntags.max()) + 1 if len(ntags) else 1, -1, np.int64)
-        idx[ntags] = np.arange(len(ntags))
-        out_pts = np.asarray(xyz, np.float64).reshape(-1, 3)
-        tet_parts, cell_parts = [], []
-        for c, v in enumerate(vols):
-            _, en = gmsh.model.mesh.getElementsByType(4, v)
-            tt = idx[np.asarray(en, np.int64)].reshape(-1, 4)
-            tet_parts.append(tt)
-            cell_parts.append(np.full(len(tt), c, np.int32))
-        face_parts, fsurf_parts = [], []
-        for tag, g in ent_group.items():
-            _, en = gmsh.model.mesh.getElementsByType(2, tag)
-            ff = idx[np.asarray(en, np.int64)].reshape(-1, 3)
-            face_parts.append(ff)
-            fsurf_parts.append(np.full(len(ff), g, np.int32))
+        mesh_out = read_mesh(gmsh, list(enumerate(vols)), [(g, tag) for tag, g in ent_group.items()])
         gmsh.model.remove()
     finally:
         if own:
             gmsh.finalize()
     out = {
-        "points": out_pts,
-        "tets": np.concatenate(tet_parts) if tet_parts else np.zeros((0, 4), np.int64),
-        "tet_cell": np.concatenate(cell_parts) if cell_parts else np.zeros(0, np.int32),
-        "faces": np.concatenate(face_parts) if face_parts else np.zeros((0, 3), np.int64),
-        "face_surf": np.concatenate(fsurf_parts) if fsurf_parts else np.zeros(0, np.int32),
+        "points": mesh_out["points"],
+        "tets": mesh_out["tets"],
+        "tet_cell": mesh_out["tet_label"],
+        "faces": mesh_out["faces"],
+        "face_surf": mesh_out["face_label"],
     }
     info = {
         "seconds_backend": t_gen,
