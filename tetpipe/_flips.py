@@ -514,19 +514,10 @@ def search_smooth(
         sel = stars.independent_bad(q, fixed, rng)
         if len(sel) == 0:
             break
-        cnt, ent = stars.entries(sel)
-        owner = np.repeat(np.arange(len(sel)), cnt)
-        st, loc = ent // 4, ent % 4
-        starts = np.r_[0, np.cumsum(cnt)[:-1]]
-        P = pts[tets[st]]
+        g = stars.geometry(pts, sel)
+        cnt, starts, owner, st, loc, P, el = (g[k] for k in ("cnt", "starts", "owner", "st", "loc", "P", "el"))
         x = pts[sel]
-        opp = TET_FACES[loc]
-        a = np.take_along_axis(P, opp[:, :, None], axis=1)
-        cen = a.mean(axis=1)
-        nrm = np.cross(a[:, 2] - a[:, 0], a[:, 1] - a[:, 0])  # towards the vertex (TET_FACES is outward)
-        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-        el = np.linalg.norm(a - a[:, [1, 2, 0]], axis=2).mean(axis=1)
-        ideal = np.add.reduceat(cen + nrm * (np.sqrt(2.0 / 3.0) * el)[:, None], starts, axis=0) / cnt[:, None]
+        ideal = np.add.reduceat(g["ideal"], starts, axis=0) / cnt[:, None]
         h = np.add.reduceat(el, starts) / cnt
         dirs = rng.normal(size=(12, 3))
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
@@ -566,6 +557,34 @@ class Stars:
         cnt = self.start[verts + 1] - self.start[verts]
         off = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
         return cnt, self.order[np.repeat(self.start[verts], cnt) + off]
+
+    def geometry(self, pts: np.ndarray, verts: np.ndarray) -> dict[str, np.ndarray]:
+        """What both smoothers need of the stars of `verts` (every vertex has a non-empty star).
+
+        Per star entry: ``st`` (tet), ``loc`` (the vertex's corner in it), ``P`` (the tet's
+        corners), ``cen`` (centroid of the opposite face), ``el`` (its mean edge length),
+        ``ideal`` (the apex making a regular tet over that face); per vertex: ``cnt``,
+        ``starts`` (offsets for ``reduceat``), ``owner`` (the vertex of each entry).
+        """
+        cnt, ent = self.entries(verts)
+        st, loc = ent // 4, ent % 4
+        P = pts[self.tets[st]]  # (e, 4, 3)
+        a = np.take_along_axis(P, TET_FACES[loc][:, :, None], axis=1)
+        cen = a.mean(axis=1)
+        nrm = np.cross(a[:, 2] - a[:, 0], a[:, 1] - a[:, 0])  # towards the vertex (TET_FACES is outward)
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+        el = np.linalg.norm(a - a[:, [1, 2, 0]], axis=2).mean(axis=1)
+        return {
+            "cnt": cnt,
+            "starts": np.r_[0, np.cumsum(cnt)[:-1]],
+            "owner": np.repeat(np.arange(len(verts)), cnt),
+            "st": st,
+            "loc": loc,
+            "P": P,
+            "cen": cen,
+            "el": el,
+            "ideal": cen + nrm * (np.sqrt(2.0 / 3.0) * el)[:, None],
+        }
 
     def independent_bad(self, q: np.ndarray, fixed: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Free vertices of the tets with ``q < 1``, no two in one tet (random priorities)."""

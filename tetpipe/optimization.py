@@ -57,7 +57,6 @@ Methods chain: ``method=("tetgen", "smooth", "gmsh", "tetgen")``.
 from __future__ import annotations
 
 import logging
-import math
 import tempfile
 import time
 from collections.abc import Sequence
@@ -426,28 +425,13 @@ def smooth(mesh: TetMesh, *, sweeps: int = 30, target: tuple[float, float] = (15
         sel = stars.independent_bad(q, fixed, rng)
         if len(sel) == 0:
             break
-        # star entries of the selected vertices
-        cnt, ent = stars.entries(sel)
-        owner = np.repeat(np.arange(len(sel)), cnt)
-        st, loc = ent // 4, ent % 4
-        P = pts[tets[st]]  # (e, 4, 3)
+        # the stars of the selected vertices, with the ideal apex over each opposite face
+        g = stars.geometry(pts, sel)
+        cnt, starts, owner, st, loc, P = (g[k] for k in ("cnt", "starts", "owner", "st", "loc", "P"))
         x = pts[sel]
-        # ideal apex over the opposite face (oriented: the vertex is on the positive side)
-        opp = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])[loc]
-        a = np.take_along_axis(P, opp[:, :, None], axis=1)
-        cen = a.mean(axis=1)
-        nrm = np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0])
-        nrm = -nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-        el = (
-            np.linalg.norm(a[:, 1] - a[:, 0], axis=1)
-            + np.linalg.norm(a[:, 2] - a[:, 1], axis=1)
-            + np.linalg.norm(a[:, 0] - a[:, 2], axis=1)
-        ) / 3.0
-        ideal = cen + nrm * (math.sqrt(2.0 / 3.0) * el)[:, None]
-        starts = np.r_[0, np.cumsum(cnt)[:-1]]
         k = np.maximum(cnt, 1)[:, None]
-        t_ideal = np.add.reduceat(ideal, starts, axis=0) / k
-        t_lap = np.add.reduceat(cen, starts, axis=0) / k
+        t_ideal = np.add.reduceat(g["ideal"], starts, axis=0) / k
+        t_lap = np.add.reduceat(g["cen"], starts, axis=0) / k
         cur = np.minimum.reduceat(q[st], starts)
         floor = np.minimum(q[st], 1.0)  # no tet may end below its own quality (or the target)
         best_q, best_x = cur.copy(), x.copy()
