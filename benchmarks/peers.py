@@ -512,6 +512,16 @@ SINGLE_ABOVE = 20.0
 RESULTS = ROOT / "benchmarks" / "results" / "peers.json"
 
 
+def _stamp(r: dict[str, Any], size: str, t0: float, started: str) -> dict[str, Any]:
+    """The row `r` with its size, wall time since `t0`, date, load and the run it belongs to."""
+    r["size"] = size
+    r["wall_row"] = time.perf_counter() - t0
+    r["date"] = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    r["load"] = os.getloadavg()[0]
+    r["run_started"] = started
+    return r
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="100k,1M,2.75M", help="comma-separated among " + ", ".join(SIZES))
@@ -558,6 +568,7 @@ def main(argv: list[str] | None = None) -> int:
         commands = commands[:-1]
         sizes = []
     same_p: dict[tuple[str, str, str], float] = {}
+    reaimed: dict[tuple[str, str, str], int] = {}
     for size in sizes:
         target = SIZES[size]
         for model in models:
@@ -591,15 +602,33 @@ def main(argv: list[str] | None = None) -> int:
                 }
                 t0 = time.perf_counter()
                 r = _spawn(spec, a.row_timeout)
-                if not a.no_reaim and "error" not in r and abs(r["n_tets"] / target - 1) > 0.10:
+                if (
+                    not a.no_reaim
+                    and reaimed.get(fam, 0) < 2  # no chasing a count Gmsh cannot reach
+                    and "error" not in r
+                    and abs(r["n_tets"] / target - 1) > 0.10
+                ):
+                    reaimed[fam] = reaimed.get(fam, 0) + 1
                     pts2 = [*pts, (spec["p"], r["n_tets"])]
                     spec["p"] = same_p[fam] = _param(_fit(pts2, b0, target), target)
                     r = _spawn(spec, a.row_timeout)
-                r["size"] = size
-                r["wall_row"] = time.perf_counter() - t0
-                r["date"] = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-                r["load"] = os.getloadavg()[0]
-                rows.append(r)
+                    # the family's earlier rows of this block ran the old parameter: run them
+                    # again with the new one, so that paired rows compare the same switches
+                    for i, old_r in enumerate(rows):
+                        if (
+                            old_r.get("run_started") == started
+                            and (old_r["model"], old_r["size"]) == (model, size)
+                            and FAMILY.get(old_r["mesher"]) == FAMILY[mesher]
+                            and old_r.get("p") != spec["p"]
+                        ):
+                            redo_spec = dict(spec, mesher=old_r["mesher"], optimize=bool(old_r.get("optimize")))
+                            t1 = time.perf_counter()
+                            again = _spawn(redo_spec, a.row_timeout)
+                            rows[i] = _stamp(again, size, t1, started)
+                            print(
+                                f"{size:>6} {model:<16} {old_r['mesher']:<26} again with the re-aimed size", flush=True
+                            )
+                rows.append(_stamp(r, size, t0, started))
                 print(
                     f"{size:>6} {model:<16} {mesher:<26} "
                     + (
