@@ -557,7 +557,7 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     commands = [command]
     res_path = RESULTS
-    if a.merge and res_path.exists():
+    if (a.merge or a.report_only) and res_path.exists():
         old = json.loads(res_path.read_text())
         redo = {(mo, si, me) for si in sizes for mo in models for me in meshers}
         rows = [r for r in old if (r["model"], r["size"], r["mesher"]) not in redo]
