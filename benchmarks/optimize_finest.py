@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -82,6 +83,11 @@ def main() -> None:
         o.validate()
         v0, v1 = m.region_volumes(), o.region_volumes()
         dv = max(abs(v1[r] - v0[r]) / abs(v0[r]) for r in v0)
+        # against the model itself: a region TetGen lost would show here, not above
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            want = tp.MODELS[name]().region_volumes()
+        dm = max(abs(v1.get(r, 0.0) - want[r]) / abs(want[r]) for r in want)
         bnd = o.info["boundary"]
         q0, q1 = _tet_quality(m.points[m.tets], TARGET), _tet_quality(o.points[o.tets], TARGET)
         lo, hi = face_angles(m)
@@ -97,7 +103,7 @@ def main() -> None:
             f"| {name} | {m.n_tets:,} | {o.n_tets:,} | {s0['min_dihedral']:.2f} / {s0['max_dihedral']:.2f} "
             f"| {s1['min_dihedral']:.2f} / {s1['max_dihedral']:.2f} | {int((q0 < 1).sum()):,} | {int((q1 < 1).sum()):,} "
             f"| {rest} | {lo.min():.2f} / {hi.max():.1f} | {secs:.1f} | {bnd['same_triangles']} "
-            f"| {dv:.1e} | {s1['min_dihedral'] >= 15 and s1['max_dihedral'] <= 150} |"
+            f"| {dv:.1e} | {dm:.1e} | {s1['min_dihedral'] >= 15 and s1['max_dihedral'] <= 150 and dm < 1e-9} |"
         )
         print(row, flush=True)
         print("    steps:", [{k: v for k, v in st.items() if k != "seconds"} for st in o.info["optimize"]], flush=True)
@@ -106,9 +112,9 @@ def main() -> None:
     print(
         "| model | tets before | tets after | min / max dihedral before | after | tets outside 15 / 150 before "
         "| after | after, away from input tets flatter than 1 deg | boundary triangle angles min / max | seconds "
-        "| same triangles | region volume change | 15 / 150 met |"
+        "| same triangles | region volume change | vs the model | 15 / 150 met |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|:---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|:---:|")
     print("\n".join(rows))
 
 

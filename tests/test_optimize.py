@@ -287,3 +287,27 @@ def test_improve_raises_both_angles_and_keeps_the_very_boundary(shape):
     b = np.unique(m.faces)
     ob = np.unique(o.faces)
     np.testing.assert_array_equal(np.sort(m.points[b], axis=0), np.sort(o.points[ob], axis=0))
+
+
+@pytest.mark.parametrize("shape", ["two"])
+def test_widened_passes_leave_fewer_tets_outside_and_keep_the_boundary(shape, monkeypatch):
+    from tetpipe import optimization
+    from tetpipe.optimization import _tet_quality
+
+    m = raw(shape)
+    target = (28.0, 125.0)  # beyond reach here: the first passes are left stuck somewhere
+    kw = dict(min_target=target[0], max_target=target[1])
+    monkeypatch.setattr(optimization, "WIDEN", 0)
+    plain = optimize(m, "improve", **kw)
+    monkeypatch.setattr(optimization, "WIDEN", 2)
+    wide = optimize(m, "improve", **kw)
+    q0 = _tet_quality(plain.points[plain.tets], target)
+    q1 = _tet_quality(wide.points[wide.tets], target)
+    step = wide.info["optimize"][-1]
+    assert (q0 < 1).sum() > 0
+    if step["widened"]:
+        assert (q1 < 1).sum() < (q0 < 1).sum() and q1.min() >= q0.min()
+    else:
+        assert (q1 < 1).sum() == (q0 < 1).sum()
+    _same_geometry(m, wide)
+    assert wide.info["boundary"]["same_triangles"]

@@ -1142,7 +1142,11 @@ def turbocompressor(
     shaft = Manifold.cylinder(4.0, shaft_radius, shaft_radius, n // 2)
     chamber_prof = _rounded_rect(ri, 1.0, ro, 3.0, 0.3, 4)
     chamber = Manifold.revolve(CrossSection([chamber_prof]), n)
-    hub_t = np.array([[0.0, 4.0], [1.3, 4.0], [1.3, 4.15], [0.9, 4.4], [0.5, 4.8], [0.0, 4.8]])
+    # the rim is 0.25 high: the twisted blades' lower edges (z 4.05-4.09) cross its side
+    # well inside, and their faces meet the cone away from the rim's edge.  With a 0.15
+    # rim, TetGen's finest mesh had zero-volume tets and 0.7-degree boundary triangles
+    # where the blade faces met the cone just above the edge
+    hub_t = np.array([[0.0, 4.0], [1.3, 4.0], [1.3, 4.25], [0.9, 4.45], [0.5, 4.8], [0.0, 4.8]])
     tip_t = np.array([[0.0, 3.95], [1.55, 3.95], [1.55, 4.5], [1.0, 4.85], [0.0, 4.85]])
     wheel_t = _bladed_wheel(hub_t, n_turbine_blades, 0.2, 1.55, 4.02, 4.8, blade_thickness, tip_t, n, -30.0)
     ds = 0.15

@@ -470,7 +470,11 @@ def improve(
     Each round runs :func:`tetpipe._flips.improve_topology` (2-3 flips and edge
     removal until none improves, insertion of an interior point in each bad tet
     whose corners are all on the boundary, flips again) and then :func:`smooth`;
-    rounds stop when one makes no flip and no insertion.  Every change raises
+    rounds stop when one makes no flip and no insertion.  When tets are still
+    below `target`, up to :data:`WIDEN` more passes aim at a raised target (1 and
+    2 degrees higher, 2 and 4 lower), so that the neighbours of a stuck tet can
+    change too; such a pass is kept only when fewer tets are left below `target`
+    and the worst is no worse.  Every change raises
     the worst quality of the tets it replaces, never removes a face of
     ``mesh.faces`` or a face between two regions: the boundary triangles, their
     markers and the region volumes stay the same.
@@ -480,9 +484,44 @@ def improve(
     TetMesh
     dict
         ``rounds``, ``flips``, ``inserted``, ``removed_points`` (interior points
-        swallowed by an insertion cavity).
+        swallowed by an insertion cavity), ``widened`` (raised-target passes kept).
     """
-    total = {"rounds": 0, "flips": 0, "inserted": 0, "removed_points": 0, "moves": 0}
+    total = {"rounds": 0, "flips": 0, "inserted": 0, "removed_points": 0, "moves": 0, "widened": 0}
+    out = _rounds(mesh, target, rounds, sweeps, insert, search, seed, total)
+    lo, hi = target
+    for k in range(1, WIDEN + 1):
+        q = _tet_quality(out.points[out.tets], target)
+        if q.min() >= 1.0:
+            break
+        # stuck: aim higher, so that the bad tets' neighbours join the working set and
+        # the flips and insertions around a stuck tet can use them; kept only when it
+        # leaves fewer tets outside `target` and no worse a worst one
+        st = dict.fromkeys(total, 0)
+        cand = _rounds(out, (lo + k, hi - 2 * k), rounds, sweeps, insert, search, seed + 100 * k, st)
+        qc = _tet_quality(cand.points[cand.tets], target)
+        if (qc < 1.0).sum() < (q < 1.0).sum() and qc.min() >= q.min():
+            out = cand
+            for key in st:
+                total[key] += st[key]
+            total["widened"] += 1
+    return out, total
+
+
+#: passes of :func:`improve` with a raised target when tets are left below it
+WIDEN = 2
+
+
+def _rounds(
+    mesh: TetMesh,
+    target: tuple[float, float],
+    rounds: int,
+    sweeps: int,
+    insert: bool,
+    search: bool,
+    seed: int,
+    total: dict[str, int],
+) -> TetMesh:
+    """Up to `rounds` rounds of topology changes and smoothing toward `target`; counts added to `total`."""
     out = mesh
     for r in range(int(rounds)):
         pts, tets, reg, faces, st = _flips.improve_topology(
@@ -498,7 +537,7 @@ def improve(
             total[k] += st[k]
         if st["flips"] == 0 and st["inserted"] == 0 and mv == 0:
             break
-    return out, total
+    return out
 
 
 def _smooth_near_bad(
