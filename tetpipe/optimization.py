@@ -471,8 +471,8 @@ def improve(
     removal until none improves, insertion of an interior point in each bad tet
     whose corners are all on the boundary, flips again) and then :func:`smooth`;
     rounds stop when one makes no flip and no insertion.  When tets are still
-    below `target`, up to :data:`WIDEN` more passes aim at a raised target (1 and
-    2 degrees higher, 2 and 4 lower), so that the neighbours of a stuck tet can
+    below `target`, up to :data:`WIDEN` more passes aim at a raised target (1 to 4
+    degrees higher, 2 to 8 lower), so that the neighbours of a stuck tet can
     change too; such a pass is kept only when fewer tets are left below `target`
     and the worst is no worse.  Every change raises
     the worst quality of the tets it replaces, never removes a face of
@@ -508,7 +508,7 @@ def improve(
 
 
 #: passes of :func:`improve` with a raised target when tets are left below it
-WIDEN = 2
+WIDEN = 4
 
 
 def _rounds(
