@@ -287,23 +287,28 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
 
 # ============================================================================ driver side
 def _spawn(spec: dict[str, Any], timeout: float | None = None) -> dict[str, Any]:
-    """Run one row in a fresh process (its own session: a timeout kills its children too)."""
+    """Run one row in a fresh process (its own session: a timeout kills its children too).
+
+    The row runs in a temporary folder: fTetWild leaves ``__tracked_surface.stl``
+    in its working directory.
+    """
     import signal
 
-    proc = subprocess.Popen(
-        [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=str(ROOT),
-        start_new_session=True,
-    )
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        return {**spec, "error": f"did not finish within {timeout:g} s (killed)"}
+    with tempfile.TemporaryDirectory(prefix="tetpipe-peers-") as cwd:
+        proc = subprocess.Popen(
+            [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=cwd,
+            start_new_session=True,
+        )
+        try:
+            out, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            return {**spec, "error": f"did not finish within {timeout:g} s (killed)"}
     line = [ln for ln in out.splitlines() if ln.startswith("{")]
     if proc.returncode != 0 or not line:
         return {**spec, "error": (err or out)[-600:]}
