@@ -175,7 +175,8 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
                 if "(in process)" in mesher:
                     kw["isolate"] = False
             elif name == "pytetwild":
-                kw = {"edge_length_abs": p}
+                # no backend timeout of its own (360 s here by default): the row's timeout decides
+                kw = {"edge_length_abs": p, "timeout": 86400.0}
             else:
                 kw = {"max_volume": p}
             t0 = time.perf_counter()
