@@ -508,9 +508,36 @@ The three goals of issue 10, measured as repeated alternating pairs on a quiet m
 ## Table
 
 {table(rows)}
+
+## Rows not measured
+
+{coverage(rows)}
 """
     (ROOT / "BENCHMARKS.md").write_text(text)
     RESULTS.write_text(json.dumps(rows, indent=1, default=str))
+
+
+def coverage(rows: list[dict[str, Any]]) -> str:
+    """The (model, size, mesher) rows of the full run that have no measurement, and the failed ones."""
+    want = [(mo, si, me) for si in SIZES for mo in MODELS for me in MESHERS if "(OCC)" not in me or mo == "cube"]
+    have = {(r["model"], r["size"], r["mesher"]): r for r in rows}
+    ok = [k for k in want if k in have and "error" not in have[k]]
+    failed = [k for k in want if k in have and "error" in have[k]]
+    missing = [k for k in want if k not in have]
+    lines = [
+        f"{len(ok)} of {len(want)} rows measured, {len(failed)} failed (in the table), {len(missing)} not run:",
+        "",
+    ]
+    by: dict[tuple[str, str], list[str]] = {}
+    for mo, si, me in missing:
+        by.setdefault((si, me), []).append(mo)
+    lines += [f"- {si}, {me}: {', '.join(mos)}" for (si, me), mos in by.items()]
+    if failed:
+        lines += ["", "Failed:", ""]
+        lines += [
+            f"- {si}, {me}, {mo}: {have[(mo, si, me)]['error'].strip().splitlines()[-1][:160]}" for mo, si, me in failed
+        ]
+    return "\n".join(lines) if missing or failed else f"All {len(want)} rows measured."
 
 
 SINGLE_ABOVE = 20.0
