@@ -489,8 +489,8 @@ def improve(
     total = {"rounds": 0, "flips": 0, "inserted": 0, "removed_points": 0, "moves": 0, "widened": 0}
     out = _rounds(mesh, target, rounds, sweeps, insert, search, seed, total)
     lo, hi = target
+    q = _tet_quality(out.points[out.tets], target)
     for k in range(1, WIDEN + 1):
-        q = _tet_quality(out.points[out.tets], target)
         if q.min() >= 1.0:
             break
         # stuck: aim higher, so that the bad tets' neighbours join the working set and
@@ -500,7 +500,7 @@ def improve(
         cand = _rounds(out, (lo + k, hi - 2 * k), rounds, sweeps, insert, search, seed + 100 * k, st)
         qc = _tet_quality(cand.points[cand.tets], target)
         if (qc < 1.0).sum() < (q < 1.0).sum() and qc.min() >= q.min():
-            out = cand
+            out, q = cand, qc
             for key in st:
                 total[key] += st[key]
             total["widened"] += 1
