@@ -517,9 +517,14 @@ The three goals of issue 10, measured as repeated alternating pairs on a quiet m
     RESULTS.write_text(json.dumps(rows, indent=1, default=str))
 
 
+def _applies(model: str, mesher: str) -> bool:
+    """Whether the table has a `mesher` row for `model` (Gmsh's OCC rows: the cube only)."""
+    return "(OCC)" not in mesher or model == "cube"
+
+
 def coverage(rows: list[dict[str, Any]]) -> str:
     """The (model, size, mesher) rows of the full run that have no measurement, and the failed ones."""
-    want = [(mo, si, me) for si in SIZES for mo in MODELS for me in MESHERS if "(OCC)" not in me or mo == "cube"]
+    want = [(mo, si, me) for si in SIZES for mo in MODELS for me in MESHERS if _applies(mo, me)]
     have = {(r["model"], r["size"], r["mesher"]): r for r in rows}
     ok = [k for k in want if k in have and "error" not in have[k]]
     failed = [k for k in want if k in have and "error" in have[k]]
@@ -606,7 +611,7 @@ def main(argv: list[str] | None = None) -> int:
         target = SIZES[size]
         for model in models:
             for mesher in meshers:
-                if "(OCC)" in mesher and model != "cube":
+                if not _applies(model, mesher):
                     continue
                 try:
                     pts = calibrate(model, mesher, cache)
