@@ -150,6 +150,10 @@ def _gmsh_arrays(plc: Any, size: float, algorithm: str, threads: int) -> tuple[d
     return captured["arrays"], captured["options"]
 
 
+#: ``--pause-file``: the next row waits while it exists
+PAUSE = ""
+
+
 class _Captured(Exception):
     pass
 
@@ -295,6 +299,8 @@ def _spawn(spec: dict[str, Any], timeout: float | None = None) -> dict[str, Any]
     """
     import signal
 
+    while PAUSE and Path(PAUSE).exists():  # another measurement wants the machine quiet
+        time.sleep(5)
     with tempfile.TemporaryDirectory(prefix="tetpipe-peers-") as cwd:
         proc = subprocess.Popen(
             [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec)],
@@ -577,8 +583,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--merge", action="store_true", help="keep the recorded rows this run does not redo")
     ap.add_argument("--calibration", default=str(ROOT / "benchmarks" / "results" / "peers-calibration.json"))
     ap.add_argument("--report-only", action="store_true", help="rewrite BENCHMARKS.md from the last results")
+    ap.add_argument(
+        "--pause-file", default="", help="while this file exists, wait before starting the next row (quiet timings)"
+    )
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
+    global PAUSE
+    PAUSE = a.pause_file
     if a.worker:
         print(json.dumps(run_one(json.loads(a.worker)), default=float))
         return 0
