@@ -23,23 +23,30 @@ SHAPES = {
     "two-region": lambda: two_boxes(-1.0, -1.0),
 }
 VOLUMES = {"cube": {0: 1.0}, "hollow": {0: 56.0}, "nested": {1: 56.0, 2: 8.0}, "two-region": {1: 1.0, 2: 1.0}}
-AREAS = {"cube": {1: 6.0}, "hollow": {1: 96.0, 2: 24.0}, "nested": {1: 96.0, 2: 24.0}, "two-region": {1: 5.0, 2: 5.0, 3: 1.0}}
+AREAS = {
+    "cube": {1: 6.0},
+    "hollow": {1: 96.0, 2: 24.0},
+    "nested": {1: 96.0, 2: 24.0},
+    "two-region": {1: 5.0, 2: 5.0, 3: 1.0},
+}
 
 
 @functools.cache
-def mesh_of(shape: str, algorithm: str = "delaunay") -> tp.TetMesh:
+def mesh_of(shape: str, algorithm: str = "delaunay", surface: str = "remesh") -> tp.TetMesh:
     plc = SHAPES[shape]()
     lo, hi = plc.bounding_box
     h = float(np.linalg.norm(hi - lo)) / 8
     # one thread: this machine is shared, and HXT's threads only wait on each other here
-    return tp.tetrahedralize(plc, backend="gmsh", mesh_size=h, algorithm=algorithm, num_threads=1)
+    return tp.tetrahedralize(plc, backend="gmsh", mesh_size=h, algorithm=algorithm, num_threads=1, surface=surface)
 
 
+@pytest.mark.parametrize("surface", ["remesh", "triangle"])
 @pytest.mark.parametrize("algorithm", ["delaunay", "hxt"])
 @pytest.mark.parametrize("shape", list(SHAPES))
-def test_meshes_validate_with_exact_volumes_and_areas(shape, algorithm):
-    mesh = mesh_of(shape, algorithm)
+def test_meshes_validate_with_exact_volumes_and_areas(shape, algorithm, surface):
+    mesh = mesh_of(shape, algorithm, surface)
     mesh.validate()
+    assert mesh.info["options"]["surface"] == surface
     assert mesh.info["backend"] == "gmsh" and mesh.info["options"]["algorithm"] == algorithm
     assert mesh.info["version"].startswith("gmsh") and mesh.info["seconds_backend"] > 0
     assert mesh.n_tets > 100
@@ -53,11 +60,12 @@ def test_meshes_validate_with_exact_volumes_and_areas(shape, algorithm):
         assert areas[m] == pytest.approx(a, rel=1e-9)
 
 
+@pytest.mark.parametrize("surface", ["remesh", "triangle"])
 @pytest.mark.parametrize("shape", list(SHAPES))
-def test_boundary_is_preserved_exactly(shape):
+def test_boundary_is_preserved_exactly(shape, surface):
     """Every output face lies on an input facet (distance ~ round-off) and carries its marker."""
     plc = SHAPES[shape]()
-    mesh = mesh_of(shape)
+    mesh = mesh_of(shape, surface=surface)
     tris, tri_facet = triangulate_plc(plc)
     lo, hi = plc.bounding_box
     diag = float(np.linalg.norm(hi - lo))

@@ -17,6 +17,12 @@ directly:
    ``surface="remesh"`` (default) ``createGeometry`` gives every (planar) surface
    its exact planar parametrization, so Gmsh can remesh it to the requested
    size: new boundary nodes lie on the input facets' planes to round-off;
+   ``surface="triangle"`` remeshes every planar surface in tetpipe, with
+   Shewchuk's Triangle (:mod:`tetpipe._surfmesh`), before Gmsh sees it: Gmsh then
+   meshes only the volumes, needs no curves (no ``createTopology``), and the
+   surface step takes ~1 s where Gmsh's own takes ~5 s (the motor at 2.5M tets).
+   Triangle is free for research and non-commercial use only (its own licence),
+   which is why it is not the default;
    ``surface="keep"`` keeps the input triangles as they are.
 3. Every meshed cell becomes one volume: a surface loop per shell, the cell's
    outer shell first (positive enclosed volume), its cavities after.  Hole
@@ -55,6 +61,9 @@ NAME = "gmsh"
 
 #: option value -> Gmsh's ``Mesh.Algorithm3D``
 ALGORITHMS = {"delaunay": 1, "hxt": 10}
+
+#: ways to make the surface mesh (the ``surface`` option)
+SURFACES = ("remesh", "triangle", "keep")
 
 
 def available() -> bool:
@@ -201,6 +210,17 @@ def read_mesh(gmsh: Any, volumes: list[tuple[int, int]], surfaces: list[tuple[in
     return out
 
 
+def _find_rows(tris: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    """Row of `tris` holding each query triangle (the same three nodes, any order)."""
+    a, q = np.sort(tris, axis=1), np.sort(queries, axis=1)
+    both = np.concatenate([a, q])
+    _, inv = np.unique(both, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    row_of = np.full(int(inv.max()) + 1, -1, np.int64)
+    row_of[inv[: len(a)]] = np.arange(len(a))
+    return row_of[inv[len(a) :]]
+
+
 def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Build the discrete model, mesh it in 3D, return nodes, tets per volume and triangles per surface."""
     import resource
@@ -218,6 +238,15 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
     cell_size = np.asarray(arrays["cell_size"], np.float64)  # <= 0: none
     cell_attr = np.asarray(arrays["cell_attr"], np.int64)
     n_surf = len(surf_marker)
+    t_surf = 0.0
+    if options["surface"] == "triangle":
+        from .._surfmesh import remesh_groups
+
+        ts0 = time.perf_counter()
+        points, tris, tri_surf = remesh_groups(
+            points, tris, tri_surf, np.asarray(arrays["surf_size"], np.float64), min_angle=options["min_angle_2d"]
+        )
+        t_surf = time.perf_counter() - ts0
     own = not gmsh.isInitialized()
     if own:
         gmsh.initialize(readConfigFiles=False)
@@ -236,15 +265,26 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         for s in range(n_surf):
             ts = tris[order[starts[s] : starts[s + 1]]]
             gmsh.model.mesh.addElementsByType(s + 1, 2, [], (ts + 1).ravel())
-        gmsh.model.mesh.createTopology()
+        tt = time.perf_counter()
+        # the final surface needs no curves or points: Gmsh meshes no curve and no surface
+        skip_topology = options["surface"] == "triangle"
+        if not skip_topology:
+            gmsh.model.mesh.createTopology()
+        t_topo = time.perf_counter() - tt
         # createTopology may split a surface (pieces joined only at a vertex): map every
         # surface entity back to its group through one of its triangles
-        lookup = {tuple(sorted(r)): i for i, r in enumerate((tris + 1).tolist())}
         ent_group: dict[int, int] = {}
-        for _, tag in gmsh.model.getEntities(2):
-            _, enodes = gmsh.model.mesh.getElementsByType(2, tag)
-            if len(enodes):
-                ent_group[tag] = int(tri_surf[lookup[tuple(sorted(int(x) for x in enodes[:3]))]])
+        if skip_topology:
+            ent_group = {s + 1: s for s in range(n_surf)}
+        else:
+            tags, firsts = [], []
+            for _, tag in gmsh.model.getEntities(2):
+                _, enodes = gmsh.model.mesh.getElementsByType(2, tag)
+                if len(enodes):
+                    tags.append(tag)
+                    firsts.append(np.asarray(enodes[:3], np.int64) - 1)
+            if tags:
+                ent_group = dict(zip(tags, tri_surf[_find_rows(tris, np.array(firsts))].tolist()))
         if options["surface"] == "remesh":
             gmsh.model.mesh.createGeometry()
         group_ents: dict[int, list[int]] = {}
@@ -320,6 +360,8 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         "seconds_backend": t_gen,
         "seconds_model": t_model,
         "seconds_extract": time.perf_counter() - t2,
+        "seconds_surface": t_surf,
+        "seconds_topology": t_topo,
         "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "n_surfaces": n_surf,
         "n_volumes": len(vols),
@@ -340,6 +382,7 @@ def tetrahedralize(
     num_threads: int = 0,
     mesh_size: float | None = None,
     surface: str = "remesh",
+    min_angle_2d: float = 33.0,
     optimize: bool = True,
     optimize_netgen: bool = False,
     gmsh_options: dict[str, float | str] | None = None,
@@ -367,9 +410,15 @@ def tetrahedralize(
         Threads (``General.NumThreads``, ``Mesh.MaxNumThreads3D``); 0: Gmsh's default.
     mesh_size : float, optional
         Explicit mesh size, instead of the one derived from `max_volume`.
-    surface : {"remesh", "keep"}
-        Remesh the facets to the mesh size (new nodes on the facet planes), or
-        keep the input triangles (only sensible for a surface already fine).
+    surface : {"remesh", "triangle", "keep"}
+        ``"remesh"``: Gmsh remeshes the facets to the mesh size (its Frontal-Delaunay,
+        new nodes on the facet planes).  ``"triangle"``: tetpipe remeshes them itself,
+        plane by plane, with Shewchuk's Triangle (:mod:`tetpipe._surfmesh`; needs a
+        size), and Gmsh only meshes the volumes: much faster than Gmsh's surface
+        step.  ``"keep"``: the input triangles as they are (only sensible for a
+        surface already fine).
+    min_angle_2d : float
+        ``surface="triangle"``: the smallest angle of the surface triangles (Triangle's ``-q``).
     optimize, optimize_netgen : bool
         Gmsh's tet optimizer (``Mesh.Optimize``) and the Netgen one (``Mesh.OptimizeNetgen``).
     gmsh_options : dict, optional
@@ -393,8 +442,12 @@ def tetrahedralize(
         raise OptionError("`timeout` needs isolate=True (an in-process native call cannot be interrupted)")
     if algorithm not in ALGORITHMS:
         raise OptionError(f"`algorithm` must be one of {', '.join(map(repr, ALGORITHMS))}, got {algorithm!r}")
-    if surface not in ("remesh", "keep"):
-        raise OptionError(f"`surface` must be 'remesh' or 'keep', got {surface!r}")
+    if surface not in SURFACES:
+        raise OptionError(f"`surface` must be one of {', '.join(map(repr, SURFACES))}, got {surface!r}")
+    if surface == "triangle" and not package_available("triangle"):
+        raise BackendUnavailable("surface='triangle' needs Shewchuk's Triangle: pip install triangle", backend=NAME)
+    if not 0.0 < float(min_angle_2d) <= 34.0:
+        raise OptionError(f"`min_angle_2d` must be in (0, 34] degrees (Triangle's -q), got {min_angle_2d!r}")
     if int(num_threads) < 0:
         raise OptionError(f"`num_threads` must be >= 0, got {num_threads!r}")
     if mesh_size is not None and not float(mesh_size) > 0:
@@ -447,6 +500,18 @@ def tetrahedralize(
     for c_i, c in enumerate(meshed.tolist()):
         if seeded[c] >= 0 and plc.regions[seeded[c], 4] > 0:
             cell_size[c_i] = edge_length_for_volume(float(plc.regions[seeded[c], 4]))
+    if surface == "triangle":
+        # each planar group at the smallest size of the global one and its cells' own
+        cand = np.where(surf_cells >= 0, cell_size[np.maximum(surf_cells, 0)], 0.0)
+        cand = np.c_[np.full(len(cand), size), cand]
+        cand[cand <= 0] = np.inf
+        surf_size = cand.min(axis=1)
+        if not np.all(np.isfinite(surf_size)):
+            raise OptionError(
+                "surface='triangle' needs a mesh size: give `max_volume` or `mesh_size` "
+                "(or a volume bound on every region)"
+            )
+        arrays["surf_size"] = surf_size
     arrays.update(
         surf_cells=surf_cells,
         surf_marker=surf_marker,
@@ -459,6 +524,7 @@ def tetrahedralize(
         "algorithm3d": ALGORITHMS[algorithm],
         "num_threads": int(num_threads),
         "surface": surface,
+        "min_angle_2d": float(min_angle_2d),
         "size": size,
         "optimize": bool(optimize),
         "optimize_netgen": bool(optimize_netgen),
