@@ -4,10 +4,14 @@ Run: ``python benchmarks/gmsh_overhead.py [--model pm-motor] [--size 0.131] [--r
 
 Alternates, `--reps` times: ``tp.tetrahedralize(plc, backend="gmsh")`` (PLC to
 discrete entities, child process, HXT on 2 threads, extraction, TetMesh), the
-same with ``isolate=False``, and Gmsh alone: the discrete model built and meshed
-through Gmsh's Python API in this process and the nodes and tets taken out
-(what a Gmsh user's script does; the arrays are prepared before the clock starts).
-The default size gives about 2.6 million tets on the motor (the issue's 2.75M).
+same with ``isolate=False``, the same two with ``surface="triangle"`` (tetpipe
+remeshes the planar surfaces with Triangle, Gmsh meshes the volumes only), and
+Gmsh alone: the discrete model built and meshed through Gmsh's Python API in this
+process and the nodes and tets taken out (what a Gmsh user's script does; the
+arrays are prepared before the clock starts).  The default size gives about 2.6
+million tets on the motor (the issue's 2.75M).  Triangle's surface is coarser than
+Gmsh's at one size, so before the clock starts its size is fitted (two untimed
+runs) to give Gmsh alone's tet count: the rows compare equal counts (within 3 %).
 """
 
 from __future__ import annotations
@@ -35,31 +39,53 @@ def main() -> None:
         warnings.simplefilter("ignore")
         plc = tp.MODELS[args.model]().to_plc()
     arrays, options = _gmsh_arrays(plc, args.size, "hxt", args.threads)
-    kw = dict(backend="gmsh", mesh_size=args.size, algorithm="hxt", num_threads=args.threads, check=False)
-    rows: dict[str, list[tuple[float, int]]] = {
-        "tetpipe gmsh": [],
-        "tetpipe gmsh (in process)": [],
-        "Gmsh HXT alone": [],
+    kw = dict(backend="gmsh", algorithm="hxt", num_threads=args.threads, check=False)
+    # untimed: Gmsh alone's count, and the Triangle surface's size that gives it
+    out, _ = _isolate.run_kernel("tetpipe.backends.gmsh:_kernel", arrays, options)
+    n_ref = len(out["tets"])
+    tri_size = args.size * 0.73
+    for _ in range(3):
+        n_tri = tp.tetrahedralize(plc, isolate=False, surface="triangle", mesh_size=tri_size, **kw).n_tets
+        print(f"  fit: surface='triangle' at {tri_size:.5f}: {n_tri:,} tets (Gmsh alone {n_ref:,})", flush=True)
+        if abs(n_tri / n_ref - 1) < 0.03:
+            break
+        tri_size *= (n_tri / n_ref) ** (1 / 3)
+    calls = {
+        "tetpipe gmsh": dict(isolate=True, mesh_size=args.size),
+        "tetpipe gmsh (in process)": dict(isolate=False, mesh_size=args.size),
+        "tetpipe gmsh, triangle surface": dict(isolate=True, surface="triangle", mesh_size=tri_size),
+        "tetpipe gmsh, triangle surface (in process)": dict(isolate=False, surface="triangle", mesh_size=tri_size),
     }
+    rows: dict[str, list[tuple[float, int]]] = {name: [] for name in [*calls, "Gmsh HXT alone"]}
+    quality: dict[str, str] = {}
     for _ in range(args.reps):
         for name in rows:
             t0 = time.perf_counter()
             if name == "Gmsh HXT alone":
                 out, _ = _isolate.run_kernel("tetpipe.backends.gmsh:_kernel", arrays, options)
                 n = len(out["tets"])
+                dt = time.perf_counter() - t0
+                if name not in quality:
+                    q = tp.quality.measure(tp.TetMesh(points=out["points"], tets=out["tets"]).oriented()).summary()
+                    quality[name] = f"{q['min_dihedral']:.2f} / {q['max_dihedral']:.2f}"
             else:
-                mesh = tp.tetrahedralize(plc, isolate=name == "tetpipe gmsh", **kw)
+                mesh = tp.tetrahedralize(plc, **calls[name], **kw)
                 n = mesh.n_tets
-            rows[name].append((time.perf_counter() - t0, n))
-            print(f"  {name:<26} {rows[name][-1][0]:7.2f} s  {n:,} tets", flush=True)
+                dt = time.perf_counter() - t0
+                if name not in quality:
+                    q = tp.quality.measure(mesh).summary()
+                    quality[name] = f"{q['min_dihedral']:.2f} / {q['max_dihedral']:.2f}"
+            rows[name].append((dt, n))
+            print(f"  {name:<44} {rows[name][-1][0]:7.2f} s  {n:,} tets", flush=True)
             out = mesh = None  # type: ignore[assignment]
     med = {k: statistics.median(t for t, _ in v) for k, v in rows.items()}
     per = {k: statistics.median(t / n for t, n in v) for k, v in rows.items()}
     ref = "Gmsh HXT alone"
     for k in rows:
         print(
-            f"{args.model} {k:<26} median {med[k]:.2f} s; / Gmsh HXT alone {med[k] / med[ref]:.3f} in time, "
-            f"{per[k] / per[ref]:.3f} per tet"
+            f"{args.model} {k:<44} median {med[k]:.2f} s, {statistics.median(n for _, n in rows[k]):,.0f} tets; "
+            f"/ Gmsh HXT alone {med[k] / med[ref]:.3f} in time, {per[k] / per[ref]:.3f} per tet; "
+            f"min / max dihedral {quality[k]}"
         )
     print(f"{args.reps} alternating runs each, {args.threads} threads; load average {os.getloadavg()[0]:.2f}")
 

@@ -22,6 +22,9 @@ Rows
     read/orient/TetMesh, or triangulate/isolate/classify); PLC validation is not
     timed (``check=False``).  ``(in process)``: the same with ``isolate=False``
     (no child process: faster, but a crash of Gmsh takes the caller with it).
+    ``(triangle surface)``: ``surface="triangle"``, tetpipe remeshes the planar
+    surfaces with Triangle and Gmsh meshes the volumes only (its own family: its
+    tet count at one size differs from Gmsh's surface).
 ``TetGen program``
     ``tetgen -<same switches> plc.poly`` on the same ``.poly`` the tetgen backend
     writes: the subprocess alone.
@@ -76,6 +79,7 @@ MESHERS: dict[str, tuple[str, float]] = {
     "pytetwild": ("edge", -3.0),
     "tetpipe gmsh hxt": ("edge", -3.0),
     "tetpipe gmsh hxt (in process)": ("edge", -3.0),
+    "tetpipe gmsh hxt (triangle surface)": ("edge", -3.0),
     "Gmsh HXT (surface)": ("edge", -3.0),
     "tetpipe gmsh delaunay": ("edge", -3.0),
     "Gmsh Delaunay (surface)": ("edge", -3.0),
@@ -92,6 +96,7 @@ FAMILY = {
     "pytetwild": "pytetwild-raw",
     "tetpipe gmsh hxt": "gmsh-hxt",
     "tetpipe gmsh hxt (in process)": "gmsh-hxt",
+    "tetpipe gmsh hxt (triangle surface)": "gmsh-hxt-triangle",
     "Gmsh HXT (surface)": "gmsh-hxt",
     "tetpipe gmsh delaunay": "gmsh-delaunay",
     "Gmsh Delaunay (surface)": "gmsh-delaunay",
@@ -178,6 +183,8 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
                 kw["num_threads"] = HXT_THREADS if kw["algorithm"] == "hxt" else 1
                 if "(in process)" in mesher:
                     kw["isolate"] = False
+                if "(triangle surface)" in mesher:
+                    kw["surface"] = "triangle"
             elif name == "pytetwild":
                 # no backend timeout of its own (360 s here by default): the row's timeout decides
                 kw = {"edge_length_abs": p, "timeout": 86400.0}

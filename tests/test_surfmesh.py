@@ -144,3 +144,15 @@ def test_triangle_surface_options_are_checked():
     with pytest.raises(OptionError, match="surface"):
         tp.tetrahedralize(box(), backend="gmsh", surface="frontal")
     assert "triangle" in gb.SURFACES
+
+
+def test_one_marker_on_two_shells_gives_two_surface_loops():
+    """A hollow box whose both shells carry marker 1: Gmsh's entities are split by shell too,
+    else the volume's outer loop and its cavity's would share one surface."""
+    plc = nested_boxes(hole=True, regions=False)
+    plc = dataclasses.replace(plc, facet_markers=np.ones_like(plc.facet_markers))
+    m = tp.tetrahedralize(plc, backend="gmsh", surface="triangle", mesh_size=0.5, algorithm="delaunay", num_threads=1)
+    m.validate()
+    assert m.info["n_surface_entities"] == 2
+    assert m.volume() == pytest.approx(56.0, rel=1e-12)
+    assert m.marker_areas() == {1: pytest.approx(96.0 + 24.0, rel=1e-12)}

@@ -120,35 +120,43 @@ def remesh_groups(
     pair = np.unique(np.c_[group[owner[keep]], side_seg[keep]], axis=0)
     pieces_of = np.r_[0, np.cumsum(n_sub)]
 
-    all_pts = [points, split_pts]
-    n_pts = len(points) + len(split_pts)
-    out_tris, out_group = [], []
+    # every group's pieces, in group order: the pieces of each (group, segment) pair
+    pair_n = n_sub[pair[:, 1]]
+    piece_idx = np.repeat(pieces_of[pair[:, 1]], pair_n) + (
+        np.arange(int(pair_n.sum())) - np.repeat(np.cumsum(pair_n) - pair_n, pair_n)
+    )
+    piece_start = np.searchsorted(np.repeat(pair[:, 0], pair_n), np.arange(n_groups + 1))
+    # each group's plane: the summed normal of its triangles, an in-plane basis
+    cr = np.cross(points[tris[:, 1]] - points[tris[:, 0]], points[tris[:, 2]] - points[tris[:, 0]])
+    normal = np.stack([np.bincount(group, cr[:, k], minlength=n_groups) for k in range(3)], axis=1)
+    basis_u, basis_v = plane_basis(normal)
+    centroid = points[tris].mean(axis=1)
+    area = AREA_FACTOR * np.sqrt(3.0) / 4.0 * np.asarray(group_size, np.float64) ** 2
     tri_order = np.argsort(group, kind="stable")
     tri_start = np.searchsorted(group[tri_order], np.arange(n_groups + 1))
-    pair_start = np.searchsorted(pair[:, 0], np.arange(n_groups + 1))
+
+    all_pts = [points, split_pts]
+    n_pts = len(points) + len(split_pts)
     coords = np.concatenate(all_pts)
+    out_tris, out_group = [], []
+    switches = f"pq{min_angle:g}aAYYzQ"
     for g in range(n_groups):
-        gt = tris[tri_order[tri_start[g] : tri_start[g + 1]]]
-        if len(gt) == 0:
+        gtri = tri_order[tri_start[g] : tri_start[g + 1]]
+        if len(gtri) == 0:
             continue
-        segs = pair[pair_start[g] : pair_start[g + 1], 1]
-        idx = np.concatenate([np.arange(pieces_of[s], pieces_of[s + 1]) for s in segs])
-        gseg = np.c_[pu[idx], pv[idx]]
-        gverts, local = np.unique(gseg, return_inverse=True)
-        local = local.reshape(-1, 2)
-        p3 = coords[gverts]
-        tp3 = points[gt]
-        normal = np.cross(tp3[:, 1] - tp3[:, 0], tp3[:, 2] - tp3[:, 0]).sum(axis=0)
-        u, v = plane_basis(normal)
-        origin = p3[0]
-        p2 = np.c_[(p3 - origin) @ u, (p3 - origin) @ v]
-        c2 = tp3.mean(axis=1) - origin
-        area = AREA_FACTOR * np.sqrt(3.0) / 4.0 * float(group_size[g]) ** 2
-        regions = np.c_[c2 @ u, c2 @ v, np.ones(len(gt)), np.full(len(gt), area)]
-        res = triangle.triangulate({"vertices": p2, "segments": local, "regions": regions}, f"pq{min_angle:g}aAYYzQ")
+        idx = piece_idx[piece_start[g] : piece_start[g + 1]]
+        gverts, local = np.unique(np.r_[pu[idx], pv[idx]], return_inverse=True)
+        local = local.reshape(2, -1).T
+        u, v = basis_u[g], basis_v[g]
+        origin = coords[gverts[0]]
+        d = coords[gverts] - origin
+        p2 = np.c_[d @ u, d @ v]
+        c2 = centroid[gtri] - origin
+        regions = np.c_[c2 @ u, c2 @ v, np.ones(len(gtri)), np.full(len(gtri), area[g])]
+        res = triangle.triangulate({"vertices": p2, "segments": local, "regions": regions}, switches)
         rv, rt = res.get("vertices"), res.get("triangles")
         if rt is None or len(rt) == 0 or len(rv) < len(p2):
-            raise BackendError(f"Triangle could not mesh planar group {g} ({len(gt)} input triangles)", "", "gmsh")
+            raise BackendError(f"Triangle could not mesh planar group {g} ({len(gtri)} input triangles)", "", "gmsh")
         inside = np.asarray(res["triangle_attributes"]).reshape(-1) > 0.5
         rt = np.asarray(rt, np.int64)[inside]
         gid = np.empty(len(rv), np.int64)
@@ -172,20 +180,22 @@ def _check_conforming(tris: IntArray, group: IntArray, pu: IntArray, pv: IntArra
     if len(tris) == 0:
         return
     sides = np.sort(tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    e, cnt = np.unique(sides, axis=0, return_counts=True)
     seg = np.sort(np.c_[pu, pv], axis=1)
-    n = int(max(e.max(), seg.max())) + 1
-    ekey, skey = e[:, 0] * n + e[:, 1], seg[:, 0] * n + seg[:, 1]
-    on_seg = np.isin(ekey, skey)
-    want_e = np.full(len(e), 2)
+    n = int(max(sides.max(), seg.max())) + 1  # keys a * n + b: the models' node counts stay far below 3e9
+    side_key = sides[:, 0] * n + sides[:, 1]
+    ekey, inv, cnt = np.unique(side_key, return_inverse=True, return_counts=True)
+    skey = seg[:, 0] * n + seg[:, 1]
     order = np.argsort(skey)
-    want_e[on_seg] = want[order][np.searchsorted(skey[order], ekey[on_seg])]
+    skey_s, want_s = skey[order], want[order]
+    at = np.minimum(np.searchsorted(skey_s, ekey), len(skey_s) - 1)
+    on_seg = skey_s[at] == ekey
+    want_e = np.where(on_seg, want_s[at], 2)
     bad = cnt != want_e
-    missing = ~np.isin(skey, ekey)
+    at2 = np.minimum(np.searchsorted(ekey, skey), len(ekey) - 1)
+    missing = ekey[at2] != skey
     if bad.any() or missing.any():
         owner = np.repeat(np.arange(len(tris)), 3)
-        _, inv = np.unique(sides, axis=0, return_inverse=True)
-        where = group[owner[np.isin(inv.reshape(-1), np.flatnonzero(bad))]] if bad.any() else np.zeros(0, np.int64)
+        where = group[owner[bad[inv.reshape(-1)]]]
         raise BackendError(
             f"the remeshed surface does not conform: {int(bad.sum())} edges with the wrong number of triangles, "
             f"{int(missing.sum())} segment pieces missing (groups {sorted(set(where.tolist()))[:10]})",

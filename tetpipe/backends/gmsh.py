@@ -256,18 +256,26 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         model = f"tetpipe-{id(arrays)}"
         gmsh.model.add(model)
         gmsh.model.setCurrent(model)
-        order = np.argsort(tri_surf, kind="stable")
-        starts = np.searchsorted(tri_surf[order], np.arange(n_surf + 1))
-        for s in range(n_surf):
+        # the final surface needs no curves or points: Gmsh meshes no curve and no surface,
+        # and its groups need not be planar: one entity per marker, cells and shells
+        skip_topology = options["surface"] == "triangle"
+        if skip_topology:
+            _, ent_of = np.unique(np.asarray(arrays["surf_key"], np.int64), axis=0, return_inverse=True)
+            ent_of = ent_of.reshape(-1)
+        else:
+            ent_of = np.arange(n_surf)
+        n_ent = int(ent_of.max()) + 1
+        tri_ent = ent_of[tri_surf]
+        order = np.argsort(tri_ent, kind="stable")
+        starts = np.searchsorted(tri_ent[order], np.arange(n_ent + 1))
+        for s in range(n_ent):
             gmsh.model.addDiscreteEntity(2, s + 1)
         used = np.unique(tris)
         gmsh.model.mesh.addNodes(2, 1, used + 1, points[used].ravel())
-        for s in range(n_surf):
+        for s in range(n_ent):
             ts = tris[order[starts[s] : starts[s + 1]]]
             gmsh.model.mesh.addElementsByType(s + 1, 2, [], (ts + 1).ravel())
         tt = time.perf_counter()
-        # the final surface needs no curves or points: Gmsh meshes no curve and no surface
-        skip_topology = options["surface"] == "triangle"
         if not skip_topology:
             gmsh.model.mesh.createTopology()
         t_topo = time.perf_counter() - tt
@@ -275,7 +283,9 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         # surface entity back to its group through one of its triangles
         ent_group: dict[int, int] = {}
         if skip_topology:
-            ent_group = {s + 1: s for s in range(n_surf)}
+            rep = np.zeros(n_ent, np.int64)
+            rep[ent_of[::-1]] = np.arange(n_surf)[::-1]
+            ent_group = {e + 1: int(rep[e]) for e in range(n_ent)}  # a group of each entity: its marker
         else:
             tags, firsts = [], []
             for _, tag in gmsh.model.getEntities(2):
@@ -288,28 +298,37 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         if options["surface"] == "remesh":
             gmsh.model.mesh.createGeometry()
         group_ents: dict[int, list[int]] = {}
-        for tag, g in ent_group.items():
-            group_ents.setdefault(g, []).append(tag)
+        if skip_topology:
+            group_ents = {g: [int(ent_of[g]) + 1] for g in range(n_surf)}
+        else:
+            for tag, g in ent_group.items():
+                group_ents.setdefault(g, []).append(tag)
         n_cells = len(cell_attr)
         vols: list[int] = []
         for c in range(n_cells):
             loops = []
             for li in np.flatnonzero(loop_cell == c):
-                ents = [e for g in cell_loops[li].tolist() for e in group_ents.get(g, [])]
+                ents = list(dict.fromkeys(e for g in cell_loops[li].tolist() for e in group_ents.get(g, [])))
                 loops.append(gmsh.model.geo.addSurfaceLoop(ents))
             vols.append(gmsh.model.geo.addVolume(loops))
         gmsh.model.geo.synchronize()
         # facets inside one cell (the same cell on both sides): embedded
+        embedded: dict[int, list[int]] = {}
         for g in np.flatnonzero(surf_cells[:, 0] == surf_cells[:, 1]).tolist():
             c = int(surf_cells[g, 0])
-            if c >= 0 and group_ents.get(g):
-                gmsh.model.mesh.embed(2, group_ents[g], 3, vols[c])
+            if c >= 0:
+                embedded.setdefault(c, []).extend(group_ents.get(g, []))
+        for c, ents in embedded.items():
+            if ents:
+                gmsh.model.mesh.embed(2, list(dict.fromkeys(ents)), 3, vols[c])
         # physical groups: regions (dim 3) and facet markers (dim 2)
         for k, a in enumerate(np.unique(cell_attr).tolist()):
             tag = gmsh.model.addPhysicalGroup(3, [vols[c] for c in np.flatnonzero(cell_attr == a)], k + 1)
             gmsh.model.setPhysicalName(3, tag, f"region {a}")
         for k, m in enumerate(np.unique(surf_marker).tolist()):
-            ents = [e for g in np.flatnonzero(surf_marker == m).tolist() for e in group_ents.get(g, [])]
+            ents = list(
+                dict.fromkeys(e for g in np.flatnonzero(surf_marker == m).tolist() for e in group_ents.get(g, []))
+            )
             if ents:
                 tag = gmsh.model.addPhysicalGroup(2, ents, k + 1)
                 gmsh.model.setPhysicalName(2, tag, f"marker {m}")
@@ -364,6 +383,7 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         "seconds_topology": t_topo,
         "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "n_surfaces": n_surf,
+        "n_surface_entities": n_ent,
         "n_volumes": len(vols),
     }
     return out, info
@@ -512,6 +532,7 @@ def tetrahedralize(
                 "(or a volume bound on every region)"
             )
         arrays["surf_size"] = surf_size
+        arrays["surf_key"] = np.c_[surf_marker, surf_cells, surf_shells]
     arrays.update(
         surf_cells=surf_cells,
         surf_marker=surf_marker,
