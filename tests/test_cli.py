@@ -228,3 +228,15 @@ def test_output_into_a_closed_pipe_is_quiet(tmp_path):
     err = p.stderr.read().decode()
     assert p.wait(timeout=120) == 0
     assert "Traceback" not in err and "error" not in err
+
+
+def test_set_passes_backend_options_and_names_bad_ones(tmp_path):
+    """--set KEY=VALUE reaches the backend (numbers converted); a typo is the backend's clear error."""
+    pytest.importorskip("gmsh")
+    pytest.importorskip("triangle")
+    r = run("mesh", "cube", "--backend", "gmsh", "--set", "surface=triangle", "--set", "mesh_size=0.4", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "radius_edge" not in r.stderr  # the TetGen default is not forced on gmsh
+    err = one_line_error(run("mesh", "cube", "--backend", "gmsh", "--set", "surfac=triangle", cwd=tmp_path))
+    assert "unknown option(s) for the gmsh backend: surfac" in err
+    assert "KEY=VALUE" in one_line_error(run("mesh", "cube", "--set", "oops", cwd=tmp_path))

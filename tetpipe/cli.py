@@ -135,11 +135,37 @@ def load_mesh(path: str | Path) -> Any:
         raise UsageError(f"{path}: cannot read the mesh ({reason})") from None
 
 
+def _backend_option(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` of ``--set``: the value as int, float, bool or str."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip().isidentifier():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE with KEY a Python name, got {text!r}")
+    v: Any = value.strip()
+    if v.lower() in ("true", "false"):
+        v = v.lower() == "true"
+    else:
+        for conv in (int, float):
+            try:
+                v = conv(v)
+                break
+            except ValueError:
+                pass
+    return key.strip(), v
+
+
 def _mesh_options(args: argparse.Namespace) -> dict[str, Any]:
-    opts = {"max_volume": args.max_volume, "radius_edge": args.radius_edge, "min_dihedral": args.min_dihedral}
+    opts = {"max_volume": args.max_volume, "radius_edge": _radius_edge(args), "min_dihedral": args.min_dihedral}
     if getattr(args, "timeout", None) is not None:
         opts["timeout"] = args.timeout
+    opts.update(dict(getattr(args, "set", None) or []))
     return opts
+
+
+def _radius_edge(args: argparse.Namespace) -> float | None:
+    """``--radius-edge``, or the paper's 1.414 with the TetGen backends (other backends have no such bound)."""
+    if args.radius_edge is None and getattr(args, "backend", "tetgen") in ("tetgen", "tetgen-lib"):
+        return 1.414
+    return args.radius_edge
 
 
 def _summary_lines(s: dict[str, Any]) -> list[str]:
@@ -243,7 +269,7 @@ def cmd_study(args: argparse.Namespace, out: _Out) -> int:
 
     name, plc = load_source(args.source)
     st = refine_study(plc, levels=args.levels, backend=args.backend, target_tets=args.target_tets,
-                      radius_edge=args.radius_edge, min_dihedral=args.min_dihedral, progress=out.progress,
+                      radius_edge=_radius_edge(args), min_dihedral=args.min_dihedral, progress=out.progress,
                       callback=lambda lv: out.note(f"  level {lv.level}: {lv.n_tets:,} tets in {lv.seconds_total:.2f} s"))
     st.name = name
     out.result(f"successive refinement of {name} ({args.backend}, {len(st.levels)} levels)")
@@ -351,11 +377,14 @@ def build_parser() -> argparse.ArgumentParser:
     meshopts = _Parser(add_help=False)
     m = meshopts.add_argument_group("meshing (TetGen switches in brackets)")
     m.add_argument("-a", "--max-volume", type=_positive(float), metavar="V", help="largest tet volume [-a]")
-    m.add_argument("--radius-edge", type=_positive(float), default=1.414, metavar="Q",
-                   help="radius-edge ratio bound [-q], default 1.414")
+    m.add_argument("--radius-edge", type=_positive(float), default=None, metavar="Q",
+                   help="radius-edge ratio bound [-q], default 1.414 with the TetGen backends (the paper's)")
     m.add_argument("--min-dihedral", type=_positive(float), metavar="D", help="smallest dihedral angle in degrees [-q/D]")
     m.add_argument("--backend", default="tetgen", help="meshing backend (see `tetpipe models`... and tetpipe.backends.available()); default tetgen")
     m.add_argument("--timeout", type=_positive(float), metavar="S", help="kill the backend after S seconds")
+    m.add_argument("--set", action="append", type=_backend_option, default=[], metavar="KEY=VALUE",
+                   help="a backend option, repeatable (e.g. --backend gmsh --set surface=triangle --set mesh_size=0.1); "
+                   "numbers and true/false are converted")
 
     p = _Parser(
         prog="tetpipe",
