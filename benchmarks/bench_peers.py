@@ -10,7 +10,9 @@ the same cube to about the same count.
 from __future__ import annotations
 
 import statistics
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -69,7 +71,9 @@ def test_tetpipe_gmsh(benchmark, cube, algorithm):
 
     def run() -> None:
         meshes.append(
-            tp.tetrahedralize(cube, backend="gmsh", mesh_size=GMSH_SIZE, algorithm=algorithm, num_threads=2, check=False)
+            tp.tetrahedralize(
+                cube, backend="gmsh", mesh_size=GMSH_SIZE, algorithm=algorithm, num_threads=2, check=False
+            )
         )
 
     benchmark.pedantic(run, rounds=3, iterations=1)
@@ -77,3 +81,43 @@ def test_tetpipe_gmsh(benchmark, cube, algorithm):
     q = tp.quality.measure(m).summary()
     benchmark.extra_info.update(n_tets=m.n_tets, min_dihedral=q["min_dihedral"], max_dihedral=q["max_dihedral"])
     assert m.n_tets > 50_000
+
+
+@pytest.mark.skipif(not gb.available(), reason="gmsh is not installed")
+def test_gmsh_triangle_surface_vs_gmsh_hxt_alone(benchmark):
+    """The fastest path (HXT with tetpipe's Triangle surface) against Gmsh HXT alone on the
+    c-magnet, ~230k tets each, alternated in one run; the ratio of medians in extra_info
+    (the 2.75M motor figure is ``benchmarks/gmsh_overhead.py``)."""
+    pytest.importorskip("triangle")
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # peers.py (--import-mode=importlib)
+    from peers import _gmsh_arrays
+
+    from tetpipe.backends import _isolate
+
+    plc = tp.geometry.MODELS["c-magnet"]().to_plc()
+    arrays, options = _gmsh_arrays(plc, 0.15, "hxt", 2)
+    kw = dict(backend="gmsh", algorithm="hxt", num_threads=2, surface="triangle", check=False)
+    n_ref = len(_isolate.run_kernel("tetpipe.backends.gmsh:_kernel", arrays, options)[0]["tets"])
+    size = 0.15 * 0.88  # Triangle's surface is coarser than Gmsh's at one size: fit the count
+    size *= (tp.tetrahedralize(plc, mesh_size=size, **kw).n_tets / n_ref) ** (1 / 3)
+    mine: list[tuple[float, int]] = []
+    gmsh_alone: list[tuple[float, int]] = []
+
+    def run() -> None:
+        t0 = time.perf_counter()
+        n = tp.tetrahedralize(plc, mesh_size=size, **kw).n_tets
+        mine.append((time.perf_counter() - t0, n))
+        t0 = time.perf_counter()
+        n = len(_isolate.run_kernel("tetpipe.backends.gmsh:_kernel", arrays, options)[0]["tets"])
+        gmsh_alone.append((time.perf_counter() - t0, n))
+
+    benchmark.pedantic(run, rounds=3, iterations=1)
+    med_mine = statistics.median(t for t, _ in mine)
+    med_ref = statistics.median(t for t, _ in gmsh_alone)
+    benchmark.extra_info.update(
+        n_tets=mine[-1][1],
+        n_tets_gmsh=gmsh_alone[-1][1],
+        ratio_to_gmsh_hxt=med_mine / med_ref,
+        ratio_per_tet=(med_mine / mine[-1][1]) / (med_ref / gmsh_alone[-1][1]),
+    )
+    assert abs(mine[-1][1] / gmsh_alone[-1][1] - 1) < 0.1  # comparable counts, or the ratio means nothing
