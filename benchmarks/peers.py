@@ -18,8 +18,8 @@ TetGen program, the isolated workers), and the quality summary of the mesh.
 Rows
 ----
 ``tetpipe <backend>``
-    ``tp.tetrahedralize(plc, backend=..., check=False)`` end to end (write/run/
-    read/orient/TetMesh, or triangulate/isolate/classify); PLC validation is not
+    ``tp.tetrahedralize(plc, backend=..., check=False)`` end to end (write, run,
+    read, orient, TetMesh; or triangulate, isolate, classify); PLC validation is not
     timed (``check=False``).  ``(in process)``: the same with ``isolate=False``
     (no child process: faster, but a crash of Gmsh takes the caller with it).
     ``(triangle surface)``: ``surface="triangle"``, tetpipe remeshes the planar
@@ -55,6 +55,7 @@ import math
 import os
 import platform
 import resource
+import shlex
 import statistics
 import subprocess
 import sys
@@ -516,6 +517,21 @@ def _order(r: dict[str, Any]) -> tuple[int, int, int]:
     return at(SIZES, r["size"]), at(MODELS, r["model"]), at(MESHERS, r["mesher"])
 
 
+def _legend() -> str:
+    """The module docstring's ``Rows`` section as a Markdown list."""
+    body = (__doc__ or "").split("Rows\n----\n", 1)[-1].split("\nWrites ", 1)[0]
+    items: list[str] = []
+    for line in body.strip().splitlines():
+        if not line.strip():
+            continue
+        text = line.strip().replace("``", "`")
+        if line.startswith(" "):
+            items[-1] += " " + text
+        else:
+            items.append(f"- **{text}**:")
+    return "\n".join(items)
+
+
 def write_report(rows: list[dict[str, Any]], commands: list[str], started: str, mach: str, vers: str) -> None:
     rows = sorted(rows, key=_order)
     text = f"""# Peers side by side
@@ -542,6 +558,10 @@ HXT runs on {HXT_THREADS} threads; TetGen, Delaunay and the rest on one.
 The three goals of issue 10, measured as repeated alternating pairs on a quiet machine, are in
 [`benchmarks/results/goals.md`](benchmarks/results/goals.md) (`benchmarks/tetgen_overhead.py`,
 `benchmarks/gmsh_overhead.py`, `benchmarks/optimize_finest.py`).
+
+## What each row is
+
+{_legend()}
 
 ## Ratios (same run)
 
@@ -638,7 +658,9 @@ def main(argv: list[str] | None = None) -> int:
     cache = json.loads(cal_path.read_text()) if cal_path.exists() else {}
     started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     mach, vers = machine(), versions()
-    command = "python benchmarks/peers.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python benchmarks/peers.py " + " ".join(
+        shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:])
+    )
     rows: list[dict[str, Any]] = []
     commands = [command]
     res_path = RESULTS
