@@ -15,6 +15,7 @@ end in
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
 import multiprocessing as mp
 import os
@@ -169,6 +170,8 @@ CASES: dict[str, Case] = {
 VOLUME_RTOL = {"pytetwild": 2e-2}
 #: faster settings where the default run is slow (the battery is about failures, not quality)
 BACKEND_OPTIONS = {"pytetwild": {"edge_length_fac": 0.2, "optimize": False}}
+#: variants run as backends of their own: name -> (backend, options)
+VARIANTS = {"gmsh+triangle": ("gmsh", {"surface": "triangle"})}
 #: seconds a backend gets (the `timeout` option) and the child process altogether
 BACKEND_TIMEOUT = 60.0
 CHILD_DEADLINE = 150.0
@@ -184,7 +187,13 @@ def _child(case: str, backend: str, tmp: str, conn, env: dict[str, str], check: 
     try:
         c = CASES[case]
         plc = c.build(Path(tmp))
-        mesh = tp.tetrahedralize(plc, backend=backend, timeout=timeout, check=check, **BACKEND_OPTIONS.get(backend, {}))
+        name, opts = VARIANTS.get(backend, (backend, {}))
+        opts = {**BACKEND_OPTIONS.get(backend, {}), **opts}
+        if opts.get("surface") == "triangle":  # Triangle's surface needs a size: a tenth of the diagonal
+            pts = np.asarray(getattr(plc, "points", np.zeros((0, 3))), float)
+            diag = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) if len(pts) else 0.0
+            opts["mesh_size"] = diag / 10 if np.isfinite(diag) and diag > 0 else 1.0
+        mesh = tp.tetrahedralize(plc, backend=name, timeout=timeout, check=check, **opts)
         out = {"kind": "mesh", "volume": mesh.volume(), "n_tets": mesh.n_tets}
         try:
             mesh.validate()
@@ -299,6 +308,8 @@ def judge(case: str, backend: str, out: dict) -> tuple[bool, str]:
 
 # ---------------------------------------------------------------------------- the tests
 BACKENDS = tp.backends.available()
+if "gmsh" in BACKENDS and importlib.util.find_spec("triangle") is not None:
+    BACKENDS = [*BACKENDS, "gmsh+triangle"]
 PAIRS = [(c, b) for c in CASES for b in BACKENDS]
 
 
