@@ -156,3 +156,19 @@ def test_one_marker_on_two_shells_gives_two_surface_loops():
     assert m.info["n_surface_entities"] == 2
     assert m.volume() == pytest.approx(56.0, rel=1e-12)
     assert m.marker_areas() == {1: pytest.approx(96.0 + 24.0, rel=1e-12)}
+
+
+def test_region_volume_bounds_size_the_surfaces_they_touch():
+    """No global size: each region's bound sizes its cells and the surfaces around them (the finer side wins)."""
+    plc = nested_boxes(hole=False, regions=True, inner_max_volume=0.002, outer_max_volume=0.5)
+    m = tp.tetrahedralize(plc, backend="gmsh", surface="triangle", algorithm="delaunay", num_threads=1)
+    m.validate()
+    v = m.signed_volumes()
+    inner, outer = np.median(v[m.tet_regions == 2]), np.median(v[m.tet_regions == 1])
+    assert 0.5 * 0.002 < inner < 2 * 0.002
+    assert outer > 2 * inner
+    # the inner box's faces (between the regions) are at the inner size, the outer box's much coarser
+    f = m.points[m.faces]
+    area = 0.5 * np.linalg.norm(np.cross(f[:, 1] - f[:, 0], f[:, 2] - f[:, 0]), axis=1)
+    assert np.median(area[m.face_markers == 1]) > 4 * np.median(area[m.face_markers == 2])
+    assert m.region_volumes() == {1: pytest.approx(56.0, rel=1e-12), 2: pytest.approx(8.0, rel=1e-12)}
