@@ -129,6 +129,16 @@ def test_gmsh_triangle_surface_on_a_paper_model():
     m = tp.tetrahedralize(plc, backend="gmsh", surface="triangle", mesh_size=float(np.linalg.norm(hi - lo)) / 30)
     m.validate()
     assert m.info["seconds_surface"] > 0 and m.info["options"]["surface"] == "triangle"
+    # every boundary / interface face lies on an input facet, with that facet's marker
+    from tetpipe.backends.pytetwild import TriangleLocator
+
+    tris, tri_facet = triangulate_plc(plc)
+    diag = float(np.linalg.norm(hi - lo))
+    loc = TriangleLocator(plc.points, tris)
+    d_v, _, _ = loc.query(m.points[m.faces].reshape(-1, 3))
+    d_c, tri, _ = loc.query(m.points[m.faces].mean(axis=1))
+    assert d_v.max() <= 1e-12 * diag and d_c.max() <= 1e-12 * diag
+    assert np.array_equal(plc.facet_markers[tri_facet[tri]], m.face_markers)
     want = asm.region_volumes()
     got = m.region_volumes()
     assert sorted(got) == sorted(want)
