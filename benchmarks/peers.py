@@ -595,9 +595,19 @@ def coverage(rows: list[dict[str, Any]]) -> str:
         f"{len(ok)} of {len(want)} rows measured, {len(failed)} failed (in the table), {len(missing)} not run:",
         "",
     ]
+    sizes = list(SIZES)
+
+    def why(mo: str, si: str, me: str) -> str:
+        """A smaller size of the same row that did not finish: the reason it was not tried."""
+        for smaller in reversed(sizes[: sizes.index(si)]):
+            r = have.get((mo, smaller, me))
+            if r is not None and "error" in r:
+                return f"{mo} (its {smaller} row failed)"
+        return mo
+
     by: dict[tuple[str, str], list[str]] = {}
     for mo, si, me in missing:
-        by.setdefault((si, me), []).append(mo)
+        by.setdefault((si, me), []).append(why(mo, si, me))
     lines += [f"- {si}, {me}: {', '.join(mos)}" for (si, me), mos in by.items()]
     if failed:
         lines += ["", "Failed:", ""]
