@@ -456,7 +456,7 @@ KILL_SCRIPT = textwrap.dedent(
     out = {out!r}
     tp.tetrahedralize(box(), max_volume=0.05).save(out)   # the previous result
     print("saved", flush=True)
-    mesh = tp.tetrahedralize(box(), backend={backend!r}, max_volume=1e-8, timeout={timeout!r})
+    mesh = tp.tetrahedralize(box(), backend={backend!r}, max_volume=1e-8, timeout={timeout!r}, **{options!r})
     mesh.save(out)  # never reached
     """
 )
@@ -475,7 +475,8 @@ def test_killed_meshing_leaves_no_temp_files_processes_or_damage(tmp_path, backe
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     out = tmp_path / "result.vtu"
-    script = KILL_SCRIPT.format(tests=str(Path(__file__).parent), out=str(out), backend=backend,
+    name, options = VARIANTS.get(backend, (backend, {}))
+    script = KILL_SCRIPT.format(tests=str(Path(__file__).parent), out=str(out), backend=name, options=options,
                                 timeout=2.0 if how == "timeout" else 600.0)
     env = dict(os.environ, TMPDIR=str(tmp))
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
