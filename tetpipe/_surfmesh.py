@@ -40,8 +40,9 @@ __all__ = ["remesh_groups", "AREA_FACTOR"]
 AREA_FACTOR = 1.6
 
 
-def _segments(tris: IntArray, group: IntArray) -> tuple[IntArray, IntArray, IntArray, np.ndarray]:
-    """Unique edges, the edge of each triangle side, the triangle of each side, and which edges are segments."""
+def _segments(tris: IntArray, group: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray, np.ndarray]:
+    """Unique edges, the edge of each triangle side, the triangle of each side, the triangles on each
+    edge, and which edges are segments."""
     t = len(tris)
     sides = np.sort(tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     edges, inv = np.unique(sides, axis=0, return_inverse=True)
@@ -53,7 +54,7 @@ def _segments(tris: IntArray, group: IntArray) -> tuple[IntArray, IntArray, IntA
     np.minimum.at(gmin, inv, group[owner])
     np.maximum.at(gmax, inv, group[owner])
     is_seg = (count != 2) | (gmin != gmax)
-    return edges, inv, owner, is_seg
+    return edges, inv, owner, count, is_seg
 
 
 def remesh_groups(
@@ -91,7 +92,7 @@ def remesh_groups(
     tris = np.asarray(tris, np.int64)
     group = np.asarray(group, np.int64)
     n_groups = len(group_size)
-    edges, inv, owner, is_seg = _segments(tris, group)
+    edges, inv, owner, count, is_seg = _segments(tris, group)
     seg_ids = np.flatnonzero(is_seg)
     # the size of a segment: the smallest of the groups it bounds
     esize = np.full(len(edges), np.inf)
@@ -171,7 +172,7 @@ def remesh_groups(
     new_pts = np.concatenate(all_pts)
     new_tris = np.concatenate(out_tris) if out_tris else np.zeros((0, 3), np.int64)
     new_group = np.concatenate(out_group) if out_group else np.zeros(0, np.int64)
-    _check_conforming(new_tris, new_group, pu, pv, np.bincount(inv, minlength=len(edges))[seg_ids][piece_seg])
+    _check_conforming(new_tris, new_group, pu, pv, count[seg_ids][piece_seg])
     return new_pts, new_tris, new_group
 
 

@@ -238,8 +238,10 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
     cell_size = np.asarray(arrays["cell_size"], np.float64)  # <= 0: none
     cell_attr = np.asarray(arrays["cell_attr"], np.int64)
     n_surf = len(surf_marker)
+    # surface="triangle": tetpipe makes the final surface; Gmsh meshes no curve and no surface
+    own_surface = options["surface"] == "triangle"
     t_surf = 0.0
-    if options["surface"] == "triangle":
+    if own_surface:
         from .._surfmesh import remesh_groups
 
         ts0 = time.perf_counter()
@@ -256,11 +258,12 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         model = f"tetpipe-{id(arrays)}"
         gmsh.model.add(model)
         gmsh.model.setCurrent(model)
-        # the final surface needs no curves or points: Gmsh meshes no curve and no surface,
-        # and its groups need not be planar: one entity per marker, cells and shells
-        skip_topology = options["surface"] == "triangle"
-        if skip_topology:
-            _, ent_of = np.unique(np.asarray(arrays["surf_key"], np.int64), axis=0, return_inverse=True)
+        # a final surface needs no curves or points, and its groups need not be planar: one
+        # entity per marker, cells and shells (`rep`: the first group of each entity)
+        if own_surface:
+            _, rep, ent_of = np.unique(
+                np.asarray(arrays["surf_key"], np.int64), axis=0, return_index=True, return_inverse=True
+            )
             ent_of = ent_of.reshape(-1)
         else:
             ent_of = np.arange(n_surf)
@@ -276,15 +279,13 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
             ts = tris[order[starts[s] : starts[s + 1]]]
             gmsh.model.mesh.addElementsByType(s + 1, 2, [], (ts + 1).ravel())
         tt = time.perf_counter()
-        if not skip_topology:
+        if not own_surface:
             gmsh.model.mesh.createTopology()
         t_topo = time.perf_counter() - tt
         # createTopology may split a surface (pieces joined only at a vertex): map every
         # surface entity back to its group through one of its triangles
         ent_group: dict[int, int] = {}
-        if skip_topology:
-            rep = np.zeros(n_ent, np.int64)
-            rep[ent_of[::-1]] = np.arange(n_surf)[::-1]
+        if own_surface:
             ent_group = {e + 1: int(rep[e]) for e in range(n_ent)}  # a group of each entity: its marker
         else:
             tags, firsts = [], []
@@ -298,7 +299,7 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         if options["surface"] == "remesh":
             gmsh.model.mesh.createGeometry()
         group_ents: dict[int, list[int]] = {}
-        if skip_topology:
+        if own_surface:
             group_ents = {g: [int(ent_of[g]) + 1] for g in range(n_surf)}
         else:
             for tag, g in ent_group.items():
