@@ -85,11 +85,12 @@ def test_tetpipe_gmsh(benchmark, cube, algorithm):
 
 @pytest.mark.skipif(not gb.available(), reason="gmsh is not installed")
 def test_gmsh_triangle_surface_vs_gmsh_hxt_alone(benchmark):
-    """The fastest path (HXT with tetpipe's Triangle surface) against Gmsh HXT alone on the
-    c-magnet, ~230k tets each, alternated in one run; the ratio of medians in extra_info
-    (the 2.75M motor figure is ``benchmarks/gmsh_overhead.py``)."""
+    """The fastest path (HXT with tetpipe's Triangle surface, isolated and in process) against
+    Gmsh HXT alone on the c-magnet, ~230k tets each, alternated in one run; the ratios of medians
+    in extra_info (the 2.75M motor figure is ``benchmarks/gmsh_overhead.py``)."""
     pytest.importorskip("triangle")
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # peers.py (--import-mode=importlib)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # peers.py, gmsh_overhead.py (--import-mode=importlib)
+    from gmsh_overhead import triangle_size_for
     from peers import _gmsh_arrays
 
     from tetpipe.backends import _isolate
@@ -98,15 +99,19 @@ def test_gmsh_triangle_surface_vs_gmsh_hxt_alone(benchmark):
     arrays, options = _gmsh_arrays(plc, 0.15, "hxt", 2)
     kw = dict(backend="gmsh", algorithm="hxt", num_threads=2, surface="triangle", check=False)
     n_ref = len(_isolate.run_kernel("tetpipe.backends.gmsh:_kernel", arrays, options)[0]["tets"])
-    size = 0.15 * 0.88  # Triangle's surface is coarser than Gmsh's at one size: fit the count
-    size *= (tp.tetrahedralize(plc, mesh_size=size, **kw).n_tets / n_ref) ** (1 / 3)
+    fit_kw = {k: v for k, v in kw.items() if k != "surface"}
+    size = triangle_size_for(plc, n_ref, 0.15 * 0.88, fit_kw)
     mine: list[tuple[float, int]] = []
+    in_process: list[float] = []
     gmsh_alone: list[tuple[float, int]] = []
 
     def run() -> None:
         t0 = time.perf_counter()
         n = tp.tetrahedralize(plc, mesh_size=size, **kw).n_tets
         mine.append((time.perf_counter() - t0, n))
+        t0 = time.perf_counter()
+        tp.tetrahedralize(plc, mesh_size=size, isolate=False, **kw)
+        in_process.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         n = len(_isolate.run_kernel("tetpipe.backends.gmsh:_kernel", arrays, options)[0]["tets"])
         gmsh_alone.append((time.perf_counter() - t0, n))
@@ -119,5 +124,6 @@ def test_gmsh_triangle_surface_vs_gmsh_hxt_alone(benchmark):
         n_tets_gmsh=gmsh_alone[-1][1],
         ratio_to_gmsh_hxt=med_mine / med_ref,
         ratio_per_tet=(med_mine / mine[-1][1]) / (med_ref / gmsh_alone[-1][1]),
+        ratio_in_process_to_gmsh_hxt=statistics.median(in_process) / med_ref,
     )
     assert abs(mine[-1][1] / gmsh_alone[-1][1] - 1) < 0.1  # comparable counts, or the ratio means nothing

@@ -28,6 +28,18 @@ import tetpipe as tp
 from tetpipe.backends import _isolate
 
 
+def triangle_size_for(plc: tp.PLC, n_ref: int, size: float, kw: dict, tries: int = 3, tol: float = 0.03) -> float:
+    """The mesh size at which ``surface="triangle"`` gives `n_ref` tets (within `tol`), from the guess `size`
+    (untimed runs, in process; Triangle's surface is coarser than Gmsh's at one size)."""
+    for _ in range(tries):
+        n = tp.tetrahedralize(plc, isolate=False, surface="triangle", mesh_size=size, **kw).n_tets
+        print(f"  fit: surface='triangle' at {size:.5f}: {n:,} tets (Gmsh alone {n_ref:,})", flush=True)
+        if abs(n / n_ref - 1) < tol:
+            break
+        size *= (n / n_ref) ** (1 / 3)
+    return size
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="pm-motor")
@@ -43,13 +55,7 @@ def main() -> None:
     # untimed: Gmsh alone's count, and the Triangle surface's size that gives it
     out, _ = _isolate.run_kernel("tetpipe.backends.gmsh:_kernel", arrays, options)
     n_ref = len(out["tets"])
-    tri_size = args.size * 0.73
-    for _ in range(3):
-        n_tri = tp.tetrahedralize(plc, isolate=False, surface="triangle", mesh_size=tri_size, **kw).n_tets
-        print(f"  fit: surface='triangle' at {tri_size:.5f}: {n_tri:,} tets (Gmsh alone {n_ref:,})", flush=True)
-        if abs(n_tri / n_ref - 1) < 0.03:
-            break
-        tri_size *= (n_tri / n_ref) ** (1 / 3)
+    tri_size = triangle_size_for(plc, n_ref, args.size * 0.73, kw)
     calls = {
         "tetpipe gmsh": dict(isolate=True, mesh_size=args.size),
         "tetpipe gmsh (in process)": dict(isolate=False, mesh_size=args.size),
@@ -63,18 +69,15 @@ def main() -> None:
             t0 = time.perf_counter()
             if name == "Gmsh HXT alone":
                 out, _ = _isolate.run_kernel("tetpipe.backends.gmsh:_kernel", arrays, options)
-                n = len(out["tets"])
                 dt = time.perf_counter() - t0
-                if name not in quality:
-                    q = tp.quality.measure(tp.TetMesh(points=out["points"], tets=out["tets"]).oriented()).summary()
-                    quality[name] = f"{q['min_dihedral']:.2f} / {q['max_dihedral']:.2f}"
+                mesh = tp.TetMesh(points=out["points"], tets=out["tets"]).oriented()
             else:
                 mesh = tp.tetrahedralize(plc, **calls[name], **kw)
-                n = mesh.n_tets
                 dt = time.perf_counter() - t0
-                if name not in quality:
-                    q = tp.quality.measure(mesh).summary()
-                    quality[name] = f"{q['min_dihedral']:.2f} / {q['max_dihedral']:.2f}"
+            n = mesh.n_tets
+            if name not in quality:  # the first run's
+                q = tp.quality.measure(mesh).summary()
+                quality[name] = f"{q['min_dihedral']:.2f} / {q['max_dihedral']:.2f}"
             rows[name].append((dt, n))
             print(f"  {name:<44} {rows[name][-1][0]:7.2f} s  {n:,} tets", flush=True)
             out = mesh = None  # type: ignore[assignment]
