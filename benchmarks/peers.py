@@ -321,7 +321,10 @@ def _spawn(spec: dict[str, Any], timeout: float | None = None) -> dict[str, Any]
         try:
             out, err = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
-            below = _descendants(proc.pid)  # before the kill: orphans lose their parent link
+            sys.path.insert(0, str(ROOT / "tests"))
+            from _procs import descendants
+
+            below = descendants(proc.pid)  # before the kill: orphans lose their parent link
             os.killpg(proc.pid, signal.SIGKILL)
             for pid in below:  # tetpipe's isolated workers run in sessions of their own
                 try:
@@ -334,29 +337,6 @@ def _spawn(spec: dict[str, Any], timeout: float | None = None) -> dict[str, Any]
     if proc.returncode != 0 or not line:
         return {**spec, "error": (err or out)[-600:]}
     return json.loads(line[-1])
-
-
-def _descendants(pid: int) -> list[int]:
-    """Every live process below `pid`, from ``/proc`` (empty where there is no ``/proc``)."""
-    children: dict[int, list[int]] = {}
-    try:
-        names = os.listdir("/proc")
-    except OSError:
-        return []
-    for d in names:
-        if d.isdigit():
-            try:
-                with open(f"/proc/{d}/stat") as f:
-                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
-            except (OSError, ValueError, IndexError):
-                continue
-            children.setdefault(ppid, []).append(int(d))
-    out, todo = [], [pid]
-    while todo:
-        for c in children.get(todo.pop(), []):
-            out.append(c)
-            todo.append(c)
-    return out
 
 
 def _guess(model: str, mesher: str, target: int) -> float:

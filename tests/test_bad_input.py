@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _procs import descendants
 from _shapes import BOX_QUADS, box, box_points
 
 import tetpipe as tp
@@ -426,27 +427,6 @@ def test_validation_of_a_million_triangles_is_vectorized():
 
 
 # ---------------------------------------------------------------------------- kill mid-way
-def _descendants(pid: int) -> list[int]:
-    """Live descendant process ids of `pid` (from /proc), zombies excluded."""
-    kids: dict[int, list[int]] = {}
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            with open(f"/proc/{d}/stat") as fh:
-                fields = fh.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != "Z":
-            kids.setdefault(int(fields[1]), []).append(int(d))
-    out, stack = [], [pid]
-    while stack:
-        for k in kids.get(stack.pop(), []):
-            out.append(k)
-            stack.append(k)
-    return out
-
-
 KILL_SCRIPT = textwrap.dedent(
     """
     import sys, time
@@ -487,16 +467,16 @@ def test_killed_meshing_leaves_no_temp_files_processes_or_damage(tmp_path, backe
         if how == "ctrl-c":
             # wait until the backend is working (a process below the script), then press Ctrl-C
             t0 = time.monotonic()
-            while not _descendants(proc.pid) and time.monotonic() - t0 < 30:
+            while not descendants(proc.pid) and time.monotonic() - t0 < 30:
                 time.sleep(0.05)
             time.sleep(0.5)
-            assert _descendants(proc.pid), "the backend never started a process to interrupt"
-        seen = {(p, _start(p)) for p in _descendants(proc.pid)}  # (pid, start time) of every process below
+            assert descendants(proc.pid), "the backend never started a process to interrupt"
+        seen = {(p, _start(p)) for p in descendants(proc.pid)}  # (pid, start time) of every process below
         if how == "ctrl-c":
             os.kill(proc.pid, signal.SIGINT)
         t0 = time.monotonic()
         while proc.poll() is None and time.monotonic() - t0 < 60:
-            seen |= {(p, _start(p)) for p in _descendants(proc.pid)}
+            seen |= {(p, _start(p)) for p in descendants(proc.pid)}
             time.sleep(0.05)
         rc = proc.wait(5)
         err = proc.stderr.read().decode()
