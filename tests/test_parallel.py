@@ -213,7 +213,10 @@ def test_refine_and_capacitor_studies_on_a_client(client):
     # with three levels that is exactly the serial schedule (level 2 is aimed from level 1 there too)
     auto_s = refine_study("cube", levels=3, target_tets=20_000, progress=False)
     auto_d = refine_study("cube", levels=3, target_tets=20_000, client=client, progress=False)
-    assert [lv.max_volume for lv in auto_d.levels] == pytest.approx([lv.max_volume for lv in auto_s.levels], rel=1e-12)
+    # the raw level has no bound (None) on both sides; pytest >= 9.2 refuses None inside approx
+    vd, vs = ([lv.max_volume for lv in r.levels] for r in (auto_d, auto_s))
+    assert [v is None for v in vd] == [v is None for v in vs]
+    assert [v for v in vd if v is not None] == pytest.approx([v for v in vs if v is not None], rel=1e-12)
     assert [lv.n_tets for lv in auto_d.levels] == [lv.n_tets for lv in auto_s.levels]
     assert auto_d.fine_quality.dihedral_angles is not None  # kept like the serial path's
 

@@ -20,12 +20,13 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-from manifold3d import CrossSection, FillRule
+from manifold3d import CrossSection
 from manifold3d import triangulate as _triangulate
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from ._manifold import even_odd, offset
 from ._typing import FloatArray, IntArray
 from .errors import GeometryError
 
@@ -343,7 +344,7 @@ def overlay_bucket(
     regions = []
     for g in members:
         cont = [uv[np.searchsorted(ids, lp)] for lp in loops[g]]
-        regions.append(CrossSection(cont, FillRule.EvenOdd))
+        regions.append(even_odd(cont))
     pieces: list[tuple[CrossSection, frozenset[int]]] = []
     for gi, reg in zip(members, regions):
         rest = reg
@@ -408,7 +409,7 @@ def _negligible(cs: CrossSection, width: float) -> bool:
     """True if the region is empty or thinner than about `width` everywhere."""
     if cs.is_empty() or cs.area() <= 0:
         return True
-    return cs.offset(-2.0 * width, circular_segments=4).is_empty()
+    return offset(cs, -2.0 * width, 4).is_empty()
 
 
 def _lift(

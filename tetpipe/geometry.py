@@ -32,9 +32,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from manifold3d import CrossSection, Error, FillRule, Manifold, Mesh64
+from manifold3d import CrossSection, Error, Manifold, Mesh64
 
 from . import _plcbuild as _pb
+from ._manifold import even_odd
 from ._typing import ArrayLike, FloatArray, IntArray
 from .errors import GeometryError
 from .poly import PLC
@@ -853,7 +854,7 @@ def pm_motor(
         k_next = (s + 1) * sp + sp // 2
         bore.append(_arc_pts(stator_inner, kc + 1, k_next - 2, n))
     bore_pts = np.concatenate(bore)
-    stator = CrossSection([_arc_pts(stator_outer, 0, n - 1, n), bore_pts[::-1]], FillRule.EvenOdd)
+    stator = even_odd([_arc_pts(stator_outer, 0, n - 1, n), bore_pts[::-1]])
     solid_rotor = CrossSection.batch_boolean([rotor, shaft, *mags], _union_op())
     air = disc(stator_inner) - solid_rotor
     L = length
