@@ -17,7 +17,7 @@ say() { echo "setup: $*" >&2; }
 
 # --- the Python -------------------------------------------------------------------
 command -v "$PY" >/dev/null 2>&1 || { say "no Python found as '$PY'; install Python 3.11 (3.12 and 3.13 work without Blender) and run again, or set PY=/path/to/python3.11"; exit 1; }
-ver=$("$PY" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+ver=$("$PY" -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null) || { say "'$PY' is on PATH but does not run (a pyenv shim of a version not selected?); set PY=/path/to/python3.11"; exit 1; }
 case "$ver" in
   3.11) ;;
   3.12|3.13) say "Python $ver: supported, but Blender's bpy wheel exists for 3.11 only, so tetpipe.blender and its tests are skipped (PY=python3.11 for them)" ;;
@@ -63,4 +63,4 @@ UV=("$VENV/bin/uv" pip)
 "${UV[@]}" sync -q --python "$VENV/bin/python" --require-hashes "$LOCK"
 "${UV[@]}" install -q --python "$VENV/bin/python" --no-deps --no-build-isolation -e .
 "$VENV/bin/python" -c 'import tetpipe' || { say "tetpipe does not import in $VENV"; exit 1; }
-say "ready: $VENV ($("$VENV/bin/python" -c 'import sys; print(sys.version.split()[0])')), $(grep -c '^[a-z]' "$LOCK") locked packages; .venv/bin/tetpipe --help"
+say "ready: $VENV ($("$VENV/bin/python" -c 'import sys; print(sys.version.split()[0])')), $(grep -c '^[a-z]' "$LOCK") locked packages; try $VENV/bin/tetpipe --help"

@@ -15,7 +15,6 @@ from manifold3d import CrossSection
 
 from ._typing import FloatArray
 
-
 _V4 = hasattr(CrossSection, "even_odd")
 
 
