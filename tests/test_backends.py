@@ -13,6 +13,7 @@ import pytest
 from _shapes import box, nested_boxes, two_boxes
 
 import tetpipe as tp
+from tetpipe._kernels import locate, shells
 from tetpipe.backends import pytetwild as ptw
 from tetpipe.errors import BackendError, BackendTimeout, OptionError
 
@@ -146,7 +147,7 @@ def test_closest_points_on_triangles_all_voronoi_regions():
     x = np.array([[0.2, 0.2, 1], [-1, -1, 0], [2, -1, 0], [-1, 2, 0], [0.5, -1, 0], [-1, 0.5, 0], [1, 1, 3]])
     want = np.array([[0.2, 0.2, 0], [0, 0, 0], [1, 0, 0], [0, 1, 0], [0.5, 0, 0], [0, 0.5, 0], [0.5, 0.5, 0]])
     n = len(x)
-    got = ptw.closest_points_on_triangles(x, np.tile(a, (n, 1)), np.tile(b, (n, 1)), np.tile(c, (n, 1)))
+    got = locate.closest_points_on_triangles(x, np.tile(a, (n, 1)), np.tile(b, (n, 1)), np.tile(c, (n, 1)))
     np.testing.assert_allclose(got, want, atol=1e-15)
 
 
@@ -155,13 +156,13 @@ def test_triangle_locator_is_exact_against_brute_force():
 
     plc = two_boxes(-1, -1)
     tris, _ = triangulate_plc(plc)
-    loc = ptw.TriangleLocator(plc.points, tris, max_samples=5000)
+    loc = locate.TriangleLocator(plc.points, tris, max_samples=5000)
     x = np.random.default_rng(1).uniform(-0.5, 2.5, (400, 3))
     d, _, _ = loc.query(x)
     n, t = len(x), len(tris)
     xr = np.repeat(x, t, axis=0)
     tv = np.tile(tris, (n, 1))
-    cp = ptw.closest_points_on_triangles(xr, *(plc.points[tv[:, i]] for i in range(3)))
+    cp = locate.closest_points_on_triangles(xr, *(plc.points[tv[:, i]] for i in range(3)))
     brute = np.linalg.norm(cp - xr, axis=1).reshape(n, t).min(axis=1)
     np.testing.assert_allclose(d, brute, rtol=0, atol=1e-14)
 
@@ -171,10 +172,10 @@ def test_shells_and_winding_signatures_identify_cells():
 
     plc = nested_boxes(hole=False, regions=False)
     tris, _ = triangulate_plc(plc)
-    side_shell, n = ptw.surface_shells(plc.points, tris)
+    side_shell, n = shells.surface_shells(plc.points, tris)
     assert n == 4  # outside of the outer box, shell region, both sides of the inner box
     x = np.array([[-1.0, 2, 2], [0.5, 0.5, 0.5], [2.0, 2, 2], [3.5, 3.5, 0.5]])
-    sig = ptw.winding_signatures(x, plc.points, tris, side_shell, n)
+    sig = shells.winding_signatures(x, plc.points, tris, side_shell, n)
     assert not np.any(sig[0])  # outside: every winding number 0
     assert np.array_equal(sig[1], sig[3])  # two points of the shell region
     assert len({tuple(s) for s in sig[:3]}) == 3

@@ -11,7 +11,7 @@ from _shapes import box, nested_boxes, two_boxes
 import tetpipe as tp
 from tetpipe._triangulate import triangulate_plc
 from tetpipe.backends import gmsh as gb
-from tetpipe.backends.pytetwild import TriangleLocator
+from tetpipe._kernels.locate import TriangleLocator
 from tetpipe.errors import BackendError, OptionError
 
 pytestmark = pytest.mark.skipif(not gb.available(), reason="gmsh is not installed")

@@ -395,7 +395,9 @@ def test_apply_on_two_regions_keeps_interface_valid():
 def test_ear_clip_never_makes_flat_triangles():
     # a triangle with points on every side: any fan from a corner would make flat triangles
     xy = np.array([[0, 0], [1, 0], [2, 0], [1.5, 0.5], [1, 1], [0.5, 0.5]], float)
-    t = R._ear_clip(xy)
+    from tetpipe._kernels.polygons import ear_clip
+
+    t = ear_clip(xy)
     assert len(t) == 4
     a, b, c = xy[t[:, 0]], xy[t[:, 1]], xy[t[:, 2]]
     area = 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))

@@ -130,7 +130,7 @@ def test_gmsh_triangle_surface_on_a_paper_model():
     m.validate()
     assert m.info["seconds_surface"] > 0 and m.info["options"]["surface"] == "triangle"
     # every boundary / interface face lies on an input facet, with that facet's marker
-    from tetpipe.backends.pytetwild import TriangleLocator
+    from tetpipe._kernels.locate import TriangleLocator
 
     tris, tri_facet = triangulate_plc(plc)
     diag = float(np.linalg.norm(hi - lo))

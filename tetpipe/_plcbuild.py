@@ -26,6 +26,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from ._kernels import locate
+from ._kernels.polygons import plane_basis
 from ._manifold import even_odd, offset
 from ._typing import FloatArray, IntArray
 from .errors import GeometryError
@@ -56,16 +58,6 @@ def merge_vertices(points: FloatArray, tol: float) -> tuple[FloatArray, IntArray
     first = np.full(labels.max() + 1, n, np.int64)
     np.minimum.at(first, labels, np.arange(n))
     return points[first], labels.astype(np.int64)
-
-
-def _frame(normal: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Two unit vectors spanning the plane with unit `normal`."""
-    k = int(np.argmin(np.abs(normal)))
-    axis = np.zeros(3)
-    axis[k] = 1.0
-    e1 = np.cross(normal, axis)
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(normal, e1)
 
 
 def coplanar_groups(
@@ -190,7 +182,7 @@ def group_loops(points: FloatArray, tris: IntArray, group: IntArray, normals: Fl
     for e in amb:  # vertex visited twice by the outline: take the sharpest turn (simple loops)
         cand = order[lo[e] : hi[e]]
         nm = normals[g[e]]
-        e1, e2 = _frame(nm)
+        e1, e2 = plane_basis(nm)
         d0 = points[u[e]] - points[v[e]]
         a0 = np.arctan2(d0 @ e2, d0 @ e1)
         dc = points[v[cand]] - points[v[e]]
@@ -282,7 +274,7 @@ def loops_to_facet_holes(points: FloatArray, loops: list[IntArray], normal: Floa
     """Facet-hole points (3D) for the clockwise (hole) loops of a planar facet."""
     if len(loops) < 2:
         return []
-    e1, e2 = _frame(normal)
+    e1, e2 = plane_basis(normal)
     out = []
     for lp in loops:
         q = points[lp]
@@ -326,7 +318,7 @@ def overlay_bucket(
 ) -> list[Facet]:
     """Overlay the coplanar groups `members` of several parts; return the pieces as facets."""
     nrm = normals[members[0]]
-    e1, e2 = _frame(nrm)
+    e1, e2 = plane_basis(nrm)
     o = origins[members[0]]
     s = _SCALE2D / scale
     ids = np.unique(np.concatenate([np.concatenate(loops[g]) for g in members]))
@@ -509,72 +501,11 @@ def split_edges(points: FloatArray, loops: list[IntArray], tol: float) -> list[I
 
 
 def seed_inside(points: FloatArray, tris: IntArray, n_try: int = 16) -> FloatArray:
-    """A point strictly inside the closed outward-oriented surface (robust for non-convex solids).
-
-    Shoots a ray inward from the centroids of the largest triangles; the midpoint
-    between the start and the first surface hit lies inside.  The candidate with
-    the widest such chord is returned, after a parity check along another ray.
-    """
-    a, b, c = points[tris[:, 0]], points[tris[:, 1]], points[tris[:, 2]]
-    cr = np.cross(b - a, c - a)
-    area2 = np.linalg.norm(cr, axis=1)
-    cand = np.argsort(-area2)[:n_try]
-    best, best_len = None, -1.0
-    for ti in cand:
-        n = cr[ti] / area2[ti]
-        o = (a[ti] + b[ti] + c[ti]) / 3.0
-        t = _ray_hits(o, -n, a, b, c)
-        t = t[t > 1e-9 * np.sqrt(area2[ti])]
-        if len(t) == 0:
-            continue
-        tmin = float(t.min())
-        if tmin > best_len:
-            p = o - n * (0.5 * tmin)
-            if _inside_parity(p, a, b, c):
-                best, best_len = p, tmin
+    """A point strictly inside the closed outward-oriented surface (see :func:`tetpipe._kernels.locate.seed_inside`)."""
+    best = locate.seed_inside(points[tris], n_try=n_try)
     if best is None:
         raise GeometryError("cannot find a point inside the part (is the surface closed and outward oriented?)")
     return best
-
-
-def ray_triangle_params(
-    o: FloatArray, d: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray]:
-    """Moller-Trumbore for the ray ``o + t d`` against triangles (a, b, c), all (k, 3).
-
-    Returns per triangle the ray parameter `t`, the barycentric `u`, `v` of the
-    crossing of the triangle's plane, and `ok` (the ray is not parallel to it);
-    each caller decides what counts as a hit.
-    """
-    e1, e2 = b - a, c - a
-    p = np.cross(d, e2)
-    det = np.einsum("ij,ij->i", e1, p)
-    ok = np.abs(det) > 1e-300
-    inv = np.zeros_like(det)
-    inv[ok] = 1.0 / det[ok]
-    s = o - a
-    u = np.einsum("ij,ij->i", s, p) * inv
-    q = np.cross(s, e1)
-    v = (q @ d) * inv
-    t = np.einsum("ij,ij->i", e2, q) * inv
-    return t, u, v, ok
-
-
-def _ray_hits(o: FloatArray, d: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -> FloatArray:
-    """Ray parameters of all hits of ray o + t d with triangles (a, b, c), edges included."""
-    t, u, v, ok = ray_triangle_params(o, d, a, b, c)
-    eps = 1e-12
-    hit = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps)
-    return t[hit]
-
-
-def _inside_parity(p: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -> bool:
-    """Odd crossing count along an irrational direction (no hit exactly on an edge expected)."""
-    d = np.array([0.5773502691896258, 0.6324555320336759, 0.5163977794943222])
-    d /= np.linalg.norm(d)
-    t, u, v, ok = ray_triangle_params(p, d, a, b, c)
-    hit = ok & (u > 0) & (v > 0) & (u + v < 1) & (t > 0)
-    return bool(np.count_nonzero(hit) % 2 == 1)
 
 
 def drop_collinear(points: FloatArray, loops: list[IntArray], tol: float) -> list[IntArray]:

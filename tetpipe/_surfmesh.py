@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._triangulate import plane_basis
+from ._kernels.polygons import plane_basis
 from ._typing import FloatArray, IntArray
 from .errors import BackendError
 

@@ -17,62 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._kernels.polygons import plane_basis, point_in_polygon, polygon_normals, signed_area_2d
 from ._typing import FloatArray, IntArray
 from .poly import PLC
 
-__all__ = ["triangulate_plc", "polygon_normals", "plane_basis"]
-
-
-def polygon_normals(points: FloatArray, pv: IntArray, po: IntArray) -> FloatArray:
-    """Newell normals (length = 2 x area) of the CSR polygons ``pv``/``po``.
-
-    Parameters
-    ----------
-    points : (n, 3) float64
-    pv : (s,) int64
-        Concatenated polygon vertices.
-    po : (p + 1,) int64
-        Polygon offsets.
-
-    Returns
-    -------
-    (p, 3) float64
-        Zero for polygons with fewer than 3 vertices.
-    """
-    sizes = np.diff(po)
-    out = np.zeros((len(sizes), 3))
-    if len(pv) == 0:
-        return out
-    nxt = np.arange(len(pv)) + 1
-    last = po[1:] - 1
-    nz = sizes > 0
-    nxt[last[nz]] = po[:-1][nz]
-    # shift to the polygon's first vertex for round-off (Newell is translation invariant)
-    poly_of = np.repeat(np.arange(len(sizes)), sizes)
-    origin = points[pv[po[:-1][nz]]]
-    base = np.zeros((len(sizes), 3))
-    base[nz] = origin
-    a = points[pv] - base[poly_of]
-    b = points[pv[nxt]] - base[poly_of]
-    cr = np.cross(a, b)
-    for k in range(3):
-        out[:, k] = np.bincount(poly_of, cr[:, k], minlength=len(sizes))
-    out[sizes < 3] = 0.0
-    return out
-
-
-def plane_basis(normal: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Two unit vectors ``u, v`` with ``(u, v, n)`` right-handed, for (k, 3) or (3,) normals."""
-    n = np.asarray(normal, dtype=np.float64)
-    single = n.ndim == 1
-    n = np.atleast_2d(n)
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    nn = np.divide(n, length, out=np.tile([0.0, 0.0, 1.0], (len(n), 1)), where=length > 0)
-    helper = np.where(np.abs(nn[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    u = np.cross(helper, nn)
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    v = np.cross(nn, u)
-    return (u[0], v[0]) if single else (u, v)
+__all__ = ["triangulate_plc"]
 
 
 def _fan_convex(points: FloatArray, rows: IntArray, normals: FloatArray, straight_tol: float) -> np.ndarray:
@@ -85,28 +34,12 @@ def _fan_convex(points: FloatArray, rows: IntArray, normals: FloatArray, straigh
     return np.all(turn > straight_tol * scale, axis=1)
 
 
-def _point_in_polygon(pt: FloatArray, poly: FloatArray) -> bool:
-    """Even-odd test of a 2-D point against a 2-D polygon (k, 2)."""
-    x, y = pt
-    a = poly
-    b = np.roll(poly, -1, axis=0)
-    cond = (a[:, 1] > y) != (b[:, 1] > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xs = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
-    return bool(np.count_nonzero(cond & (x < xs)) % 2)
-
-
 def _triangulate_2d(loops: list[FloatArray]) -> np.ndarray:
     import manifold3d
 
     if not loops:
         return np.zeros((0, 3), np.int64)
     return np.asarray(manifold3d.triangulate([np.ascontiguousarray(lp) for lp in loops]), dtype=np.int64).reshape(-1, 3)
-
-
-def _signed_area_2d(xy: FloatArray) -> float:
-    x, y = xy[:, 0], xy[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
 def _triangulate_facet(plc: PLC, f: int, normals: FloatArray) -> tuple[list[np.ndarray], list[int]]:
@@ -122,7 +55,7 @@ def _triangulate_facet(plc: PLC, f: int, normals: FloatArray) -> tuple[list[np.n
     u, v = plane_basis(n)
     ids = [plc.polygon(p) for p in polys]
     xy = [np.stack([plc.points[i] @ u, plc.points[i] @ v], axis=1) for i in ids]
-    areas = np.array([_signed_area_2d(c) for c in xy])
+    areas = np.array([signed_area_2d(c) for c in xy])
     keep = np.abs(areas) > 0
     # a point strictly inside each polygon: centroid of its largest triangle
     inner = []
@@ -146,7 +79,7 @@ def _triangulate_facet(plc: PLC, f: int, normals: FloatArray) -> tuple[list[np.n
             continue
         best = -1
         for j in range(m):
-            if j != i and keep[j] and abs(areas[j]) > abs(areas[i]) and _point_in_polygon(inner[i], xy[j]):
+            if j != i and keep[j] and abs(areas[j]) > abs(areas[i]) and point_in_polygon(inner[i], xy[j]):
                 if best < 0 or abs(areas[j]) < abs(areas[best]):
                     best = j
         parent[i] = best
@@ -160,7 +93,7 @@ def _triangulate_facet(plc: PLC, f: int, normals: FloatArray) -> tuple[list[np.n
         children = [j for j in range(m) if parent[j] == i]
         is_hole = False
         for h in hole_xy:
-            if _point_in_polygon(h, xy[i]) and not any(_point_in_polygon(h, xy[j]) for j in children):
+            if point_in_polygon(h, xy[i]) and not any(point_in_polygon(h, xy[j]) for j in children):
                 is_hole = True
                 break
         if is_hole:

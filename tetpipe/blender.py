@@ -66,6 +66,9 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from ._kernels import locate
+from ._kernels.arrays import ranges
+from ._kernels.polygons import next_in_polygon
 from ._typing import FloatArray, Int32Array, IntArray
 from .errors import GeometryError, OpenSurfaceError, OptionError
 from .poly import PLC, write_poly
@@ -241,6 +244,7 @@ class BlendObject:
 
     @property
     def n_polygons(self) -> int:
+        """Number of polygons of the object's mesh."""
         return len(self.polygon_offsets) - 1
 
     @property
@@ -380,11 +384,11 @@ class BlendScene:
             sub = np.concatenate([np.full(len(kp), -1), tt])
             order = np.lexsort((sub, key))
             piece_sizes = np.concatenate([sz[kp], np.full(len(tt), 3)])[order]
-            kept_rows = pv[_ranges(po[kp], sz[kp])]
+            kept_rows = pv[ranges(po[kp], sz[kp])]
             starts = np.concatenate([[0], np.cumsum(sz[kp])])
             piece_start = np.concatenate([starts[:-1], starts[-1] + 3 * np.arange(len(tt))])[order]
             flat = np.concatenate([kept_rows, tris[tt].reshape(-1)])
-            pvs.append(flat[_ranges(piece_start, piece_sizes)] + off)
+            pvs.append(flat[ranges(piece_start, piece_sizes)] + off)
             sizes.append(piece_sizes)
             marks.append(o.polygon_markers[key[order]])
             pts.append(o.points)
@@ -414,24 +418,6 @@ class BlendScene:
 
 
 # ---------------------------------------------------------------------------- kernels
-def _ranges(starts: IntArray, sizes: IntArray) -> IntArray:
-    """Concatenated ``arange(s, s + k)`` for each (s, k), vectorized."""
-    sizes = np.asarray(sizes, np.int64)
-    tot = int(sizes.sum())
-    if tot == 0:
-        return np.zeros(0, np.int64)
-    first = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    return np.repeat(np.asarray(starts, np.int64) - first, sizes) + np.arange(tot)
-
-
-def _next_in_polygon(po: IntArray) -> IntArray:
-    """For each position of a flat polygon list, the position of the next vertex (cyclic)."""
-    sz = np.diff(po)
-    nxt = np.arange(po[-1]) + 1
-    nxt[po[1:][sz > 0] - 1] = po[:-1][sz > 0]
-    return nxt
-
-
 def _planar(points: FloatArray, pv: IntArray, po: IntArray) -> np.ndarray:
     """(p,) bool: polygon vertices within PLANAR_TOL x diagonal of the Newell plane."""
     n = len(po) - 1
@@ -440,7 +426,7 @@ def _planar(points: FloatArray, pv: IntArray, po: IntArray) -> np.ndarray:
     sz = np.diff(po)
     diag = float(np.linalg.norm(np.ptp(points, axis=0))) if len(points) else 0.0
     a = points[pv]
-    b = points[pv[_next_in_polygon(po)]]
+    b = points[pv[next_in_polygon(po)]]
     # Newell's normal: sum over edges of (a - b) x (a + b), per polygon
     cr = np.cross(a - b, a + b)
     start = po[:-1]
@@ -463,7 +449,7 @@ def _check_closed(name: str, points: FloatArray, pv: IntArray, po: IntArray) -> 
     if len(po) < 2:
         raise GeometryError(f"Blender object {name!r} has no faces (a solid needs a closed surface)")
     u = pv
-    v = pv[_next_in_polygon(po)]
+    v = pv[next_in_polygon(po)]
     lo, hi = np.minimum(u, v), np.maximum(u, v)
     m = int(max(points.shape[0], pv.max() + 1))
     key = lo * m + hi
@@ -499,57 +485,18 @@ def _check_closed(name: str, points: FloatArray, pv: IntArray, po: IntArray) -> 
         )
 
 
-def _ray_hits(o: FloatArray, d: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -> FloatArray:
-    """Parameters t > 0 of the hits of the ray ``o + t d`` with triangles (a, b, c) (Moller-Trumbore)."""
-    from ._plcbuild import ray_triangle_params
-
-    t, uu, vv, ok = ray_triangle_params(o, d, a, b, c)
-    hit = ok & (uu >= 0) & (vv >= 0) & (uu + vv <= 1) & (t > 0)
-    return t[hit]
-
-
-def _winding(p: FloatArray, a: FloatArray, b: FloatArray, c: FloatArray) -> float:
-    """Generalized winding number of point `p` (Van Oosterom & Strackee 1983 solid angles)."""
-    x, y, z = a - p, b - p, c - p
-    lx, ly, lz = (np.linalg.norm(w, axis=1) for w in (x, y, z))
-    num = np.einsum("ij,ij->i", x, np.cross(y, z))
-    den = lx * ly * lz + np.einsum("ij,ij->i", x, y) * lz + np.einsum("ij,ij->i", y, z) * lx + np.einsum("ij,ij->i", z, x) * ly
-    return float(np.arctan2(num, den).sum() / (2.0 * np.pi))
-
-
 def _seeds(objects: Sequence[BlendObject], n_try: int = 16) -> list[FloatArray]:
     """A point strictly inside each object and outside every other one.
 
-    From the centroids of an object's largest triangles a ray goes inward; the
-    midpoint between the start and the first hit with ANY object's surface lies
-    in the cell just behind that triangle, which is the object's own (so a seed
-    never lands in a nested object).  The widest such chord wins, after a
-    winding-number check.
+    The inward ray from an object's largest triangles stops at the first hit
+    with ANY object's surface, so a seed never lands in a nested object
+    (:func:`tetpipe._kernels.locate.seed_inside` with the others as obstacles).
     """
     tri_all = [o.points[o.triangles] for o in objects]
-    A = np.concatenate([t[:, 0] for t in tri_all])
-    B = np.concatenate([t[:, 1] for t in tri_all])
-    C = np.concatenate([t[:, 2] for t in tri_all])
     out = []
-    for o, t in zip(objects, tri_all):
-        a, b, c = t[:, 0], t[:, 1], t[:, 2]
-        cr = np.cross(b - a, c - a)
-        area2 = np.linalg.norm(cr, axis=1)
-        best, best_len = None, -1.0
-        for ti in np.argsort(-area2)[:n_try]:
-            if area2[ti] <= 0:
-                continue
-            nrm = cr[ti] / area2[ti]
-            start = (a[ti] + b[ti] + c[ti]) / 3.0
-            hits = _ray_hits(start, -nrm, A, B, C)
-            hits = hits[hits > 1e-9 * math.sqrt(area2[ti])]
-            if len(hits) == 0:
-                continue
-            tmin = float(hits.min())
-            if tmin > best_len:
-                p = start - nrm * (0.5 * tmin)
-                if _winding(p, a, b, c) > 0.5:
-                    best, best_len = p, tmin
+    for k, (o, t) in enumerate(zip(objects, tri_all)):
+        others = [x for j, x in enumerate(tri_all) if j != k]
+        best = locate.seed_inside(t, np.concatenate(others) if others else None, n_try=n_try)
         if best is None:
             raise GeometryError(f"Blender object {o.name!r}: no point inside it found (is it closed and outward oriented?)")
         out.append(best)
@@ -622,7 +569,7 @@ def _read_object(ob: Any, depsgraph: Any) -> dict[str, Any]:
     finally:
         ev.to_mesh_clear()
     po = np.concatenate([[0], np.cumsum(lt)])
-    pv = lv[_ranges(ls, lt)]
+    pv = lv[ranges(ls, lt)]
     tris = tv.reshape(-1, 3)
     M = np.array([list(r) for r in ob.matrix_world], dtype=np.float64)
     L = M[:3, :3]

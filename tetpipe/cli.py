@@ -178,6 +178,7 @@ def _summary_lines(s: dict[str, Any]) -> list[str]:
 
 # ---------------------------------------------------------------------------- commands
 def cmd_models(args: argparse.Namespace, out: _Out) -> int:
+    """``tetpipe models``: list the built-in models."""
     models = _models()
     for name, factory in models.items():
         sig = inspect.signature(factory)
@@ -199,6 +200,7 @@ def cmd_models(args: argparse.Namespace, out: _Out) -> int:
 
 
 def cmd_mesh(args: argparse.Namespace, out: _Out) -> int:
+    """``tetpipe mesh``: tetrahedralize a model or file and print its quality."""
     from . import poly, quality
     from .backends import tetrahedralize
 
@@ -241,6 +243,7 @@ def cmd_mesh(args: argparse.Namespace, out: _Out) -> int:
 
 
 def cmd_check(args: argparse.Namespace, out: _Out) -> int:
+    """``tetpipe check``: check a model, PLC or mesh against the recommendations."""
     from . import quality, recommendations
 
     name, obj = load_source(args.source, allow_mesh=True)
@@ -265,6 +268,7 @@ def cmd_check(args: argparse.Namespace, out: _Out) -> int:
 
 
 def cmd_study(args: argparse.Namespace, out: _Out) -> int:
+    """``tetpipe study``: the successive-refinement study of a model."""
     from .study import PAPER, refine_study
 
     name, plc = load_source(args.source)
@@ -284,6 +288,7 @@ def cmd_study(args: argparse.Namespace, out: _Out) -> int:
 
 
 def cmd_capacitor(args: argparse.Namespace, out: _Out) -> int:
+    """``tetpipe capacitor``: the paper's capacitor study."""
     from . import study
 
     fn = getattr(study, "capacitor_study", None)
@@ -298,6 +303,7 @@ def cmd_capacitor(args: argparse.Namespace, out: _Out) -> int:
 
 
 def cmd_crosscheck(args: argparse.Namespace, out: _Out) -> int:
+    """``tetpipe crosscheck``: mesh with every available backend and compare."""
     from .backends import available
     from .compare import crosscheck
 
@@ -309,6 +315,7 @@ def cmd_crosscheck(args: argparse.Namespace, out: _Out) -> int:
 
 
 def cmd_convert(args: argparse.Namespace, out: _Out) -> int:
+    """``tetpipe convert``: convert between PLC and mesh formats."""
     from . import formats, poly
     from .backends import tetrahedralize
 
@@ -338,6 +345,7 @@ def cmd_convert(args: argparse.Namespace, out: _Out) -> int:
 
 
 def cmd_demo(args: argparse.Namespace, out: _Out) -> int:
+    """``tetpipe demo``: the paper's pipeline end to end, as a report."""
     from .demo import run_demo
 
     size = "tiny" if args.tiny else ("quick" if args.quick else "full")

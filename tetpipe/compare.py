@@ -91,8 +91,8 @@ class ExactInput:
 
 def exact_input(plc: PLC) -> ExactInput:
     """The exact volumes, areas and boundary of `plc` (its cells, as the backends should mesh them)."""
+    from ._kernels.shells import surface_shells, winding_signatures
     from ._triangulate import triangulate_plc
-    from .backends.pytetwild import surface_shells, winding_signatures
 
     tris, tri_facet = triangulate_plc(plc)
     P = plc.points
@@ -167,7 +167,7 @@ def exact_input(plc: PLC) -> ExactInput:
 # ============================================================================ measuring a mesh
 def _boundary_faces_listed(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray]:
     """The mesh's listed faces that are boundary or interface faces, and their markers."""
-    from .mesh import _rows_in
+    from ._kernels.arrays import rows_in as _rows_in
 
     bf, _ = mesh.boundary_faces(interfaces=True)
     if len(mesh.faces) == 0:
@@ -195,7 +195,7 @@ def hausdorff(
     a_to_b, b_to_a : float
         Largest distance from a sample of one surface to the other surface.
     """
-    from .backends.pytetwild import TriangleLocator
+    from ._kernels.locate import TriangleLocator
 
     la = TriangleLocator(points_a, tris_a, max_samples=max_samples)
     lb = TriangleLocator(points_b, tris_b, max_samples=max_samples)
@@ -231,9 +231,11 @@ class BackendResult:
 
     @property
     def passed(self) -> bool:
+        """True when this backend met every check."""
         return self.ok and not self.failures
 
     def to_dict(self) -> dict[str, Any]:
+        """A JSON-friendly dict of this result."""
         d = {k: v for k, v in self.__dict__.items() if k != "mesh"}
         d["passed"] = self.passed
         return d
@@ -326,6 +328,7 @@ class CrossCheck:
 
     @property
     def failures(self) -> list[str]:
+        """The results that did not pass."""
         out = [f"input: {p}" for p in self.exact.problems]
         for name, r in self.results.items():
             if not r.ok:
@@ -343,6 +346,7 @@ class CrossCheck:
         return out
 
     def to_dict(self) -> dict[str, Any]:
+        """A JSON-friendly dict of the whole cross-check."""
         return {
             "name": self.name,
             "exact": {

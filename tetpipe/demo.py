@@ -138,10 +138,6 @@ def _png(path: Path) -> bytes:
     return Path(path).read_bytes()
 
 
-def _fmt_s(x: float | None) -> str:
-    return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.2f}"
-
-
 def _plain(x: Any) -> Any:
     """JSON-friendly copy (numpy scalars to Python, inf/nan to strings)."""
     if isinstance(x, dict):

@@ -35,6 +35,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
+from ._kernels.tets import TET_EDGES, TRI_EDGES
 from ._typing import ArrayLike, FloatArray, IntArray
 from .errors import OptionError, SolverError
 from .mesh import TetMesh
@@ -52,10 +53,7 @@ SolverName = Literal["auto", "direct", "cg"]
 #: "auto" uses the sparse direct solver up to this many unknowns, AMG-CG above.
 DIRECT_MAX_DOFS = 2_000
 
-#: local edges of a tet (vertex pairs); P2 dof 4 + e sits at the midpoint of edge e.
-TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]], dtype=np.int64)
-#: local edges of a triangle face
-TRI_EDGES = np.array([[0, 1], [1, 2], [0, 2]], dtype=np.int64)
+# P2 dof 4 + e sits at the midpoint of local edge e (order of _kernels.tets.TET_EDGES).
 #: our local P2 dof order -> VTK_QUADRATIC_TETRA order (edges 01, 12, 02, 03, 13, 23)
 _VTK_TETRA10 = np.array([0, 1, 2, 3, 4, 7, 5, 6, 8, 9], dtype=np.int64)
 
@@ -886,32 +884,12 @@ class LaplaceSolution:
         -------
         matplotlib.axes.Axes
         """
-        import matplotlib.pyplot as plt
-        from matplotlib.tri import Triangulation
+        from . import plot
 
-        sec = self.section(origin, normal)
-        if ax is None:
-            _, ax = plt.subplots(figsize=(5, 4))
-        if len(sec.polygons) == 0:
-            raise SolverError("the plane does not cut the mesh")
-        gd = self.values[self.dirichlet_mask]
-        lo = float(gd.min()) if vmin is None else float(vmin)
-        hi = float(gd.max()) if vmax is None else float(vmax)
-        if hi <= lo:
-            hi = lo + 1.0
-        tri = Triangulation(sec.uv[:, 0], sec.uv[:, 1], sec.triangles())
-        lv = np.linspace(lo, hi, int(levels) + 1) if np.ndim(levels) == 0 else np.asarray(levels)
-        cs = ax.tricontourf(tri, sec.values, levels=lv, cmap=cmap, vmin=lo, vmax=hi, extend="both")
-        if lines is not None:
-            ll = np.linspace(lo, hi, int(lines) + 2)[1:-1] if np.ndim(lines) == 0 else np.asarray(lines)
-            ax.tricontour(tri, sec.values, levels=ll, colors="k", linewidths=0.6)
-        if edges:
-            ax.triplot(tri, color="0.5", linewidth=0.2)
-        if colorbar:
-            ax.figure.colorbar(cs, ax=ax, label="potential")
-        ax.set_aspect("equal")
-        ax.set_title(f"{sec.n_tets} tets cross or touch the plane")
-        return ax
+        return plot.section_contours(
+            self, origin, normal, ax, levels=levels, lines=lines, vmin=vmin, vmax=vmax, cmap=cmap,
+            colorbar=colorbar, edges=edges,
+        )
 
     # ------------------------------------------------------------------ output
     def save(self, path: str | Path) -> Path:

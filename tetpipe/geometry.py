@@ -604,11 +604,6 @@ def register_model(name: str) -> Callable[[ModelFactory], ModelFactory]:
     return deco
 
 
-def _circle(r: float, n: int, phase: float = 0.0, center: tuple[float, float] = (0.0, 0.0)) -> FloatArray:
-    t = phase + 2 * np.pi * np.arange(n) / n
-    return np.c_[center[0] + r * np.cos(t), center[1] + r * np.sin(t)]
-
-
 def _rounded_rect(x0: float, y0: float, x1: float, y1: float, r: float, n_arc: int) -> FloatArray:
     """(k, 2) counter-clockwise outline of a rectangle with corner radius `r` (n_arc segments per corner)."""
     if r <= 0:
@@ -647,25 +642,6 @@ def _ring_mesh(circles: Sequence[FloatArray], ids: Sequence[int]) -> tuple[Float
     pts = np.concatenate(circles)
     t = np.concatenate([_band(b * n, ((b + 1) % 4) * n, n, ids[b] > ids[(b + 1) % 4]) for b in range(4)])
     t = t.astype(np.int64)
-    p = pts[t]
-    if np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() < 0:
-        t = t[:, ::-1]
-    return pts, t
-
-
-def _tube_mesh(c0: FloatArray, c1: FloatArray, ids: Sequence[int]) -> tuple[FloatArray, IntArray]:
-    """Closed solid between two circles (each (n, 3)): one band (see :func:`_ring_mesh`) and two fan caps."""
-    n = len(c0)
-    pts = np.concatenate([c0, c1, c0.mean(0, keepdims=True), c1.mean(0, keepdims=True)])
-    j = np.arange(n)
-    a0, a1, b0, b1 = j, (j + 1) % n, n + j, n + (j + 1) % n
-    t = np.concatenate(
-        [
-            _band(0, n, n, ids[0] > ids[1]),
-            np.stack([np.full(n, 2 * n), a1, a0], 1),
-            np.stack([np.full(n, 2 * n + 1), b0, b1], 1),
-        ]
-    ).astype(np.int64)
     p = pts[t]
     if np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() < 0:
         t = t[:, ::-1]

@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._kernels.arrays import rows_in as _rows_in
+from ._kernels.tets import TET_FACES
 from ._typing import FloatArray, Int32Array, IntArray
 from .errors import MeshError
 
@@ -17,11 +19,6 @@ if TYPE_CHECKING:  # pragma: no cover
     import pyvista
 
 __all__ = ["TetMesh", "signed_volumes", "boundary_faces"]
-
-#: the 4 faces of a tet (local vertex ids), each oriented outward for a positively
-#: oriented tet (signed volume > 0).
-TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]], dtype=np.int64)
-
 
 class Handover:
     """An array handed to :class:`TetMesh` without its defensive copy.
@@ -151,10 +148,12 @@ class TetMesh:
     # ------------------------------------------------------------------ basics
     @property
     def n_points(self) -> int:
+        """Number of points."""
         return len(self.points)
 
     @property
     def n_tets(self) -> int:
+        """Number of tetrahedra."""
         return len(self.tets)
 
     @property
@@ -446,24 +445,6 @@ class TetMesh:
             f"TetMesh(points={self.n_points}, tets={self.n_tets}, regions={self.regions.tolist()}, "
             f"faces={len(self.faces)}, markers={self.markers.tolist()})"
         )
-
-
-def _rows_in(a: IntArray, b: IntArray) -> np.ndarray:
-    """(len(a),) bool: which rows of `a` (sorted int rows of width 3) occur in `b`."""
-    if len(b) == 0 or len(a) == 0:
-        return np.zeros(len(a), bool)
-    hi = int(max(a.max(), b.max())) + 1
-    if hi < 2_000_000:  # the packed key fits in int63
-        ka = (a[:, 0] * hi + a[:, 1]) * hi + a[:, 2]
-        kb = (b[:, 0] * hi + b[:, 1]) * hi + b[:, 2]
-    else:
-        dt = np.dtype([("a", np.int64), ("b", np.int64), ("c", np.int64)])
-        ka = np.ascontiguousarray(a, dtype=np.int64).view(dt).reshape(-1)
-        kb = np.ascontiguousarray(b, dtype=np.int64).view(dt).reshape(-1)
-    kb = np.unique(kb)
-    pos = np.searchsorted(kb, ka)
-    pos[pos == len(kb)] = 0
-    return kb[pos] == ka
 
 
 def _in_notebook() -> bool:

@@ -199,7 +199,7 @@ def boundary_changes(before: TetMesh, after: TetMesh) -> dict[str, Any]:
         the same marker, relative to the bounding-box diagonal), ``max_area_change``
         (largest relative change of a marker's area).
     """
-    from .backends.pytetwild import TriangleLocator
+    from ._kernels.locate import TriangleLocator
 
     k0, k1 = boundary_key(before), boundary_key(after)
     same_tris = k0[0].shape == k1[0].shape and np.array_equal(k0[0], k1[0]) and np.array_equal(k0[1], k1[1])

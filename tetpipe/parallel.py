@@ -637,10 +637,12 @@ class SweepResult:
 
     @property
     def n_ok(self) -> int:
+        """Number of cases that succeeded."""
         return len(self.rows)
 
     @property
     def n_failed(self) -> int:
+        """Number of cases that failed."""
         return len(self.failures)
 
     @property

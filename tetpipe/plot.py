@@ -11,6 +11,8 @@ pyplot state or backend is touched.
   smallest and largest angle marked (Fig. 28).
 - :func:`meshing_time`: meshing time against number of tets on log-log axes,
   with a fitted power law t = a n^b (Fig. 23).
+- :func:`section_contours`: a Laplace solution's potential on a plane cut.
+- :func:`capacitor_sections`: the capacitor study's sections side by side (Fig. 31).
 """
 
 from __future__ import annotations
@@ -24,14 +26,19 @@ import numpy as np
 
 from ._io import atomic_path
 from ._typing import ArrayLike, FloatArray
-from .errors import OptionError
+from .errors import OptionError, SolverError
 from .quality import ASPECT_BINS, DIHEDRAL_BINS, Quality
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-__all__ = ["aspect_histograms", "dihedral_histograms", "meshing_time", "fit_power_law"]
+    from .fem import LaplaceSolution
+    from .study import CapacitorStudy
+
+__all__ = [
+    "aspect_histograms", "dihedral_histograms", "meshing_time", "fit_power_law", "section_contours", "capacitor_sections",
+]
 
 QualityLike = Quality | ArrayLike
 
@@ -99,9 +106,9 @@ def _interval_labels(edges: FloatArray) -> list[str]:
 
 
 def _bin_counts(values: FloatArray, edges: FloatArray) -> np.ndarray:
-    from .quality import _count
+    from ._kernels.arrays import bin_counts
 
-    return _count(values, edges)
+    return bin_counts(values, edges)
 
 
 def _category_x(value: float, edges: FloatArray) -> float:
@@ -369,4 +376,83 @@ def meshing_time(
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(handles=handles, fontsize=8, loc="upper left")
     ax.set_title(title or "Meshing time vs number of tetrahedra, fitted power law $t = a\\,n^b$")
+    return _save(fig, path)
+
+
+# ------------------------------------------------------------------ potential on a plane
+def section_contours(
+    solution: LaplaceSolution,
+    origin: ArrayLike,
+    normal: ArrayLike,
+    ax: Axes | None = None,
+    *,
+    levels: int | ArrayLike = 20,
+    lines: int | ArrayLike | None = 10,
+    vmin: float | None = None,
+    vmax: float | None = None,
+    cmap: str = "viridis",
+    colorbar: bool = True,
+    edges: bool = False,
+) -> Axes:
+    """Filled contours of a Laplace solution's potential on a plane cut (see :meth:`LaplaceSolution.plot_section`).
+
+    Without `ax` a new pyplot figure is made (the user's backend, never switched).
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.tri import Triangulation
+
+    sec = solution.section(origin, normal)
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 4))
+    if len(sec.polygons) == 0:
+        raise SolverError("the plane does not cut the mesh")
+    gd = solution.values[solution.dirichlet_mask]
+    lo = float(gd.min()) if vmin is None else float(vmin)
+    hi = float(gd.max()) if vmax is None else float(vmax)
+    if hi <= lo:
+        hi = lo + 1.0
+    tri = Triangulation(sec.uv[:, 0], sec.uv[:, 1], sec.triangles())
+    lv = np.linspace(lo, hi, int(levels) + 1) if np.ndim(levels) == 0 else np.asarray(levels)
+    cs = ax.tricontourf(tri, sec.values, levels=lv, cmap=cmap, vmin=lo, vmax=hi, extend="both")
+    if lines is not None:
+        ll = np.linspace(lo, hi, int(lines) + 2)[1:-1] if np.ndim(lines) == 0 else np.asarray(lines)
+        ax.tricontour(tri, sec.values, levels=ll, colors="k", linewidths=0.6)
+    if edges:
+        ax.triplot(tri, color="0.5", linewidth=0.2)
+    if colorbar:
+        ax.figure.colorbar(cs, ax=ax, label="potential")
+    ax.set_aspect("equal")
+    ax.set_title(f"{sec.n_tets} tets cross or touch the plane")
+    return ax
+
+
+def capacitor_sections(study: CapacitorStudy, path: str | os.PathLike[str], n_panels: int = 3) -> Path:
+    """The paper's Fig. 31: equipotentials on the section plane, one panel per kept level, same 0-V scale.
+
+    `study` is a :class:`~tetpipe.study.CapacitorStudy`; writes one PNG at `path`.
+    """
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from matplotlib.ticker import MaxNLocator
+    from matplotlib.tri import Triangulation
+
+    levels = [lv for lv in study.levels if lv.solution is not None][:n_panels]
+    if not levels:
+        raise OptionError("no level of this capacitor study kept its solution (keep_solutions=0)")
+    fig, axes = _new_figure(len(levels), width=5.0, height=3.4)
+    fig.set_size_inches(5.0 * len(levels) + 1.0, 3.4)
+    for ax, lv in zip(axes, levels):
+        sec = lv.solution.section((study.section_x, 0.0, 0.0), (1.0, 0.0, 0.0))
+        # y across, z up: the plates appear as horizontal bands, as in the paper's Fig. 31
+        tri = Triangulation(sec.points[:, 1], sec.points[:, 2], sec.triangles())
+        ax.tricontourf(tri, sec.values, levels=np.linspace(0, study.voltage, 36), cmap="jet", extend="both")
+        ax.tricontour(tri, sec.values, levels=np.linspace(0, study.voltage, 15)[1:-1], colors="k", linewidths=0.5)
+        ax.set_aspect("equal")
+        ax.set_title(f"{lv.n_tets:,} tets ({lv.n_section_tets:,} cross the plane)")
+        ax.set_xlabel("y (cm)")
+        ax.set_ylabel("z (cm)")
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+    sm = ScalarMappable(cmap="jet", norm=Normalize(0, study.voltage))
+    fig.colorbar(sm, ax=axes, label="electric potential (V)", shrink=0.85, pad=0.01)
+    fig.suptitle(f"Parallel-plate capacitor: potential on the plane x = {study.section_x:g} cm (plates end at x = 0.01 cm)")
     return _save(fig, path)

@@ -211,14 +211,17 @@ class PLC:
     # ------------------------------------------------------------------ views
     @property
     def n_points(self) -> int:
+        """Number of points."""
         return len(self.points)
 
     @property
     def n_facets(self) -> int:
+        """Number of facets."""
         return len(self.facet_offsets) - 1
 
     @property
     def n_polygons(self) -> int:
+        """Number of polygons over all facets."""
         return len(self.polygon_offsets) - 1
 
     @property

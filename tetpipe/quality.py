@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from ._kernels.arrays import bin_counts
+from ._kernels.tets import TET_EDGES
 from ._typing import ArrayLike, FloatArray, Int32Array, IntArray
 from .errors import MeshError, OptionError
 from .mesh import TetMesh
@@ -52,7 +54,7 @@ __all__ = [
 ]
 
 #: local vertex pairs of the six edges; the order of the columns of ``dihedral_angles``.
-EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]], dtype=np.int64)
+EDGES = TET_EDGES
 
 #: TetGen 1.5's ``-V`` dihedral angle histogram bins (degrees); note the single 80-110 bin.
 DIHEDRAL_BINS = np.array([0, 5, 10, 20, 30, 40, 50, 60, 70, 80, 110, 120, 130, 140, 150, 160, 170, 175, 180], float)
@@ -267,10 +269,12 @@ class Quality:
 
     @property
     def n_tets(self) -> int:
+        """Number of tetrahedra measured."""
         return len(self.volume)
 
     @property
     def n_points(self) -> int:
+        """Number of points of the measured mesh."""
         return self.mesh.n_points
 
     @property
@@ -332,7 +336,7 @@ class Quality:
         if bins is None:
             bins = DEFAULT_BINS[metric]
         edges = _edges(values, 10 if bins is None else bins)
-        return _count(values, edges), edges
+        return bin_counts(values, edges), edges
 
 
 def _edges(values: FloatArray, bins: ArrayLike | int) -> FloatArray:
@@ -351,20 +355,6 @@ def _edges(values: FloatArray, bins: ArrayLike | int) -> FloatArray:
     if np.any(np.isnan(edges)) or np.any(np.diff(edges) <= 0):
         raise OptionError("`bins` edges must increase strictly")
     return edges
-
-
-def _count(values: FloatArray, edges: FloatArray) -> IntArray:
-    k = len(edges) - 1
-    if k <= 64:
-        # one comparison pass per edge beats a binary search per value for few bins
-        below = np.array([np.count_nonzero(values < x) for x in edges], dtype=np.int64)
-        counts = np.diff(below)
-        counts[-1] += np.count_nonzero(values == edges[-1])  # last bin closed on the right, as np.histogram
-        return counts
-    idx = np.searchsorted(edges, values, side="right") - 1
-    idx[values == edges[-1]] = k - 1
-    ok = (idx >= 0) & (idx < k)
-    return np.bincount(idx[ok], minlength=k).astype(np.int64)
 
 
 def _summarize(q: Quality, mask: np.ndarray | None) -> dict[str, Any]:

@@ -55,7 +55,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ._triangulate import plane_basis, polygon_normals, triangulate_plc
+from ._kernels.arrays import ids_text, unit
+from ._kernels.polygons import ear_clip, plane_basis, polygon_cycle, polygon_normals
+from ._kernels.shells import winding_number
+from ._triangulate import _triangulate_2d, triangulate_plc
 from ._typing import FloatArray, IntArray
 from .errors import GeometryError
 from .poly import PLC
@@ -169,10 +172,12 @@ class Report:
 
     @property
     def errors(self) -> tuple[Finding, ...]:
+        """The findings of error severity."""
         return tuple(f for f in self.findings if f.severity == "error")
 
     @property
     def warnings(self) -> tuple[Finding, ...]:
+        """The findings of warning severity."""
         return tuple(f for f in self.findings if f.severity == "warning")
 
     @property
@@ -233,34 +238,6 @@ def _as_plc(obj: Any) -> PLC:
     raise GeometryError(f"expected a PLC or an object with .to_plc() (Part, Assembly), got {type(obj).__name__}")
 
 
-def _ids_text(ids: np.ndarray, n: int = 5) -> str:
-    ids = np.asarray(ids)
-    if ids.ndim == 2:
-        items = [f"({a}, {b})" for a, b in ids[:n].tolist()]
-    else:
-        items = [str(i) for i in ids[:n].tolist()]
-    more = f", ... ({len(ids)} in all)" if len(ids) > n else ""
-    return ", ".join(items) + more
-
-
-def _unit(v: FloatArray) -> FloatArray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
-
-
-def _polygon_cycle(po: IntArray) -> tuple[IntArray, IntArray, IntArray]:
-    """Next and previous index (within each polygon) of every entry of polygon_vertices, and its polygon."""
-    sizes = np.diff(po)
-    s = int(po[-1])
-    idx = np.arange(s)
-    poly = np.repeat(np.arange(len(sizes)), sizes)
-    start = po[:-1][poly]
-    size = sizes[poly]
-    nxt = start + (idx - start + 1) % np.maximum(size, 1)
-    prv = start + (idx - start - 1) % np.maximum(size, 1)
-    return nxt, prv, poly
-
-
 def corner_angles(plc: PLC) -> tuple[FloatArray, IntArray]:
     """Internal angle (degrees) at every polygon vertex, in its polygon's plane.
 
@@ -275,8 +252,8 @@ def corner_angles(plc: PLC) -> tuple[FloatArray, IntArray]:
         Polygon of each entry.
     """
     pv, po = plc.polygon_vertices, plc.polygon_offsets
-    nxt, prv, poly = _polygon_cycle(po)
-    normals = _unit(polygon_normals(plc.points, pv, po))
+    nxt, prv, poly = polygon_cycle(po)
+    normals = unit(polygon_normals(plc.points, pv, po))
     p = plc.points[pv]
     e1 = p - plc.points[pv[prv]]
     e2 = plc.points[pv[nxt]] - p
@@ -340,13 +317,13 @@ def _surface(plc: PLC) -> _Surface:
     edges = np.stack([ukey // n, ukey % n], axis=1)
     he_pos = he_a < he_b
     # radial order of the triangles around each edge
-    axis = _unit(pts[edges[:, 1]] - pts[edges[:, 0]])
+    axis = unit(pts[edges[:, 1]] - pts[edges[:, 0]])
     d = pts[he_c] - pts[edges[he_edge, 0]]
     ax = axis[he_edge]
     d -= np.einsum("ij,ij->i", d, ax)[:, None] * ax
     first = np.zeros(len(edges), np.int64)
     first[he_edge[::-1]] = np.arange(len(he_edge))[::-1]
-    r1 = _unit(d[first])
+    r1 = unit(d[first])
     r2 = np.cross(axis, r1)
     ang = np.arctan2(np.einsum("ij,ij->i", d, r2[he_edge]), np.einsum("ij,ij->i", d, r1[he_edge]))
     order = np.lexsort((ang, he_edge))
@@ -429,16 +406,7 @@ def _nested_components(S: _Surface) -> np.ndarray:
             continue
         tri = order[starts[d] : starts[d + 1]]
         for c in inside.tolist():
-            a, b, cc = (V[tri, k] - q[c] for k in range(3))
-            la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, cc))
-            num = np.einsum("ij,ij->i", a, np.cross(b, cc))
-            den = (
-                la * lb * lc
-                + np.einsum("ij,ij->i", a, b) * lc
-                + np.einsum("ij,ij->i", a, cc) * lb
-                + np.einsum("ij,ij->i", b, cc) * la
-            )
-            w = np.sum(sgn[tri] * 2.0 * np.arctan2(num, den)) / (4.0 * np.pi)
+            w = winding_number(q[c], V[tri, 0], V[tri, 1], V[tri, 2], weights=sgn[tri])
             nested[c] |= w > 0.5
     return nested
 
@@ -687,8 +655,8 @@ def _sharp_edges(
     t0, t1 = S.he_tri[h0], S.he_tri[h1]
     diff = S.tri_facet[t0] != S.tri_facet[t1]
     two, h0, h1, t0, t1 = two[diff], h0[diff], h1[diff], t0[diff], t1[diff]
-    n0 = _unit(S.normals[t0])
-    n1 = _unit(S.normals[t1])
+    n0 = unit(S.normals[t0])
+    n1 = unit(S.normals[t1])
     flip = S.he_pos[h0] == S.he_pos[h1]  # inconsistently oriented neighbours: compare like with like
     n1[flip] *= -1
     turn = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n0, n1), -1.0, 1.0)))
@@ -698,7 +666,7 @@ def _sharp_edges(
     P = plc.points
     vec = P[e[:, 1]] - P[e[:, 0]]
     L = np.linalg.norm(vec, axis=1)
-    ax = _unit(vec)
+    ax = unit(vec)
     width = np.minimum(
         _facet_widths(plc, S.tri_facet[t0], P[e[:, 0]], ax), _facet_widths(plc, S.tri_facet[t1], P[e[:, 0]], ax)
     )
@@ -793,7 +761,7 @@ def check(
                 "coincident-vertices",
                 "error",
                 pairs,
-                f"{len(pairs)} point pairs closer than {tol:.3g} ({coincident_tol:g} x diagonal): {_ids_text(pairs)}",
+                f"{len(pairs)} point pairs closer than {tol:.3g} ({coincident_tol:g} x diagonal): {ids_text(pairs)}",
                 "point-pair",
             )
         )
@@ -804,7 +772,7 @@ def check(
 
     # --- degenerate facets: no area, thinner than tol, or a polygon repeating a vertex
     pv, po = plc.polygon_vertices, plc.polygon_offsets
-    nxt, _, poly = _polygon_cycle(po)
+    nxt, _, poly = polygon_cycle(po)
     pfacet = plc.polygon_facets[poly]
     size_ok = np.diff(po)[poly] >= 3
     elen = np.linalg.norm(plc.points[pv[nxt]] - plc.points[pv], axis=1)
@@ -823,7 +791,7 @@ def check(
             why.append(f"{int(repeat.sum())} repeating a vertex")
         findings.append(
             Finding(
-                "degenerate-facet", "error", bad, f"{len(bad)} degenerate facets ({', '.join(why)}): {_ids_text(bad)}"
+                "degenerate-facet", "error", bad, f"{len(bad)} degenerate facets ({', '.join(why)}): {ids_text(bad)}"
             )
         )
 
@@ -835,7 +803,7 @@ def check(
                 "open-edge",
                 "error",
                 open_e,
-                f"{len(open_e)} edges belong to a single facet (the surface is not closed there): {_ids_text(open_e)}",
+                f"{len(open_e)} edges belong to a single facet (the surface is not closed there): {ids_text(open_e)}",
                 "edge",
             )
         )
@@ -863,7 +831,7 @@ def check(
                     "error",
                     e,
                     f"{len(bad_e)} edges where a volume touches itself from the inside (a fin or sheet into it, "
-                    f"not a region interface): {_ids_text(e)}",
+                    f"not a region interface): {ids_text(e)}",
                     "edge",
                     values=S.edge_count[bad_e].astype(np.float64),
                 )
@@ -876,7 +844,7 @@ def check(
                     "warning",
                     e,
                     f"{len(touch_e)} edges where two volumes meet only along the edge (non-manifold, "
-                    f"though TetGen meshes it): {_ids_text(e)}",
+                    f"though TetGen meshes it): {ids_text(e)}",
                     "edge",
                     values=S.edge_count[touch_e].astype(np.float64),
                 )
@@ -894,7 +862,7 @@ def check(
                     "dangling-facet",
                     "error",
                     df,
-                    f"{len(df)} facets bound no region (both sides face the outside): {_ids_text(df)}",
+                    f"{len(df)} facets bound no region (both sides face the outside): {ids_text(df)}",
                 )
             )
         # orientation is judged on top-level pieces only: a nested piece (an interface sphere,
@@ -916,7 +884,7 @@ def check(
                     "warning",
                     inv_f,
                     f"{int(inverted_comp.sum())} closed surfaces are wound inwards (enclosed volume by Eq. 1 is "
-                    f"{-vol:.6g} < 0); their {len(inv_f)} facets: {_ids_text(inv_f)}",
+                    f"{-vol:.6g} < 0); their {len(inv_f)} facets: {ids_text(inv_f)}",
                 )
             )
         mix_f = np.unique(S.tri_facet[minority])
@@ -926,7 +894,7 @@ def check(
                     "inconsistent-orientation",
                     "warning",
                     mix_f,
-                    f"{len(mix_f)} facets are wound against their neighbours on the boundary: {_ids_text(mix_f)}",
+                    f"{len(mix_f)} facets are wound against their neighbours on the boundary: {ids_text(mix_f)}",
                 )
             )
         volume = float(-S.shell_volume[S.outer_shell[~nested]].sum())
@@ -948,7 +916,7 @@ def check(
                     "self-intersection",
                     "error",
                     fp,
-                    f"{len(fp)} facet pairs intersect away from shared edges and vertices: {_ids_text(fp)}",
+                    f"{len(fp)} facet pairs intersect away from shared edges and vertices: {ids_text(fp)}",
                     "facet-pair",
                 )
             )
@@ -957,7 +925,7 @@ def check(
     if t:
         fn = np.zeros((nf, 3))
         np.add.at(fn, S.tri_facet, S.normals)
-        fn = _unit(fn)
+        fn = unit(fn)
         anchor = np.zeros((nf, 3))
         anchor[S.tri_facet[::-1]] = S.points[S.tris[::-1, 0]]
         dist = np.abs(np.einsum("ij,ij->i", S.points[pv] - anchor[pfacet], fn[pfacet]))
@@ -970,7 +938,7 @@ def check(
                     "non-planar-facet",
                     "warning",
                     np_f,
-                    f"{len(np_f)} facets have vertices off their plane by up to {fdist[np_f].max():.3g}: {_ids_text(np_f)}",
+                    f"{len(np_f)} facets have vertices off their plane by up to {fdist[np_f].max():.3g}: {ids_text(np_f)}",
                     values=fdist[np_f],
                 )
             )
@@ -992,7 +960,7 @@ def check(
                 "warning",
                 fac,
                 f"{len(fac)} facets have internal angles outside [{min_angle:g}, {max_angle:g}] degrees "
-                f"(from {lo_v:.3g} to {hi_v:.4g}; recommendation 1): {_ids_text(fac)}",
+                f"(from {lo_v:.3g} to {hi_v:.4g}; recommendation 1): {ids_text(fac)}",
                 values=worst[fac],
             )
         )
@@ -1007,7 +975,7 @@ def check(
                     "warning",
                     se,
                     f"{len(se)} edges turn by more than {sharp_angle:g} degrees (up to {turn.max():.4g}) yet are up to "
-                    f"{ratio.max():.3g} x longer than the facets beside them are wide (recommendation 2): {_ids_text(se)}",
+                    f"{ratio.max():.3g} x longer than the facets beside them are wide (recommendation 2): {ids_text(se)}",
                     "edge",
                     values=turn,
                 )
@@ -1037,6 +1005,7 @@ class ApplyLog:
     after: Report | None = None
 
     def add(self, rec: str, what: str) -> None:
+        """Record one change made by :func:`apply`."""
         self.steps.append((rec, what))
         log.info("%s: %s", rec, what)
 
@@ -1094,7 +1063,7 @@ def _insert_on_edges(plc: PLC, edges: IntArray, ins: IntArray, ins_offsets: IntA
         return plc
     n = plc.n_points
     pv, po = plc.polygon_vertices, plc.polygon_offsets
-    nxt, _, poly = _polygon_cycle(po)
+    nxt, _, poly = polygon_cycle(po)
     keys = _edge_keys(edges[:, 0], edges[:, 1], n)
     o = np.argsort(keys)
     ks = keys[o]
@@ -1161,7 +1130,7 @@ def _row_angles(points: FloatArray, rows: IntArray) -> FloatArray:
     nrm = np.zeros((len(rows), 3))
     for i in range(rows.shape[1]):
         nrm += np.cross(p[:, i], p[:, (i + 1) % rows.shape[1]])
-    nrm = _unit(nrm)
+    nrm = unit(nrm)
     turn = np.arctan2(np.einsum("qkj,qj->qk", np.cross(e1, e2), nrm), np.einsum("qkj,qkj->qk", e1, e2))
     return 180.0 - np.degrees(turn)
 
@@ -1174,7 +1143,7 @@ def _merge_pairs(plc: PLC, min_angle: float, max_angle: float, coplanar_tol: flo
     n = plc.n_points
     # how many polygon sides run along each edge, over the whole PLC
     pv = plc.polygon_vertices
-    nxt, _, poly = _polygon_cycle(plc.polygon_offsets)
+    nxt, _, poly = polygon_cycle(plc.polygon_offsets)
     allk = _edge_keys(pv, pv[nxt], n)[np.diff(plc.polygon_offsets)[poly] >= 3]
     uk, uc = np.unique(allk, return_counts=True)
     a, b, c = rows[:, 0], rows[:, 1], rows[:, 2]
@@ -1193,7 +1162,7 @@ def _merge_pairs(plc: PLC, min_angle: float, max_angle: float, coplanar_tol: flo
     h0, h1 = h0[sel], h1[sel]
     t0, t1 = ht[h0], ht[h1]
     P = plc.points
-    n0 = _unit(np.cross(P[b] - P[a], P[c] - P[a]))
+    n0 = unit(np.cross(P[b] - P[a], P[c] - P[a]))
     cosang = np.einsum("ij,ij->i", n0[t0], n0[t1])
     sinang = np.linalg.norm(np.cross(n0[t0], n0[t1]), axis=1)
     cop = (cosang > 0) & (sinang <= coplanar_tol)
@@ -1354,50 +1323,6 @@ def _subdivide_level(
     return out, len(ta), nt, nq, blocked
 
 
-def _ear_clip(xy: FloatArray, rel_tol: float = 1e-9) -> IntArray:
-    """Triangulate a simple CCW polygon (k, 2) without zero-area triangles; (k - 2, 3) local ids.
-
-    Greedy ear clipping: among strictly convex corners whose ear holds no other
-    vertex (on its boundary included), cut the one with the largest smallest
-    angle.  Straight (collinear) vertices are never ear tips, so no triangle is flat.
-    """
-    idx = list(range(len(xy)))
-    scale = float(np.ptp(xy, axis=0).max()) or 1.0
-    tol = rel_tol * scale * scale
-    out = []
-    while len(idx) > 3:
-        pts = xy[idx]
-        prv, nxt = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
-        cross = (pts[:, 0] - prv[:, 0]) * (nxt[:, 1] - prv[:, 1]) - (pts[:, 1] - prv[:, 1]) * (nxt[:, 0] - prv[:, 0])
-        best, best_q = -1, -1.0
-        for i in np.flatnonzero(cross > tol).tolist():
-            a, b, c = prv[i], pts[i], nxt[i]
-            others = np.delete(pts, [(i - 1) % len(idx), i, (i + 1) % len(idx)], axis=0)
-            if len(others):
-                d1 = (b[0] - a[0]) * (others[:, 1] - a[1]) - (b[1] - a[1]) * (others[:, 0] - a[0])
-                d2 = (c[0] - b[0]) * (others[:, 1] - b[1]) - (c[1] - b[1]) * (others[:, 0] - b[0])
-                d3 = (a[0] - c[0]) * (others[:, 1] - c[1]) - (a[1] - c[1]) * (others[:, 0] - c[0])
-                if np.any((d1 >= -tol) & (d2 >= -tol) & (d3 >= -tol)):
-                    continue
-            e = np.array([b - a, c - b, a - c])
-            ln = np.linalg.norm(e, axis=1)
-            cosines = [-(e[k] @ e[k - 1]) / (ln[k] * ln[k - 1]) for k in range(3)]
-            q = float(np.arccos(np.clip(max(cosines), -1, 1)))
-            if q > best_q:
-                best, best_q = i, q
-        if best < 0:  # not simple, or all flat: fall back to manifold3d's triangulator
-            from ._triangulate import _triangulate_2d
-
-            rest = _triangulate_2d([xy[idx]])
-            out += [[idx[a], idx[b], idx[c]] for a, b, c in rest.tolist()]
-            return np.asarray(out, dtype=np.int64).reshape(-1, 3)
-        k = len(idx)
-        out.append([idx[(best - 1) % k], idx[best], idx[(best + 1) % k]])
-        del idx[best]
-    out.append(idx)
-    return np.asarray(out, dtype=np.int64).reshape(-1, 3)
-
-
 def _triangulate_hanging(plc: PLC, first_new: int, straight_tol: float) -> tuple[PLC, int]:
     """Replace each single-polygon facet that carries a straight vertex added by apply() (id >= `first_new`)
     with one triangle facet per triangle of its triangulation; returns (plc, facets replaced)."""
@@ -1416,7 +1341,7 @@ def _triangulate_hanging(plc: PLC, first_new: int, straight_tol: float) -> tuple
         ids = plc.polygon(p)
         u, v = plane_basis(normals[p])
         xy = np.stack([plc.points[ids] @ u, plc.points[ids] @ v], axis=1)
-        t = _ear_clip(xy)
+        t = ear_clip(xy, fallback=_triangulate_2d)
         tris_l.append(ids[t])
         tf_l.append(np.full(len(t), f))
     tris = np.concatenate(tris_l)

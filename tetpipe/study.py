@@ -86,6 +86,7 @@ class StudyLevel:
     switches: str = ""
 
     def row(self) -> dict[str, Any]:
+        """This level as a flat dict (one table row)."""
         d = {k: getattr(self, k) for k in ("level", "max_volume", "n_points", "n_tets", "seconds_backend",
                                            "seconds_total", "seconds_quality", "peak_memory_mb", "switches")}
         d.update({f"q_{k}": v for k, v in self.summary.items() if k not in ("n_points", "n_tets")})
@@ -105,10 +106,12 @@ class RefineStudy:
     meshes: list[Any] = field(default_factory=list)  #: kept only with ``keep_meshes=True``
 
     def rows(self) -> list[dict[str, Any]]:
+        """One flat dict per level (for tables and CSV)."""
         return [lv.row() for lv in self.levels]
 
     @property
     def finest(self) -> StudyLevel:
+        """The last (finest) level."""
         return self.levels[-1]
 
     def power_law(self) -> tuple[float, float]:
@@ -370,6 +373,7 @@ def _coarsest_near(plc: PLC, target: int, backend: str) -> Any:
 
 @dataclass
 class CapacitorLevel:
+    """One level of the capacitor study: counts, capacitance, timings (and the solution if kept)."""
     n_points: int
     n_tets: int
     n_section_tets: int  #: tets crossing or touching the section plane
@@ -392,6 +396,7 @@ class CapacitorStudy:
     levels: list[CapacitorLevel] = field(default_factory=list)
 
     def rows(self) -> list[dict[str, Any]]:
+        """One flat dict per level, with the paper's counts and the relative differences."""
         out = []
         c_fine = self.levels[-1].capacitance
         for lv in self.levels:
@@ -412,6 +417,7 @@ class CapacitorStudy:
         return out
 
     def to_markdown(self) -> str:
+        """The study as a Markdown table (the paper's Table 2 layout)."""
         head = (
             f"| points | tets (paper) | tets crossing x = {self.section_x:.3g} cm (paper) | C, pF | vs finest | vs Palmer | mesh s | solve s |"
         )
@@ -429,37 +435,9 @@ class CapacitorStudy:
 
     def plot(self, path: Any, n_panels: int = 3) -> Any:
         """The paper's Fig. 31: equipotentials on the section plane, one panel per level, same 0-V scale."""
-        import matplotlib
+        from . import plot
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        from ._io import atomic_path
-
-        levels = [lv for lv in self.levels if lv.solution is not None][:n_panels]
-        fig, axes = plt.subplots(1, len(levels), figsize=(5.0 * len(levels) + 1.0, 3.4), squeeze=False, constrained_layout=True)
-        import numpy as np
-        from matplotlib.ticker import MaxNLocator
-        from matplotlib.tri import Triangulation
-
-        for ax, lv in zip(axes[0], levels):
-            sec = lv.solution.section((self.section_x, 0.0, 0.0), (1.0, 0.0, 0.0))
-            # y across, z up: the plates appear as horizontal bands, as in the paper's Fig. 31
-            tri = Triangulation(sec.points[:, 1], sec.points[:, 2], sec.triangles())
-            ax.tricontourf(tri, sec.values, levels=np.linspace(0, self.voltage, 36), cmap="jet", extend="both")
-            ax.tricontour(tri, sec.values, levels=np.linspace(0, self.voltage, 15)[1:-1], colors="k", linewidths=0.5)
-            ax.set_aspect("equal")
-            ax.set_title(f"{lv.n_tets:,} tets ({lv.n_section_tets:,} cross the plane)")
-            ax.set_xlabel("y (cm)")
-            ax.set_ylabel("z (cm)")
-            ax.xaxis.set_major_locator(MaxNLocator(5))
-        sm = plt.cm.ScalarMappable(cmap="jet", norm=plt.Normalize(0, self.voltage))
-        fig.colorbar(sm, ax=axes[0].tolist(), label="electric potential (V)", shrink=0.85, pad=0.01)
-        fig.suptitle(f"Parallel-plate capacitor: potential on the plane x = {self.section_x:g} cm (plates end at x = 0.01 cm)")
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
-        plt.close(fig)
-        return path
+        return plot.capacitor_sections(self, path, n_panels)
 
 
 def capacitor_study(

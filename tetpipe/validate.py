@@ -60,7 +60,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._typing import FloatArray, IntArray
+from ._kernels.arrays import cross, ids_text
+from ._kernels import locate
+from ._kernels.polygons import polygon_cycle, polygon_normals
+from ._typing import FloatArray
 from .errors import FacetError, InputError, IntersectionError, NestedShellError, OpenSurfaceError, ScaleError
 from .poly import PLC
 
@@ -87,10 +90,6 @@ MAX_EXTENT = 1e30
 # relative tolerance for "zero area": 2 x area <= _AREA_EPS x sum of squared edge lengths
 # (a sliver of height h and base b has 2A / sum l^2 ~ h / 2b: only h/b < ~2e-12 is flagged)
 _AREA_EPS = 1e-12
-# a few fixed, irrational ray directions for the inside tests (majority vote)
-_RAYS = np.array([[1.0, 0.6180339887498949, 0.41421356237309503], [-0.3090169943749474, 1.0, 0.7320508075688772],
-                  [0.2360679774997897, -0.8284271247461902, 1.0]])
-_RAYS /= np.linalg.norm(_RAYS, axis=1, keepdims=True)
 
 
 def validate_plc(plc: PLC, backend: str | None = None, *, full: bool | None = None) -> None:
@@ -138,53 +137,6 @@ def validate_plc(plc: PLC, backend: str | None = None, *, full: bool | None = No
         _check_intersections(plc, backend)
 
 
-# ---------------------------------------------------------------------------- helpers
-def _ids(ids: np.ndarray, n: int = 5) -> str:
-    """'3, 7, 9, ... (12 in all)' or '(1, 2), (2, 3)' for rows of pairs."""
-    ids = np.asarray(ids)
-    items = [f"({a}, {b})" for a, b in ids[:n].tolist()] if ids.ndim == 2 else [str(i) for i in ids[:n].tolist()]
-    more = f", ... ({len(ids)} in all)" if len(ids) > n else ""
-    return ", ".join(items) + more
-
-
-def _cycle(po: IntArray) -> tuple[IntArray, IntArray]:
-    """Index of the next entry (within its polygon) of every polygon vertex, and its polygon."""
-    sizes = np.diff(po)
-    poly = np.repeat(np.arange(len(sizes)), sizes)
-    nxt = np.arange(int(po[-1]), dtype=np.int64) + 1
-    last = po[1:] - 1
-    nz = sizes > 0
-    nxt[last[nz]] = po[:-1][nz]
-    return nxt, poly
-
-
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Row-wise cross product of (..., 3) arrays (faster than np.cross for long arrays)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
-def _polygon_normals(points: FloatArray, pv: IntArray, po: IntArray) -> FloatArray:
-    """(p, 3) Newell normals (length 2 x area) of the polygons; zero below 3 vertices."""
-    sizes = np.diff(po)
-    out = np.zeros((len(sizes), 3))
-    if len(pv) == 0:
-        return out
-    nxt, poly = _cycle(po)
-    # relative to each polygon's first vertex, for round-off (Newell is translation invariant)
-    first = np.zeros(len(sizes), np.int64)
-    first[sizes > 0] = pv[po[:-1][sizes > 0]]
-    origin = points[first][poly]
-    cr = _cross(points[pv] - origin, points[pv[nxt]] - origin)
-    for k in range(3):
-        out[:, k] = np.bincount(poly, cr[:, k], minlength=len(sizes))
-    out[sizes < 3] = 0.0
-    return out
-
-
 # ---------------------------------------------------------------------------- 1. arrays
 def _check_arrays(plc: PLC) -> None:
     n = plc.n_points
@@ -198,7 +150,7 @@ def _check_arrays(plc: PLC) -> None:
         bad = np.flatnonzero(~finite)
         raise InputError(
             f"{len(bad)} points have NaN or infinite coordinates (first: point {bad[0]} = "
-            f"{plc.points[bad[0]].tolist()}; points {_ids(bad)}); fix or remove them before meshing",
+            f"{plc.points[bad[0]].tolist()}; points {ids_text(bad)}); fix or remove them before meshing",
             points=bad,
         )
     for name, arr in (("hole", plc.holes), ("region seed", plc.regions[:, :3]), ("facet-hole", plc.facet_holes)):
@@ -213,13 +165,13 @@ def _check_arrays(plc: PLC) -> None:
     empty_f = np.flatnonzero(np.diff(plc.facet_offsets) == 0)
     if len(empty_f):
         raise InputError(
-            f"{len(empty_f)} facets have no polygon (facets {_ids(empty_f)}); remove them", facets=empty_f
+            f"{len(empty_f)} facets have no polygon (facets {ids_text(empty_f)}); remove them", facets=empty_f
         )
     sizes = plc.polygon_sizes
     if np.any(sizes == 0):
         polys = np.flatnonzero(sizes == 0)
         fac = np.unique(plc.polygon_facets[polys])
-        raise InputError(f"{len(fac)} facets have an empty polygon (facets {_ids(fac)}); remove them", facets=fac)
+        raise InputError(f"{len(fac)} facets have an empty polygon (facets {ids_text(fac)}); remove them", facets=fac)
     pv = plc.polygon_vertices
     if len(pv) and (pv.min() < 0 or pv.max() >= n):
         where = np.flatnonzero((pv < 0) | (pv >= n))
@@ -227,7 +179,7 @@ def _check_arrays(plc: PLC) -> None:
         fac = np.unique(plc.polygon_facets[polys])
         raise InputError(
             f"facet {fac[0]} refers to point {int(pv[where[0]])}, outside [0, {n}) "
-            f"({len(where)} such references, in facets {_ids(fac)}); point ids are 0-based indices into `points`",
+            f"({len(where)} such references, in facets {ids_text(fac)}); point ids are 0-based indices into `points`",
             facets=fac,
         )
     fhf = plc.facet_hole_facets
@@ -297,7 +249,7 @@ class _Geometry:
             rows = pv.reshape(-1, 3)
             a, b, c = pts[rows[:, 0]], pts[rows[:, 1]], pts[rows[:, 2]]
             ab, ac = b - a, c - a
-            cr = _cross(ab, ac)
+            cr = cross(ab, ac)
             self.area2 = np.sqrt(np.einsum("ij,ij->i", cr, cr))
             bc = c - b
             self.len2 = np.einsum("ij,ij->i", ab, ab) + np.einsum("ij,ij->i", ac, ac) + np.einsum("ij,ij->i", bc, bc)
@@ -308,8 +260,8 @@ class _Geometry:
             self.fan = rows
             self.fan_poly = np.arange(len(rows))
         else:
-            nxt, poly = _cycle(po)
-            self.area2 = np.linalg.norm(_polygon_normals(pts, pv, po), axis=1)
+            nxt, _, poly = polygon_cycle(po)
+            self.area2 = np.linalg.norm(polygon_normals(pts, pv, po), axis=1)
             e = pts[pv[nxt]] - pts[pv]
             self.len2 = np.bincount(poly, np.einsum("ij,ij->i", e, e), minlength=len(sizes))
             real = sizes[poly] >= 3
@@ -351,7 +303,7 @@ def _check_facets(plc: PLC, geo: _Geometry) -> None:
         if len(np.unique(verts)) < len(verts):
             why = "repeats a vertex"
         raise FacetError(
-            f"{len(degenerate)} degenerate facets (facets {_ids(degenerate)}): facet {f0} with points "
+            f"{len(degenerate)} degenerate facets (facets {ids_text(degenerate)}): facet {f0} with points "
             f"{verts[:12].tolist()} {why}; remove these facets or fix their vertex lists",
             facets=degenerate,
             points=np.unique(verts),
@@ -377,7 +329,7 @@ def _check_facets(plc: PLC, geo: _Geometry) -> None:
             dup = np.unique(np.concatenate([fac[order[1:][same]], fac[order[:-1][same]]]))
             raise FacetError(
                 f"the same facet is given twice: facets {a} and {b} both have points {plc.facet(a)[0].tolist()} "
-                f"({len(dup)} facets take part in duplicates: {_ids(dup)}); remove one of each pair (an interface "
+                f"({len(dup)} facets take part in duplicates: {ids_text(dup)}); remove one of each pair (an interface "
                 "between two regions is one facet, listed once)",
                 facets=dup,
             )
@@ -415,7 +367,7 @@ def _check_closed(plc: PLC, geo: _Geometry) -> None:
     fac = np.unique(plc.polygon_facets[geo.edge_poly[use]])
     raise OpenSurfaceError(
         f"the surface is not closed: {len(e)} edges are used by a single facet (edges as point pairs: "
-        f"{_ids(e)}; in facets {_ids(fac)}). Close the surface there (every boundary edge of a solid is "
+        f"{ids_text(e)}; in facets {ids_text(fac)}). Close the surface there (every boundary edge of a solid is "
         "shared by at least two facets), split facets at T-junctions so that they meet at shared vertices "
         "and edges, or pass check=False if they are internal facets TetGen should embed",
         points=e.reshape(-1),
@@ -424,36 +376,6 @@ def _check_closed(plc: PLC, geo: _Geometry) -> None:
 
 
 # ---------------------------------------------------------------------------- 5. nesting
-def _inside(q: FloatArray, tri: FloatArray) -> np.ndarray:
-    """(k,) bool: points `q` (k, 3) inside the closed triangle soup `tri` (t, 3, 3), by ray parity.
-
-    Three rays per point (Moller-Trumbore), majority vote, so that a ray grazing
-    an edge or vertex does not decide alone.  A fan-triangulated planar polygon
-    covers each point of its plane a number of times with the parity of the
-    even-odd rule, which is all a parity test needs.
-    """
-    if len(q) == 0 or len(tri) == 0:
-        return np.zeros(len(q), bool)
-    a = tri[:, 0]
-    e1, e2 = tri[:, 1] - a, tri[:, 2] - a
-    votes = np.zeros(len(q), np.int64)
-    chunk = max(1, 2_000_000 // len(tri))
-    for d in _RAYS:
-        p = _cross(d, e2)
-        det = np.einsum("ij,ij->i", e1, p)
-        ok = det != 0
-        inv = np.divide(1.0, det, out=np.zeros_like(det), where=ok)
-        for s in range(0, len(q), chunk):
-            t = q[s : s + chunk, None, :] - a[None]
-            u = np.einsum("kij,ij->ki", t, p) * inv
-            qv = _cross(t, e1)
-            v = (qv @ d) * inv
-            w = np.einsum("kij,ij->ki", qv, e2) * inv
-            hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (w > 0)
-            votes[s : s + chunk] += hit.sum(axis=1) % 2
-    return votes >= 2
-
-
 def _check_nesting(plc: PLC, geo: _Geometry) -> None:
     tris = geo.fan
     if len(tris) == 0:
@@ -485,7 +407,7 @@ def _check_nesting(plc: PLC, geo: _Geometry) -> None:
     lo = np.minimum.reduceat(T.min(axis=1), bounds[:-1], axis=0)
     hi = np.maximum.reduceat(T.max(axis=1), bounds[:-1], axis=0)
     # a probe on each shell: centroid of its largest triangle (not a vertex another shell might share)
-    area = np.linalg.norm(_cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
+    area = np.linalg.norm(cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
     best = np.lexsort((-area, tshell[order]))[bounds[:-1]]
     probe = T[best].mean(axis=1)
 
@@ -500,7 +422,7 @@ def _check_nesting(plc: PLC, geo: _Geometry) -> None:
         cand = np.flatnonzero(np.all(lo[i] <= lo, axis=1) & np.all(hi[i] >= hi, axis=1))
         cand = cand[cand != i]
         if len(cand):
-            kids = cand[_inside(probe[cand], tri_of(i))]
+            kids = cand[locate.inside(probe[cand], tri_of(i))]
             if len(kids):
                 children[i] = kids
                 for j in kids.tolist():
@@ -514,7 +436,7 @@ def _check_nesting(plc: PLC, geo: _Geometry) -> None:
         if j not in seed_in:
             box = np.all((seeds >= lo[j]) & (seeds <= hi[j]), axis=1)
             inside = np.zeros(len(seeds), bool)
-            inside[box] = _inside(seeds[box], tri_of(j))
+            inside[box] = locate.inside(seeds[box], tri_of(j))
             seed_in[j] = inside
         return seed_in[j]
 
@@ -533,10 +455,10 @@ def _check_nesting(plc: PLC, geo: _Geometry) -> None:
         ofac = np.unique(pfacet[geo.fan_poly[tshell == outer]])
         hint = ""
         centre = 0.5 * (lo[j] + hi[j])
-        if _inside(centre[None], tri_of(j))[0] and not any(_inside(centre[None], tri_of(k))[0] for k in inner):
+        if locate.inside(centre[None], tri_of(j))[0] and not any(locate.inside(centre[None], tri_of(k))[0] for k in inner):
             hint = f" (e.g. {np.round(centre, 12).tolist()}, the centre of its bounding box)"
         raise NestedShellError(
-            f"a closed shell (facets {_ids(fac)}) lies inside another (facets {_ids(ofac)}) with no hole point and "
+            f"a closed shell (facets {ids_text(fac)}) lies inside another (facets {ids_text(ofac)}) with no hole point and "
             "no region seed inside it, so the mesher would silently fill it as part of the outer solid. Add a "
             f"point inside it{hint} to `holes` to make it a cavity, or to `regions` to mesh it as a region of "
             "its own; or pass check=False if filling it is intended",

@@ -67,10 +67,12 @@ SURFACES = ("remesh", "triangle", "keep")
 
 
 def available() -> bool:
+    """True when the gmsh package can be imported here."""
     return package_available("gmsh")
 
 
 def version() -> str:
+    """The gmsh package's version, as a display string."""
     return package_version("gmsh", "{name} {version}")
 
 
@@ -97,7 +99,7 @@ def surface_cells(plc: poly.PLC, tris: np.ndarray) -> tuple[np.ndarray, np.ndarr
     cell_region : (c,) int64
         Row of the region list whose seed lies in the cell (the last one, as in TetGen), or -1.
     """
-    from .pytetwild import surface_shells, winding_signatures
+    from .._kernels.shells import surface_shells, winding_signatures
 
     pts = plc.points
     side_shell, n_shells = surface_shells(pts, tris)

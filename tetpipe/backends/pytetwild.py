@@ -33,9 +33,8 @@ is applied everywhere (recorded in ``info``).  ``radius_edge``/``min_dihedral``
 have no counterpart either (fTetWild optimizes the AMIPS energy, ``stop_energy``)
 and are ignored with a warning.  fTetWild's own options pass through.
 
-The geometric kernels here (:class:`TriangleLocator`, :func:`closest_points_on_triangles`,
-:func:`winding_signatures`, :func:`surface_shells`) are also used by
-:mod:`tetpipe.compare`.
+The geometry it relies on (the nearest-triangle locator, shells and winding
+numbers) lives in :mod:`tetpipe._kernels`, shared with the other stages.
 """
 
 from __future__ import annotations
@@ -48,6 +47,8 @@ from typing import Any
 import numpy as np
 
 from .. import poly
+from .._kernels.locate import TriangleLocator
+from .._kernels.shells import surface_shells, winding_signatures
 from ..errors import BackendError, BackendUnavailable, OptionError
 from ..mesh import TET_FACES, TetMesh, boundary_faces
 from . import _isolate
@@ -58,10 +59,6 @@ __all__ = [
     "available",
     "version",
     "edge_length_for_volume",
-    "TriangleLocator",
-    "closest_points_on_triangles",
-    "surface_shells",
-    "winding_signatures",
     "region_sizing_field",
 ]
 
@@ -73,330 +70,16 @@ TOLERATES = frozenset({"self-intersection"})
 
 
 def available() -> bool:
+    """True when the pytetwild package can be imported here."""
     return package_available("pytetwild")
 
 
 def version() -> str:
+    """The pytetwild package's version, as a display string."""
     return package_version("pytetwild", "{name} {version} (fTetWild)")
 
 
-# ============================================================================ geometry kernels
-def closest_points_on_triangles(x: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Closest point to each ``x[i]`` on triangle ``(a[i], b[i], c[i])``.
-
-    Ericson, *Real-Time Collision Detection*, 5.1.5 (Voronoi regions of the
-    vertices, edges and face), vectorized.
-
-    Parameters
-    ----------
-    x, a, b, c : (q, 3) float64
-
-    Returns
-    -------
-    (q, 3) float64
-    """
-    ab, ac = b - a, c - a
-    ap, bp, cp = x - a, x - b, x - c
-    d1 = np.einsum("ij,ij->i", ab, ap)
-    d2 = np.einsum("ij,ij->i", ac, ap)
-    d3 = np.einsum("ij,ij->i", ab, bp)
-    d4 = np.einsum("ij,ij->i", ac, bp)
-    d5 = np.einsum("ij,ij->i", ab, cp)
-    d6 = np.einsum("ij,ij->i", ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        den = va + vb + vc
-        v = vb / den
-        w = vc / den
-        out = a + ab * v[:, None] + ac * w[:, None]  # face region
-        # later assignments win: reverse of Ericson's test order A, B, AB, C, AC, BC
-        m = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
-        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        out = np.where(m[:, None], b + (c - b) * t[:, None], out)
-        m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-        t = d2 / (d2 - d6)
-        out = np.where(m[:, None], a + ac * t[:, None], out)
-        m = (d6 >= 0) & (d5 <= d6)
-        out = np.where(m[:, None], c, out)
-        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        t = d1 / (d1 - d3)
-        out = np.where(m[:, None], a + ab * t[:, None], out)
-        m = (d3 >= 0) & (d4 <= d3)
-        out = np.where(m[:, None], b, out)
-        m = (d1 <= 0) & (d2 <= 0)
-        out = np.where(m[:, None], a, out)
-    bad = ~np.all(np.isfinite(out), axis=1)
-    if np.any(bad):  # degenerate (zero-area) triangles: nearest vertex is within the edge bound
-        cand = np.stack([a[bad], b[bad], c[bad]], axis=1)
-        k = np.argmin(np.linalg.norm(cand - x[bad, None], axis=2), axis=1)
-        out[bad] = cand[np.arange(len(k)), k]
-    return out
-
-
-class TriangleLocator:
-    """Exact nearest-triangle queries on a triangle surface.
-
-    Every triangle is sampled on a barycentric lattice of spacing at most `h`
-    (so any point of a triangle is within ``R = h / sqrt(3)`` of one of its
-    samples) and the samples go into a :class:`scipy.spatial.cKDTree`.  A query
-    takes the ``k`` nearest samples, computes exact distances to their
-    triangles, and doubles ``k`` for the points whose ``k``-th sample is not
-    farther than ``best + R`` -- so the answer is the exact nearest triangle.
-
-    Parameters
-    ----------
-    points : (n, 3) float64
-    tris : (t, 3) int64
-    max_samples : int
-        Budget for the lattice samples (sets `h`).
-    """
-
-    def __init__(self, points: np.ndarray, tris: np.ndarray, max_samples: int = 1_000_000) -> None:
-        from scipy.spatial import cKDTree
-
-        self.points = np.asarray(points, dtype=np.float64)
-        self.tris = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
-        if len(self.tris) == 0:
-            raise ValueError("`tris` is empty")
-        a, b, c = (self.points[self.tris[:, i]] for i in range(3))
-        lmax = np.max(
-            np.stack([np.linalg.norm(b - a, axis=1), np.linalg.norm(c - b, axis=1), np.linalg.norm(a - c, axis=1)]),
-            axis=0,
-        )
-        t = len(self.tris)
-        # enough samples that a query sees few candidates, few enough to build fast
-        budget = int(np.clip(16 * t, 4096, max_samples))
-        # sum over triangles of ~ (L/h)^2 / 2 lattice points = budget
-        h = math.sqrt(max(float(np.sum(lmax**2)), 1e-300) / (2.0 * budget))
-        h = max(h, float(lmax.max()) / 256.0, 1e-300)
-        s = np.maximum(np.ceil(lmax / h), 1).astype(np.int64)
-        self.radius = float(np.max(lmax / s)) / math.sqrt(3.0) * (1 + 1e-9)
-        samples, owner = [], []
-        for level in np.unique(s).tolist():
-            ids = np.flatnonzero(s == level)
-            i, j = np.triu_indices(level + 1)
-            j = j - i  # all (i, j) with i + j <= level
-            u, v = i / level, j / level
-            pts = a[ids, None] + (b - a)[ids, None] * u[None, :, None] + (c - a)[ids, None] * v[None, :, None]
-            samples.append(pts.reshape(-1, 3))
-            owner.append(np.repeat(ids, len(u)))
-        self.samples = np.concatenate(samples)
-        self.owner = np.concatenate(owner)
-        self.tree = cKDTree(self.samples)
-
-    def query(self, x: np.ndarray, chunk: int = 50_000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Nearest triangle of each point.
-
-        Parameters
-        ----------
-        x : (q, 3) float64
-
-        Returns
-        -------
-        dist : (q,) float64
-        tri : (q,) int64
-            Index of the nearest triangle.
-        closest : (q, 3) float64
-            The closest point on it.
-        """
-        x = np.asarray(x, dtype=np.float64).reshape(-1, 3)
-        q = len(x)
-        dist = np.zeros(q)
-        tri = np.zeros(q, np.int64)
-        closest = np.zeros((q, 3))
-        for s0 in range(0, q, chunk):
-            sl = slice(s0, min(s0 + chunk, q))
-            dist[sl], tri[sl], closest[sl] = self._query(x[sl])
-        return dist, tri, closest
-
-    def _query(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        q = len(x)
-        ns = len(self.samples)
-        dist = np.full(q, np.inf)
-        tri = np.zeros(q, np.int64)
-        closest = np.zeros((q, 3))
-        todo = np.arange(q)
-        k = min(16, ns)
-        while len(todo):
-            d_s, i_s = self.tree.query(x[todo], k=k)
-            d_s, i_s = d_s.reshape(len(todo), -1), i_s.reshape(len(todo), -1)
-            cand = self.owner[i_s]  # (r, k)
-            xr = np.repeat(x[todo], cand.shape[1], axis=0)
-            tv = self.tris[cand.reshape(-1)]
-            cp = closest_points_on_triangles(xr, self.points[tv[:, 0]], self.points[tv[:, 1]], self.points[tv[:, 2]])
-            dd = np.linalg.norm(cp - xr, axis=1).reshape(len(todo), -1)
-            best = np.argmin(dd, axis=1)
-            rows = np.arange(len(todo))
-            dist[todo] = dd[rows, best]
-            tri[todo] = cand[rows, best]
-            closest[todo] = cp.reshape(len(todo), -1, 3)[rows, best]
-            if k >= ns:
-                break
-            # unseen samples are at least d_s[:, -1] away; their triangles at least that minus R
-            unsure = d_s[:, -1] <= dist[todo] + self.radius
-            todo = todo[unsure]
-            k = min(2 * k, ns)
-        return dist, tri, closest
-
-    def nearest_facing(self, x: np.ndarray, normals: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest triangle, preferring among those within ``nearest + tol`` the one most parallel to `normals`.
-
-        Parameters
-        ----------
-        x : (q, 3) float64
-        normals : (q, 3) float64
-        tol : float
-
-        Returns
-        -------
-        dist : (q,) float64
-        tri : (q,) int64
-        """
-        dist, tri, _ = self.query(x)
-        x = np.asarray(x, dtype=np.float64).reshape(-1, 3)
-        k = min(32, len(self.samples))
-        _, i_s = self.tree.query(x, k=k)
-        cand = self.owner[np.asarray(i_s).reshape(len(x), -1)]
-        cand = np.concatenate([tri[:, None], cand], axis=1)
-        xr = np.repeat(x, cand.shape[1], axis=0)
-        tv = self.tris[cand.reshape(-1)]
-        p0, p1, p2 = self.points[tv[:, 0]], self.points[tv[:, 1]], self.points[tv[:, 2]]
-        dd = np.linalg.norm(closest_points_on_triangles(xr, p0, p1, p2) - xr, axis=1).reshape(cand.shape)
-        tn = np.cross(p1 - p0, p2 - p0)
-        tn /= np.maximum(np.linalg.norm(tn, axis=1, keepdims=True), 1e-300)
-        nn = np.asarray(normals, dtype=np.float64)
-        nn = nn / np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-300)
-        cos = np.abs(np.einsum("ij,ij->i", tn, np.repeat(nn, cand.shape[1], axis=0))).reshape(cand.shape)
-        score = np.where(dd <= dist[:, None] + tol, cos, -1.0)
-        pick = np.argmax(score, axis=1)
-        rows = np.arange(len(x))
-        return dd[rows, pick], cand[rows, pick]
-
-
-def surface_shells(points: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, int]:
-    """Split a triangle surface into shells: connected sets of triangle sides bounding one cell.
-
-    Around every edge the incident triangles are sorted by angle; the sides of
-    two angular neighbours that face the wedge between them are joined.  A
-    boundary edge joins a triangle's two sides.
-
-    Parameters
-    ----------
-    points : (n, 3) float64
-    tris : (t, 3) int64
-
-    Returns
-    -------
-    side_shell : (t, 2) int64
-        Shell of each triangle's front (``[:, 0]``, the side its normal points
-        into) and back (``[:, 1]``) side.
-    n_shells : int
-    """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    t = len(tris)
-    e0 = tris[:, [0, 1, 2]].reshape(-1)
-    e1 = tris[:, [1, 2, 0]].reshape(-1)
-    opp = tris[:, [2, 0, 1]].reshape(-1)
-    owner = np.repeat(np.arange(t), 3)
-    lo, hi = np.minimum(e0, e1), np.maximum(e0, e1)
-    p_lo, p_hi, p_op = points[lo], points[hi], points[opp]
-    d = p_hi - p_lo
-    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
-    w = p_op - p_lo
-    w -= np.einsum("ij,ij->i", w, d)[:, None] * d
-    # group the (triangle, edge) incidences by undirected edge
-    order = np.lexsort((hi, lo))
-    lo_s, hi_s = lo[order], hi[order]
-    start = np.ones(len(order), bool)
-    start[1:] = (lo_s[1:] != lo_s[:-1]) | (hi_s[1:] != hi_s[:-1])
-    group = np.cumsum(start) - 1
-    first = np.flatnonzero(start)
-    # angle of each wing around the edge, measured from the group's first wing
-    u = w[order][first][group]
-    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
-    ds = d[order]
-    v = np.cross(ds, u)
-    ws = w[order]
-    theta = np.arctan2(np.einsum("ij,ij->i", ws, v), np.einsum("ij,ij->i", ws, u))
-    o2 = np.lexsort((theta, group))
-    inc = order[o2]  # incidences sorted by (edge, angle)
-    g = group[o2]
-    gstart = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
-    gend = np.r_[gstart[1:], len(g)]
-    nxt = np.arange(len(g)) + 1
-    nxt[gend - 1] = gstart  # cyclic successor within the edge's fan
-    # which side of the triangle faces increasing angle: front iff n . (d x w) > 0
-    tn = np.cross(points[tris[:, 1]] - points[tris[:, 0]], points[tris[:, 2]] - points[tris[:, 0]])
-    faces_inc = np.einsum("ij,ij->i", tn[owner], np.cross(d, w)) > 0
-    side_inc = 2 * owner + np.where(faces_inc, 0, 1)  # side facing increasing angle
-    side_dec = 2 * owner + np.where(faces_inc, 1, 0)
-    a_side = side_inc[inc]
-    b_side = side_dec[inc[nxt]]
-    graph = coo_matrix((np.ones(len(a_side)), (a_side, b_side)), shape=(2 * t, 2 * t))
-    n, labels = connected_components(graph, directed=False)
-    return labels.reshape(t, 2).astype(np.int64), int(n)
-
-
-def _solid_angles(x: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """(q, t) signed solid angle of each triangle seen from each point (van Oosterom & Strackee 1983)."""
-    ra = a[None] - x[:, None]
-    rb = b[None] - x[:, None]
-    rc = c[None] - x[:, None]
-    la, lb, lc = (np.linalg.norm(r, axis=2) for r in (ra, rb, rc))
-    num = np.einsum("qtk,qtk->qt", ra, np.cross(rb, rc))
-    den = (
-        la * lb * lc
-        + np.einsum("qtk,qtk->qt", ra, rb) * lc
-        + np.einsum("qtk,qtk->qt", ra, rc) * lb
-        + np.einsum("qtk,qtk->qt", rb, rc) * la
-    )
-    return 2.0 * np.arctan2(num, den)
-
-
-def winding_signatures(
-    x: np.ndarray, points: np.ndarray, tris: np.ndarray, side_shell: np.ndarray, n_shells: int, chunk: int = 1_000_000
-) -> np.ndarray:
-    """Rounded generalized winding number of every shell at every point.
-
-    Each side contributes its triangle's solid angle with the orientation
-    pointing out of the cell it faces (back side: as is; front side: reversed).
-
-    Parameters
-    ----------
-    x : (q, 3) float64
-    points : (n, 3) float64
-    tris : (t, 3) int64
-    side_shell : (t, 2) int64
-        From :func:`surface_shells`.
-    n_shells : int
-    chunk : int
-        Point-triangle pairs evaluated at once.
-
-    Returns
-    -------
-    (q, n_shells) int8
-    """
-    from scipy.sparse import coo_matrix
-
-    t = len(tris)
-    rows = np.r_[np.arange(t), np.arange(t)]
-    cols = np.r_[side_shell[:, 0], side_shell[:, 1]]
-    vals = np.r_[-np.ones(t), np.ones(t)] / (4.0 * math.pi)
-    S = coo_matrix((vals, (rows, cols)), shape=(t, n_shells)).tocsr()
-    a, b, c = points[tris[:, 0]], points[tris[:, 1]], points[tris[:, 2]]
-    x = np.asarray(x, dtype=np.float64).reshape(-1, 3)
-    out = np.zeros((len(x), n_shells), np.int8)
-    step = max(1, chunk // max(t, 1))
-    for s0 in range(0, len(x), step):
-        om = _solid_angles(x[s0 : s0 + step], a, b, c)
-        out[s0 : s0 + step] = np.rint(np.asarray((S.T @ om.T).T)).astype(np.int8)
-    return out
-
-
+# ============================================================================ sizing field
 def region_sizing_field(
     plc: poly.PLC, tris: np.ndarray, edge_default: float, max_volume: float | None = None, n: int = 16
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

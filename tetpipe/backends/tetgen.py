@@ -60,6 +60,7 @@ def executable() -> str | None:
 
 
 def available() -> bool:
+    """True when the TetGen program is found ($TETPIPE_TETGEN or PATH)."""
     return executable() is not None
 
 

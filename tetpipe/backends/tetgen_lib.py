@@ -34,6 +34,7 @@ NAME = "tetgen-lib"
 
 
 def available() -> bool:
+    """True when the pip package ``tetgen`` can be imported here."""
     return package_available("tetgen")
 
 
