@@ -19,6 +19,7 @@ import bmesh  # noqa: E402  (ships with bpy)
 
 import tetpipe as tp  # noqa: E402
 from tetpipe import blender as tb  # noqa: E402
+from tetpipe._blender_bpy import _coplanar_quads  # noqa: E402
 from tetpipe.errors import GeometryError, OpenSurfaceError  # noqa: E402
 
 REL = 1e-9
@@ -393,7 +394,7 @@ def test_bad_files(tmp_path):
 def test_quads_from_coplanar_pairs_keep_orientation():
     pts = CUBE_V * 2.0
     tris = np.array([t for f in CUBE_F for t in ([f[0], f[1], f[2]], [f[0], f[2], f[3]])])
-    faces = tb._coplanar_quads(pts, tris)
+    faces = _coplanar_quads(pts, tris)
     assert sorted(map(len, faces)) == [4] * 6
     # the joined quads enclose the same volume with the same (outward) winding
     vol = sum(np.dot(pts[f[0]], np.cross(pts[f[i]], pts[f[i + 1]])) for f in faces for i in range(1, len(f) - 1)) / 6
@@ -401,4 +402,4 @@ def test_quads_from_coplanar_pairs_keep_orientation():
     assert not math.isnan(vol)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        tb._coplanar_quads(pts, tris[:0])
+        _coplanar_quads(pts, tris[:0])

@@ -60,8 +60,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._kernels.arrays import cross, ids_text
 from ._kernels import locate
+from ._kernels.arrays import cross, ids_text
 from ._kernels.polygons import polygon_cycle, polygon_normals
 from ._typing import FloatArray
 from .errors import FacetError, InputError, IntersectionError, NestedShellError, OpenSurfaceError, ScaleError

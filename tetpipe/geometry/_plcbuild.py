@@ -26,11 +26,11 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from ._kernels import locate
-from ._kernels.polygons import plane_basis
-from ._manifold import even_odd, offset
-from ._typing import FloatArray, IntArray
-from .errors import GeometryError
+from .._kernels import locate
+from .._kernels.polygons import plane_basis
+from .._manifold import even_odd, offset
+from .._typing import FloatArray, IntArray
+from ..errors import GeometryError
 
 #: scaled 2D coordinates span about this many units (Clipper2 keeps 8 decimals)
 _SCALE2D = 1000.0

@@ -1,0 +1,133 @@
+"""Surface import: a :class:`~tetpipe.geometry.Part` from a closed triangle surface (file or arrays)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from manifold3d import Error, Manifold, Mesh64
+
+from .._typing import ArrayLike, FloatArray, IntArray
+from ..errors import GeometryError
+from .model import Part
+
+__all__ = ["from_surface", "check_surface"]
+
+
+# ---------------------------------------------------------------------------- surface import
+def from_surface(
+    source: str | Path | tuple[ArrayLike, ArrayLike],
+    name: str | None = None,
+    *,
+    marker: int = 1,
+    region_attribute: int = 1,
+    max_volume: float | None = None,
+    hole: bool = False,
+) -> Part:
+    """A Part from a closed triangle surface: a file (STL, OBJ, PLY, OFF) or ``(points, faces)``.
+
+    Parameters
+    ----------
+    source : path or (points (n, 3) float, faces (t, 3) int)
+        Files are read with trimesh (coincident vertices merged, as STL needs).
+    name : str, optional
+        Default: the file stem, or ``"surface"``.
+
+    Raises
+    ------
+    GeometryError
+        Naming the defect and where: an edge used by one face only (open
+        surface), by more than two faces (non-manifold), twice in the same
+        direction (inconsistent orientation), an inward orientation, or a
+        degenerate face.
+    """
+    if isinstance(source, (str, Path)):
+        import trimesh
+
+        path = Path(source)
+        if not path.exists():
+            raise GeometryError(f"{path}: no such file")
+        try:
+            tm = trimesh.load(str(path), force="mesh", process=True)
+        except Exception as exc:  # trimesh raises many types on bad files
+            raise GeometryError(f"{path}: cannot read the surface ({exc})") from None
+        points, faces = np.asarray(tm.vertices, np.float64), np.asarray(tm.faces, np.int64)
+        label = name or path.stem
+    else:
+        try:
+            points_in, faces_in = source
+        except (TypeError, ValueError):
+            raise GeometryError("`source` must be a file path or a (points, faces) pair") from None
+        points = np.asarray(points_in, np.float64)
+        faces = np.asarray(faces_in, np.int64)
+        label = name or "surface"
+    check_surface(points, faces, label)
+    # fresh, writable, contiguous copies: manifold3d refuses read-only buffers
+    mesh = Mesh64(
+        vert_properties=np.array(points, np.float64, order="C"), tri_verts=np.array(faces, np.uint64, order="C")
+    )
+    solid = Manifold(mesh)
+    st = solid.status()
+    if st != Error.NoError:
+        raise GeometryError(f"{label}: manifold3d rejects the surface ({st.name})")
+    return Part(label, solid, marker, region_attribute, max_volume, hole)
+
+
+def check_surface(points: FloatArray, faces: IntArray, label: str = "surface") -> None:
+    """Raise :class:`GeometryError` unless (points, faces) is a closed, manifold, outward surface.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    faces : (t, 3) int64
+    """
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise GeometryError(f"{label}: `points` must have shape (n, 3), got {points.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise GeometryError(f"{label}: `faces` must have shape (t, 3), got {faces.shape}")
+    if len(faces) < 4:
+        raise GeometryError(f"{label}: a closed surface needs at least 4 faces, got {len(faces)}")
+    if not np.all(np.isfinite(points)):
+        raise GeometryError(f"{label}: points have NaN or infinite coordinates")
+    if faces.min() < 0 or faces.max() >= len(points):
+        bad = int(np.flatnonzero((faces < 0).any(1) | (faces >= len(points)).any(1))[0])
+        raise GeometryError(f"{label}: face {bad} refers to a point outside [0, {len(points)})")
+    rep = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
+    if np.any(rep):
+        raise GeometryError(
+            f"{label}: {int(rep.sum())} degenerate faces repeat a vertex (first: face {int(np.flatnonzero(rep)[0])})"
+        )
+    u = faces.reshape(-1)
+    v = faces[:, [1, 2, 0]].reshape(-1)
+    fid = np.repeat(np.arange(len(faces)), 3)
+    lo, hi = np.minimum(u, v), np.maximum(u, v)
+    key = np.stack([lo, hi], 1)
+    uk, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    if np.any(cnt == 1):
+        e = uk[np.flatnonzero(cnt == 1)]
+        f = fid[np.flatnonzero(cnt[inv] == 1)[0]]
+        raise GeometryError(
+            f"{label}: the surface is not closed: {len(e)} boundary edges "
+            f"(first: edge ({e[0, 0]}, {e[0, 1]}) of face {f})"
+        )
+    if np.any(cnt > 2):
+        e = uk[np.flatnonzero(cnt > 2)]
+        raise GeometryError(
+            f"{label}: the surface is not manifold: {len(e)} edges shared by more than two faces "
+            f"(first: edge ({e[0, 0]}, {e[0, 1]}))"
+        )
+    dk = np.stack([u, v], 1)
+    ud, dinv, dcnt = np.unique(dk, axis=0, return_inverse=True, return_counts=True)
+    if np.any(dcnt > 1):
+        bad = np.flatnonzero(dcnt[dinv.reshape(-1)] > 1)
+        fa, fb = fid[bad[0]], fid[bad[1]] if len(bad) > 1 else fid[bad[0]]
+        e = ud[dinv.reshape(-1)[bad[0]]]
+        raise GeometryError(
+            f"{label}: inconsistent orientation: faces {fa} and {fb} traverse edge ({e[0]}, {e[1]}) "
+            "in the same direction"
+        )
+    p = points[faces]
+    vol = float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+    if vol <= 0:
+        raise GeometryError(f"{label}: the surface is oriented inwards (signed volume {vol:.6g}); flip the faces")
