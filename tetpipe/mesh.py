@@ -429,16 +429,16 @@ class TetMesh:
         (all three files, beside each other); other suffixes go through meshio.
         The file is written under a temporary name and renamed into place.
         """
-        from . import formats
+        from . import io
 
-        return formats.save_mesh(self, path, **kwargs)
+        return io.save_mesh(self, path, **kwargs)
 
     @classmethod
     def load(cls, path: str | Path, **kwargs: Any) -> TetMesh:
         """Read a mesh written by :meth:`save` or by another tool (TetGen, Gmsh, meshio)."""
-        from . import formats
+        from . import io
 
-        return formats.load_mesh(path, **kwargs)
+        return io.load_mesh(path, **kwargs)
 
     def __repr__(self) -> str:
         return (
