@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from tetpipe import recommendations as R
+from tetpipe._fixes import _subdivide_level
 from tetpipe._triangulate import triangulate_plc
 from tetpipe.errors import GeometryError
 from tetpipe.poly import PLC
@@ -364,14 +365,14 @@ def test_subdivide_cuts_obtuse_angle_at_altitude_foot(apex_x):
     # a flat triangle with a ~170-degree angle: split at the altitude foot, no angle above 90 remains
     pts = np.array([[0, 0, 0], [2, 0, 0], [apex_x, 0.05, 0]])
     base = PLC.from_triangles(pts, [[0, 1, 2]])
-    out, n2, n4, nq, left = R._subdivide_level(base, 30, 160, 1e-6, 1e-3)
+    out, n2, n4, nq, left = _subdivide_level(base, 30, 160, 1e-6, 1e-3)
     assert (n2, n4, nq) == (1, 0, 0)
     ang = R.corner_angles(out)[0]
     assert ang.max() == pytest.approx(90.0)
     assert np.allclose(out.points[-1], [apex_x, 0, 0])
     # a 4-split keeps a 170-degree corner (a child similar to the parent): the reason not to use it
     quad = PLC.from_polygons(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]]), [[0, 1, 2, 3]])
-    assert R._subdivide_level(quad, 30, 160, 1e-6, 1e-3)[2:4] == (0, 0)  # complying: untouched
+    assert _subdivide_level(quad, 30, 160, 1e-6, 1e-3)[2:4] == (0, 0)  # complying: untouched
 
 
 def test_apply_rejects_invalid_input_and_tiny_min_edge():

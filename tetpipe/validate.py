@@ -18,12 +18,10 @@
    edge must be used by at least two facets;
 5. **nested shells** (:class:`~tetpipe.errors.NestedShellError`): a closed shell
    inside another one needs a hole point or a region seed inside it;
-6. **intersections** (:class:`~tetpipe.errors.IntersectionError`), only for
-   backends not in :data:`HANDLES_INTERSECTIONS`: facets crossing each other
-   (overlapping solids), found by :func:`tetpipe.recommendations.check` (its
-   triangle-triangle test costs seconds per 100k triangles, which is why it is
-   not run for the backends that cope: TetGen reports intersections itself,
-   fTetWild meshes the union; Gmsh silently counts an overlap twice).
+
+Facets crossing each other are found by :func:`tetpipe.recommendations.check`
+(its triangle-triangle test), which :func:`tetpipe.recommendations.ensure_valid`
+runs after these checks: the one validator ``tp.tetrahedralize`` calls.
 
 Decisions
 ---------
@@ -64,7 +62,7 @@ from ._kernels import locate
 from ._kernels.arrays import cross, ids_text
 from ._kernels.polygons import polygon_cycle, polygon_normals
 from ._typing import FloatArray
-from .errors import FacetError, InputError, IntersectionError, NestedShellError, OpenSurfaceError, ScaleError
+from .errors import FacetError, InputError, NestedShellError, OpenSurfaceError, ScaleError
 from .poly import PLC
 
 __all__ = [
@@ -73,7 +71,6 @@ __all__ = [
     "MIN_THICKNESS_RATIO",
     "MIN_EXTENT",
     "MAX_EXTENT",
-    "HANDLES_INTERSECTIONS",
 ]
 
 #: ``|bounding-box centre| / largest extent`` above this leaves too few significant digits
@@ -82,8 +79,6 @@ MAX_OFFSET_RATIO = 1e9
 MIN_THICKNESS_RATIO = 1e-5
 #: smallest largest-extent each backend survives (pytetwild segfaults on a 3e-7 cube)
 MIN_EXTENT: dict[str, float] = {"default": 1e-30, "pytetwild": 1e-5}
-#: backends that cope with intersecting facets (TetGen: BackendError; fTetWild: meshes the union)
-HANDLES_INTERSECTIONS = frozenset({"tetgen", "tetgen-lib", "pytetwild"})
 #: largest coordinate extent (volumes and quality measures use up to 6th powers)
 MAX_EXTENT = 1e30
 
@@ -108,7 +103,7 @@ def validate_plc(plc: PLC, backend: str | None = None, *, full: bool | None = No
 
     Raises
     ------
-    InputError, ScaleError, FacetError, OpenSurfaceError, NestedShellError, IntersectionError
+    InputError, ScaleError, FacetError, OpenSurfaceError, NestedShellError
         The message names the problem, the point/facet ids and a fix; the
         exception's ``points`` and ``facets`` attributes list all ids involved.
 
@@ -133,8 +128,6 @@ def validate_plc(plc: PLC, backend: str | None = None, *, full: bool | None = No
     _check_facets(plc, geo)
     _check_closed(plc, geo)
     _check_nesting(plc, geo)
-    if backend not in HANDLES_INTERSECTIONS:
-        _check_intersections(plc, backend)
 
 
 # ---------------------------------------------------------------------------- 1. arrays
@@ -464,20 +457,3 @@ def _check_nesting(plc: PLC, geo: _Geometry) -> None:
             "its own; or pass check=False if filling it is intended",
             facets=fac,
         )
-
-
-# ---------------------------------------------------------------------------- 6. intersections
-def _check_intersections(plc: PLC, backend: str | None) -> None:
-    from .recommendations import check
-
-    report = check(plc, self_intersections=True)
-    if "self-intersection" not in report:
-        return
-    f = report["self-intersection"]
-    raise IntersectionError(
-        f"facets intersect: {f.reason}. Backend {backend!r} would mesh such input silently wrong (an overlap "
-        "counted twice); make the solids disjoint, or unite/subtract them with a boolean (tp.geometry, "
-        "manifold3d) so that they meet at shared facets, or use backend 'tetgen' (reports them) or "
-        "'pytetwild' (meshes their union)",
-        facets=np.unique(f.ids),
-    )

@@ -116,14 +116,19 @@ def tetrahedralize(
     _check_option("min_dihedral", min_dihedral)
     _check_option("timeout", timeout)
     mod = get(backend)
-    from .. import validate
-
     if check:
         from .. import recommendations
 
-        validate.validate_plc(plc, backend=backend)
-        recommendations.ensure_valid(plc, tolerate=getattr(mod, "TOLERATES", frozenset()), stacklevel=3)
+        recommendations.ensure_valid(
+            plc,
+            backend=backend,
+            tolerate=getattr(mod, "TOLERATES", frozenset()),
+            self_intersections=None if getattr(mod, "HANDLES_INTERSECTIONS", True) else True,
+            stacklevel=3,
+        )
     else:
+        from .. import validate
+
         # even unchecked, arrays a backend would index out of bounds never reach it
         validate.validate_plc(plc, backend=backend, full=False)
     mesh = mod.tetrahedralize(

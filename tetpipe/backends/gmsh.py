@@ -58,6 +58,8 @@ from ._common import drop_unused, edge_length_for_volume, package_available, pac
 __all__ = ["tetrahedralize", "available", "version", "ALGORITHMS", "surface_cells"]
 
 NAME = "gmsh"
+#: Gmsh meshes intersecting facets silently wrong (an overlap counted twice): check them first
+HANDLES_INTERSECTIONS = False
 
 #: option value -> Gmsh's ``Mesh.Algorithm3D``
 ALGORITHMS = {"delaunay": 1, "hxt": 10}

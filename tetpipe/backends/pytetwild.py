@@ -63,6 +63,8 @@ __all__ = [
 ]
 
 NAME = "pytetwild"
+#: fTetWild meshes the union of intersecting facets
+HANDLES_INTERSECTIONS = True
 
 #: recommendations-check errors this backend copes with (fTetWild meshes within an
 #: envelope of the input, so a self-intersecting surface still gives a valid mesh)

@@ -37,6 +37,8 @@ from ._follow import Follower
 __all__ = ["tetrahedralize", "available", "version", "executable", "build_switches", "run"]
 
 NAME = "tetgen"
+#: TetGen reports intersecting facets itself (a BackendError)
+HANDLES_INTERSECTIONS = True
 
 #: messages with which TetGen says the input is bad even when it exits 0
 _FAILURE_MARKERS = (

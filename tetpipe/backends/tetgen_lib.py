@@ -31,6 +31,8 @@ from ._common import package_available, package_version
 __all__ = ["tetrahedralize", "available", "version"]
 
 NAME = "tetgen-lib"
+#: TetGen reports intersecting facets itself (a BackendError)
+HANDLES_INTERSECTIONS = True
 
 
 def available() -> bool:
