@@ -207,9 +207,10 @@ def _worker_children() -> list[int]:
 
 @pytest.mark.parametrize("backend", IN_PROCESS)
 @pytest.mark.parametrize("hook, signame", [("abort", "SIGABRT"), ("segfault", "SIGSEGV")])
-def test_native_crash_in_worker_becomes_backend_error(backend, hook, signame):
-    with pytest.raises(BackendError, match=signame) as ei:
-        tp.tetrahedralize(box(), backend=backend, _test_hook=hook)
+def test_native_crash_in_worker_becomes_backend_error(backend, hook, signame, monkeypatch):
+    with monkeypatch.context() as mp, pytest.raises(BackendError, match=signame) as ei:
+        mp.setenv("TETPIPE_TEST_FAULT", hook)
+        tp.tetrahedralize(box(), backend=backend)
     assert ei.value.backend == backend
     assert f"test hook: {hook}" in ei.value.output  # what the child printed before dying
     # this process survived and the backend still works
@@ -221,16 +222,18 @@ def test_timeout_kills_the_worker_and_cleans_up(backend, tmp_path, monkeypatch):
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     t0 = time.perf_counter()
     with pytest.raises(BackendTimeout, match="did not finish within 1 s"):
-        tp.tetrahedralize(box(), backend=backend, timeout=1.0, _test_hook="sleep")
+        monkeypatch.setenv("TETPIPE_TEST_FAULT", "sleep")
+        tp.tetrahedralize(box(), backend=backend, timeout=1.0)
     assert time.perf_counter() - t0 < 30
     assert _worker_children() == []
     assert list(tmp_path.iterdir()) == []  # the log folder is gone
 
 
 @pytest.mark.skipif("tetgen-lib" not in BACKENDS, reason="the tetgen package is not installed")
-def test_kernel_exception_is_reported():
+def test_kernel_exception_is_reported(monkeypatch):
+    monkeypatch.setenv("TETPIPE_TEST_FAULT", "raise")
     with pytest.raises(BackendError, match="exception inside the kernel"):
-        tp.tetrahedralize(box(), backend="tetgen-lib", _test_hook="raise")
+        tp.tetrahedralize(box(), backend="tetgen-lib")
 
 
 @pytest.mark.skipif("tetgen-lib" not in BACKENDS, reason="the tetgen package is not installed")

@@ -160,6 +160,7 @@ def test_options_are_checked():
         tp.tetrahedralize(box(), backend="gmsh", radius_edge=1.5, mesh_size=0.5, algorithm="delaunay")
 
 
-def test_gmsh_abort_is_a_backend_error():
+def test_gmsh_abort_is_a_backend_error(monkeypatch):
+    monkeypatch.setenv("TETPIPE_TEST_FAULT", "abort")
     with pytest.raises(BackendError, match="SIGABRT"):
-        tp.tetrahedralize(box(), backend="gmsh", _test_hook="abort")
+        tp.tetrahedralize(box(), backend="gmsh")

@@ -1,7 +1,13 @@
 """tetpipe: from a 3D solid to a finite-element-ready tetrahedral mesh and a solved field.
 
+The data flow and which module holds what: ``docs/architecture.md``.
+
 >>> import tetpipe as tp
->>> plc = tp.poly.read_poly(tp.poly.CUBE_POLY_TEXT)  # doctest: +SKIP
+>>> plc = tp.geometry.MODELS["cube"]().to_plc()
+>>> plc.n_facets, len(plc.regions)
+(6, 1)
+>>> tp.check(plc).ok
+True
 """
 
 from __future__ import annotations
@@ -62,12 +68,15 @@ __all__ = [
     "crosscheck",
     "optimize",
     "sweep",
+    "check",
+    "measure",
+    "solve_laplace",
 ]
 
 # Submodules with heavier imports load on first attribute access, so that
 # `import tetpipe` stays fast (manifold3d, scipy, matplotlib are not touched).
 _LAZY = {
-    "geometry", "quality", "fem", "study", "recommendations", "backends", "formats", "plot", "validate",
+    "geometry", "quality", "fem", "study", "recommendations", "backends", "formats", "io", "plot", "validate",
     "blender", "compare", "optimization", "parallel", "cli", "demo", "report", "render",
 }
 #: public names that live in a lazily imported submodule: name -> (module, attribute).
@@ -81,6 +90,9 @@ _LAZY_ATTRS = {
     "crosscheck": ("compare", "crosscheck"),
     "optimize": ("optimization", "optimize"),
     "sweep": ("parallel", "sweep"),
+    "check": ("recommendations", "check"),
+    "measure": ("quality", "measure"),
+    "solve_laplace": ("fem", "solve_laplace"),
 }
 
 
@@ -91,3 +103,8 @@ def __getattr__(name: str) -> Any:
     if name in _LAZY:
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'tetpipe' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    """The public names, the lazily loaded ones included (for tab completion and ``dir(tp)``)."""
+    return sorted(set(__all__) | _LAZY | {"__version__"})

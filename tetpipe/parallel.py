@@ -28,26 +28,22 @@ The other cases go on.  Dask is imported inside the functions that need it, so
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import csv
 import itertools
 import logging
 import os
 import re
-import select
-import signal
-import subprocess
-import sys
 import tempfile
 import time
-import traceback
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import BackendTimeout, OptionError, TetpipeError
+from ._dask import n_workers, run_many, session
+from .backends import _isolate
+from .errors import OptionError
 
 __all__ = ["Case", "SweepResult", "sweep", "run_case", "load_config", "main_sweep", "STEPS"]
 
@@ -58,20 +54,6 @@ STEPS = ("mesh", "quality", "fem")
 #: mesh options accepted at the top level of a case dict (others go under ``mesh:``)
 _TOP_MESH_KEYS = ("backend", "max_volume", "radius_edge", "min_dihedral")
 _CASE_KEYS = {"model", "params", "mesh", "fem", "name", "timeout", *_TOP_MESH_KEYS}
-#: seconds a case's child process gets to import tetpipe before its own timeout starts
-_STARTUP_SECONDS = 120.0
-#: seconds a case's child gets past its timeout to stop itself (and on SIGTERM) before SIGKILL
-_GRACE = 5.0
-#: deadline (time.monotonic()) of the case running in this process, set in a case child
-_DEADLINE: float | None = None
-
-
-class _CaseTimeout(TetpipeError, TimeoutError):
-    """A case ran past its timeout (internal: becomes reason ``"timeout"``)."""
-
-
-class _CaseCrashed(TetpipeError, RuntimeError):
-    """A case's child process died (signal or exit without a result): counted like a lost worker."""
 
 
 # ============================================================================ cases
@@ -265,10 +247,11 @@ def run_case(
     if "mesh" in steps:
         opts = dict(case.mesh)
         backend = opts.pop("backend", "tetgen")
-        if _DEADLINE is not None:  # the backend gets the time left (TetGen is killed at it)
-            left = _DEADLINE - time.monotonic()
+        deadline = _isolate.case_deadline()
+        if deadline is not None:  # the backend gets the time left (TetGen is killed at it)
+            left = deadline - time.monotonic()
             if left <= 0:
-                raise _CaseTimeout("the case ran past its timeout before meshing")
+                raise _isolate.CaseTimeout("the case ran past its timeout before meshing")
             opts["timeout"] = min(float(opts.get("timeout") or left), left)
         t0 = time.perf_counter()
         mesh = tetrahedralize(plc, backend=backend, **opts)
@@ -307,293 +290,6 @@ def run_case(
     row["seconds_total"] = time.perf_counter() - t_start
     row.update(extras)
     return row
-
-
-# ============================================================================ one task
-def _call(fn: Callable[..., Any], args: tuple[Any, ...], timeout: float | None) -> dict[str, Any]:
-    """Body of every Dask task: ``fn(*args)`` with faults turned into a small dict.
-
-    Returns ``{"ok": True, "value": ...}`` or ``{"ok": False, "reason", "detail",
-    "lost", "exception"}``; ``lost`` marks failures that count like a lost worker.
-    """
-    try:
-        value = fn(*args) if timeout is None else _isolated(fn, args, float(timeout))
-        return {"ok": True, "value": value}
-    except (_CaseTimeout, BackendTimeout) as exc:
-        return {"ok": False, "reason": "timeout", "detail": str(exc).splitlines()[0] if str(exc) else "",
-                "lost": False, "exception": None}
-    except _CaseCrashed as exc:
-        return {"ok": False, "reason": exc.args[0], "detail": exc.args[1] if len(exc.args) > 1 else "",
-                "lost": True, "exception": None}
-    except Exception as exc:
-        first = (str(exc).strip().splitlines() or [""])[0]
-        detail = getattr(exc, "_tetpipe_traceback", None) or traceback.format_exc()
-        try:
-            import pickle
-
-            pickle.loads(pickle.dumps(exc))
-            keep: BaseException | None = exc
-        except Exception:
-            keep = None
-        return {"ok": False, "reason": f"{type(exc).__name__}: {first}".rstrip(": "), "detail": detail,
-                "lost": False, "exception": keep}
-
-
-def _isolated(fn: Callable[..., Any], args: tuple[Any, ...], timeout: float) -> Any:
-    """``fn(*args)`` in a child process killed after `timeout` seconds (counted once tetpipe is imported)."""
-    import cloudpickle
-
-    with tempfile.TemporaryDirectory(prefix="tetpipe-case-") as tmp:
-        inp, outp, logp = Path(tmp, "in.pkl"), Path(tmp, "out.pkl"), Path(tmp, "log.txt")
-        inp.write_bytes(cloudpickle.dumps((fn, args, timeout)))
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
-        r, w = os.pipe()
-        try:
-            with open(logp, "wb") as logf:
-                proc = subprocess.Popen(
-                    [sys.executable, "-c", "import sys, tetpipe.parallel as p; sys.exit(p._child_main(sys.argv[1:]))",
-                     str(inp), str(outp), str(w)],
-                    stdin=subprocess.DEVNULL, stdout=logf, stderr=subprocess.STDOUT, pass_fds=(w,),
-                    start_new_session=True, env=env,
-                )
-        finally:
-            os.close(w)
-        try:
-            # the case's clock starts when the child is ready (imports done, case unpickled)
-            ready, _, _ = select.select([r], [], [], _STARTUP_SECONDS)
-            if ready:
-                os.read(r, 1)  # b"r", or b"" when the child died first (handled below)
-            try:
-                # the child stops itself at `timeout` (SIGALRM, TetGen killed by its backend);
-                # the grace covers that clean-up, then its process group is ended from here
-                proc.wait(timeout=timeout + _GRACE if ready else 0.1)
-            except subprocess.TimeoutExpired:
-                _kill(proc)
-                if not ready:
-                    raise _CaseTimeout(f"the case process did not start within {_STARTUP_SECONDS:g} s") from None
-                raise _CaseTimeout(f"killed after {timeout:g} s") from None
-        finally:
-            os.close(r)
-            if proc.poll() is None:
-                _kill(proc)
-        said = logp.read_text(errors="replace")[-2000:]
-        if proc.returncode != 0 or not outp.exists():
-            code = proc.returncode
-            if code is not None and code < 0:
-                with contextlib.suppress(ValueError):
-                    code_name = signal.Signals(-code).name
-                    raise _CaseCrashed(f"crashed ({code_name})", said)
-                raise _CaseCrashed(f"crashed (signal {-code})", said)
-            raise _CaseCrashed(f"crashed (exit status {code})", said)
-        import pickle
-
-        status, value, tb = pickle.loads(outp.read_bytes())
-        if status == "ok":
-            return value
-        with contextlib.suppress(Exception):
-            value._tetpipe_traceback = tb
-        raise value
-
-
-def _kill(proc: subprocess.Popen[bytes]) -> None:
-    """SIGTERM to the child's group (its handler unwinds, so backends kill their own
-    programs, which run in sessions of their own), SIGKILL if it is still there."""
-    for sig, wait in ((signal.SIGTERM, _GRACE), (signal.SIGKILL, 10.0)):
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(proc.pid, sig)
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            proc.wait(timeout=wait)
-            return
-
-
-def _child_main(argv: Sequence[str]) -> int:
-    """Entry point of a case's child process: run the pickled call, pickle the outcome."""
-    global _DEADLINE
-    import pickle
-
-    import cloudpickle
-
-    inp, outp, fd = argv[0], argv[1], int(argv[2])
-    fn, args, timeout = pickle.loads(Path(inp).read_bytes())
-
-    def on_alarm(signum: int, frame: Any) -> None:
-        raise _CaseTimeout(f"stopped after {timeout:g} s")
-
-    def on_term(signum: int, frame: Any) -> None:
-        raise SystemExit(143)
-
-    # an exception raised in the main thread unwinds the case: TetGen's backend kills
-    # TetGen on any BaseException, so nothing is left running after the deadline
-    signal.signal(signal.SIGALRM, on_alarm)
-    signal.signal(signal.SIGTERM, on_term)
-    _DEADLINE = time.monotonic() + timeout
-    signal.setitimer(signal.ITIMER_REAL, timeout)
-    os.write(fd, b"r")
-    os.close(fd)
-    try:
-        payload = ("ok", fn(*args), "")
-    except BaseException as exc:  # noqa: BLE001 - everything goes back to the worker
-        try:
-            cloudpickle.dumps(exc)
-            payload = ("error", exc, traceback.format_exc())
-        except Exception:
-            payload = ("error", TetpipeError(f"{type(exc).__name__}: {exc}"), traceback.format_exc())
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-    tmp = outp + ".tmp"
-    Path(tmp).write_bytes(cloudpickle.dumps(payload))
-    os.replace(tmp, outp)
-    return 0
-
-
-# ============================================================================ running many
-@contextlib.contextmanager
-def _session(client: Any, n_tasks: int) -> Any:
-    """A ``distributed.Client``: the one given, one connected to an address, or a new LocalCluster's."""
-    import dask
-    from distributed import Client
-
-    if client is not None and not isinstance(client, str):
-        yield client
-        return
-    if isinstance(client, str):
-        c = Client(client)
-        try:
-            yield c
-        finally:
-            c.close()
-        return
-    from distributed import LocalCluster
-
-    n = max(1, min(os.cpu_count() or 1, n_tasks))
-    # allowed-failures 0: a worker death erres the task at once, and `retries` is ours
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.CRITICAL)
-        c = Client(cluster)
-    try:
-        yield c
-    finally:
-        c.close()
-        cluster.close()
-
-
-def _progress(total: int, enabled: bool | None, desc: str) -> Any:
-    if enabled is None:
-        enabled = sys.stderr.isatty()
-    if not enabled:
-        return None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:  # pragma: no cover
-        return None
-    return tqdm(total=total, desc=desc, unit="case", leave=False)
-
-
-def _threads(client: Any) -> dict[str, int]:
-    """Worker address -> threads, for the workers running now."""
-    try:
-        info = client.scheduler_info(n_workers=-1)["workers"]
-    except TypeError:  # pragma: no cover - older distributed without `n_workers`
-        info = client.scheduler_info()["workers"]
-    return {a: int(w.get("nthreads", 1)) for a, w in info.items() if w.get("status", "running") == "running"}
-
-
-def _run_many(
-    client: Any,
-    tasks: Sequence[tuple[str, Callable[..., Any], tuple[Any, ...], float | None]],
-    *,
-    retries: int = 1,
-    progress: bool | None = None,
-    desc: str = "sweep",
-) -> tuple[list[dict[str, Any] | None], list[dict[str, Any]]]:
-    """Run ``(name, fn, args, timeout)`` tasks on `client`, one Dask task each.
-
-    Returns (outcomes in task order: ``{"value", "attempts", "seconds"}`` or None
-    for a failure, failures as dicts ``name, reason, attempts, detail, exception``).
-    """
-    import uuid
-
-    from distributed import as_completed
-    from distributed.client import FutureCancelledError
-
-    try:
-        from distributed import KilledWorker
-    except ImportError:  # pragma: no cover - older distributed
-        from distributed.scheduler import KilledWorker
-
-    tag = uuid.uuid4().hex[:8]
-    outcomes: list[dict[str, Any] | None] = [None] * len(tasks)
-    failures: list[dict[str, Any]] = []
-    meta: dict[str, tuple[int, int, float, str]] = {}
-    busy: dict[str, int] = {}  # worker -> our cases in flight there
-    bar = _progress(len(tasks), progress, desc)
-
-    # Each case goes to a worker with a free thread, named in the submission, and no
-    # more are in flight than there are free threads: a worker holds only the cases it
-    # runs, so a case that kills its worker takes no queued bystander with it, and the
-    # cases start in the order given (put the biggest first).
-    def free_worker() -> str | None:
-        for addr, n in _threads(client).items():
-            if busy.get(addr, 0) < n:
-                return addr
-        return None
-
-    def submit(i: int, attempt: int, addr: str) -> Any:
-        _, fn, args, timeout = tasks[i]
-        key = f"tetpipe_case-{tag}-{i}-a{attempt}"
-        fut = client.submit(_call, fn, args, timeout, key=key, pure=False, priority=len(tasks) - i,
-                            workers=[addr], allow_other_workers=True)
-        meta[fut.key] = (i, attempt, time.perf_counter(), addr)
-        busy[addr] = busy.get(addr, 0) + 1
-        return fut
-
-    pending = collections.deque((i, 1) for i in range(len(tasks)))
-    ac = as_completed()
-    try:
-        while pending or ac.count():
-            while pending:
-                addr = free_worker()
-                if addr is None:
-                    break
-                ac.add(submit(*pending.popleft(), addr))
-            if not ac.count():  # every worker is restarting: wait for one
-                time.sleep(0.2)
-                continue
-            fut = next(ac)
-            i, attempt, t_sub, addr = meta.pop(fut.key)
-            busy[addr] -= 1
-            name = tasks[i][0]
-            try:
-                res = fut.result()
-            except KilledWorker as exc:
-                res = {"ok": False, "reason": "worker died", "detail": str(exc), "lost": True, "exception": None}
-            except FutureCancelledError as exc:
-                res = {"ok": False, "reason": "cancelled", "detail": str(exc), "lost": True, "exception": None}
-            except Exception as exc:  # e.g. the task's arguments did not unpickle on the worker
-                res = {"ok": False, "reason": f"{type(exc).__name__}: {exc}", "detail": traceback.format_exc(),
-                       "lost": False, "exception": exc}
-            finally:
-                fut.release()
-            if res["ok"]:
-                outcomes[i] = {"value": res["value"], "attempts": attempt, "seconds": time.perf_counter() - t_sub}
-            elif res["lost"] and attempt <= retries:
-                log.warning("case %s: %s (attempt %d); submitting it again", name, res["reason"], attempt)
-                pending.appendleft((i, attempt + 1))
-                continue
-            else:
-                failures.append({"name": name, "reason": res["reason"], "attempts": attempt,
-                                 "detail": res.get("detail", ""), "exception": res.get("exception")})
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(failed=len(failures))
-    finally:
-        if bar is not None:
-            bar.close()
-    order = {t[0]: k for k, t in enumerate(tasks)}
-    failures.sort(key=lambda f: order[f["name"]])
-    return outcomes, failures
 
 
 # ============================================================================ results
@@ -706,12 +402,6 @@ class SweepResult:
         return "\n".join(lines)
 
 
-def _n_workers(client: Any) -> int | None:
-    with contextlib.suppress(Exception):
-        return len(client.scheduler_info()["workers"])
-    return None
-
-
 def sweep(
     cases: Iterable[Case | Mapping[str, Any]],
     steps: Sequence[str] = STEPS,
@@ -787,9 +477,9 @@ def sweep(
     result = SweepResult()
     if not tasks:
         return result
-    with _session(client, len(tasks)) as cl:
-        result.n_workers = _n_workers(cl)
-        outcomes, failures = _run_many(cl, tasks, retries=retries, progress=progress, desc="sweep")
+    with session(client, len(tasks)) as cl:
+        result.n_workers = n_workers(cl)
+        outcomes, failures = run_many(cl, tasks, retries=retries, progress=progress, desc="sweep")
     for o in outcomes:
         if o is None:
             continue
@@ -803,174 +493,6 @@ def sweep(
     result.failures = [{k: v for k, v in f.items() if k != "exception"} for f in failures]
     result.seconds = time.perf_counter() - t0
     return result
-
-
-# ============================================================================ studies on Dask
-def _raise_first(failures: list[dict[str, Any]], what: str) -> None:
-    if not failures:
-        return
-    f = failures[0]
-    if f.get("exception") is not None:
-        raise f["exception"]
-    raise TetpipeError(f"{what} {f['name']} failed after {f['attempts']} attempt(s): {f['reason']}")
-
-
-def refine_study_on(
-    client: Any,
-    model_or_plc: Any,
-    levels: int,
-    backend: str,
-    max_volumes: Sequence[float] | None,
-    *,
-    target_tets: int,
-    radius_edge: float | None,
-    min_dihedral: float | None,
-    keep_meshes: bool,
-    progress: bool | None,
-    callback: Callable[[Any], None] | None,
-    params: dict[str, Any] | None,
-    options: dict[str, Any],
-) -> Any:
-    """:func:`tetpipe.study.refine_study` with its levels as tasks on `client` (see there).
-
-    With explicit `max_volumes` every level runs at once.  Otherwise the raw mesh
-    and the first bounded level run first (that bound is exactly the serial
-    path's), and the remaining bounds are planned at once from the same count
-    model (:func:`tetpipe.study._next_bound`) with the fill measured on level 1:
-    the serial path re-aims at each level from the counts reached, so the later
-    counts land a little differently.  Most of a study's time is its finest
-    level, so a study gains little from a cluster by itself; many studies (or a
-    :func:`sweep` over models) do.  The raw and
-    finest Quality objects (with their meshes) come back, as in the serial path.
-    """
-    from .study import RefineStudy, StudyLevel, resolve_model
-
-    name, plc = resolve_model(model_or_plc, **(params or {}))
-    opts = dict(radius_edge=radius_edge, min_dihedral=min_dihedral, **options)
-    study = RefineStudy(name=name, backend=backend, options={k: v for k, v in opts.items() if v is not None})
-    if max_volumes is None and levels < 1:
-        raise OptionError(f"`levels` must be at least 1, got {levels}")
-
-    def run(items: list[tuple[int, float | None, bool]], cl: Any) -> list[dict[str, Any]]:
-        tasks = [(f"{name}-level{i}", _run_case_kw, (plc, backend, bound, opts, keep_meshes, keep_q, f"{name}-level{i}"),
-                  None) for i, bound, keep_q in items]
-        outcomes, failures = _run_many(cl, tasks, retries=1, progress=progress, desc=f"refine {name}")
-        _raise_first(failures, "level")
-        return [o["value"] for o in outcomes if o is not None]
-
-    rows: list[tuple[float | None, dict[str, Any]]] = []
-    with _session(client, max(levels, 1 + len(max_volumes or ()))) as cl:
-        if max_volumes is not None:
-            bounds: list[float | None] = [None, *[float(v) for v in max_volumes]]
-            got = run([(i, b, i in (0, len(bounds) - 1)) for i, b in enumerate(bounds)], cl)
-            rows = list(zip(bounds, got))
-        else:
-            # the raw level and the first bounded one run first (the first bound is the serial
-            # path's own); the rest are planned with the count model of study._next_bound and
-            # the fill measured on level 1, then run at once
-            from types import SimpleNamespace
-
-            from .study import _next_bound
-
-            raw = run([(0, None, True)], cl)[0]
-            rows.append((None, raw))
-            total = float(raw["volume"])
-            done: list[Any] = [SimpleNamespace(n_tets=int(raw["n_tets"]), max_volume=None)]
-            if levels >= 2:
-                b1 = _next_bound(done, total, target_tets, levels - 1)
-                r1 = run([(1, b1, levels == 2)], cl)[0]
-                rows.append((b1, r1))
-                done.append(SimpleNamespace(n_tets=int(r1["n_tets"]), max_volume=b1))
-                n_q = done[0].n_tets
-                fill = total / ((done[1].n_tets - n_q) * b1) if done[1].n_tets > n_q else 0.2
-                later: list[float] = []
-                for i in range(2, levels):
-                    b = _next_bound(done, total, target_tets, levels - i)
-                    done.append(SimpleNamespace(n_tets=n_q + total / (fill * b), max_volume=b))
-                    later.append(b)
-                if later:
-                    got = run([(i, b, i == levels - 1) for i, b in enumerate(later, start=2)], cl)
-                    rows += list(zip(later, got))
-    for i, (bound, r) in enumerate(rows):
-        lv = StudyLevel(level=i, max_volume=bound, n_points=r["n_points"], n_tets=r["n_tets"],
-                        seconds_backend=float(r["seconds_backend"] if r["seconds_backend"] is not None else r["seconds_mesh"]),
-                        seconds_total=r["seconds_mesh"], seconds_quality=r["seconds_quality"],
-                        peak_memory_mb=r["peak_memory_mb"], summary=r["quality"], switches=str(r["switches"] or ""))
-        study.levels.append(lv)
-        q = r.get("quality_object")
-        if i == 0:
-            study.raw_quality = q
-        if i == len(rows) - 1:
-            study.fine_quality = q
-        if keep_meshes:
-            study.meshes.append(r.get("mesh"))
-        if callback is not None:
-            callback(lv)
-    return study
-
-
-def _run_case_kw(plc: Any, backend: str, bound: float | None, opts: dict[str, Any], keep_mesh: bool,
-                 keep_quality: bool, name: str) -> dict[str, Any]:
-    """One refinement level as a sweep case (picklable top-level task body)."""
-    case = Case(model=plc, mesh={"backend": backend, "max_volume": bound, **opts}, fem=False, name=name)
-    return run_case(case, ("mesh", "quality"), None, keep_mesh, keep_quality=keep_quality)
-
-
-def _capacitor_level(p: dict[str, Any], i: int, target: int, voltage: float, section_x: float, order: int,
-                     backend: str, rtol: float, keep: bool, paper: dict[str, int] | None) -> Any:
-    """One level of :func:`tetpipe.study.capacitor_study` (the serial loop's body)."""
-    from . import fem
-    from .geometry import MODELS
-    from .study import EPS0_F_PER_CM, CapacitorLevel, _coarsest_near, mesh_near
-
-    plc = MODELS["capacitor"](**p).to_plc()
-    t0 = time.perf_counter()
-    mesh = _coarsest_near(plc, int(target), backend) if i == 0 else mesh_near(plc, int(target), backend=backend)
-    t_mesh = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    sol = fem.solve_laplace(mesh, {1: voltage, 2: 0.0}, permittivity=EPS0_F_PER_CM, order=order, rtol=rtol)
-    t_solve = time.perf_counter() - t1
-    sec = sol.section((section_x, 0.0, 0.0), (1.0, 0.0, 0.0))
-    return CapacitorLevel(n_points=mesh.n_points, n_tets=mesh.n_tets, n_section_tets=sec.n_tets,
-                          capacitance=sol.capacitance(), energy=sol.energy(), seconds_mesh=t_mesh,
-                          seconds_solve=t_solve, iterations=sol.info.get("iterations"), paper=paper,
-                          solution=sol if keep else None)
-
-
-def capacitor_study_on(
-    client: Any,
-    targets: Sequence[int],
-    *,
-    voltage: float,
-    section_x: float,
-    order: int,
-    backend: str,
-    keep_solutions: int,
-    rtol: float,
-    params: dict[str, Any] | None,
-    progress: bool | None,
-) -> Any:
-    """:func:`tetpipe.study.capacitor_study` with one task per level on `client`.
-
-    Each worker builds the capacitor, meshes it near its target and solves; the
-    kept solutions (the first `keep_solutions` levels, for the section plot)
-    travel back with their meshes.
-    """
-    from .study import PAPER_CAPACITOR, CapacitorStudy, palmer_capacitance
-
-    p = dict(params or {})
-    defaults = {"length": 0.020, "width": 0.020, "separation": 0.004}
-    defaults.update({k: v for k, v in p.items() if k in defaults})
-    study = CapacitorStudy(section_x=section_x, voltage=voltage,
-                           palmer=palmer_capacitance(defaults["length"], defaults["width"], defaults["separation"]))
-    tasks = [(f"capacitor-{i}-{int(t)}", _capacitor_level,
-              (p, i, int(t), voltage, section_x, order, backend, rtol, i < keep_solutions,
-               PAPER_CAPACITOR[i] if i < len(PAPER_CAPACITOR) else None), None) for i, t in enumerate(targets)]
-    with _session(client, len(tasks)) as cl:
-        outcomes, failures = _run_many(cl, tasks, retries=1, progress=progress, desc="capacitor")
-    _raise_first(failures, "capacitor level")
-    study.levels = [o["value"] for o in outcomes if o is not None]
-    return study
 
 
 # ============================================================================ YAML configs

@@ -13,37 +13,9 @@ and relies on positively oriented simplices (its Eq. 1, det(K) > 0).
 :func:`check` turns these, plus the validity conditions TetGen needs, into a
 :class:`Report` of :class:`Finding` s.  :func:`apply` performs the fixes.
 
-Topology rule (how non-manifold edges are told from region interfaces)
-----------------------------------------------------------------------
-The facets are triangulated and, around every edge, the incident triangles are
-sorted by angle.  Each wedge between two consecutive triangles is a piece of one
-volume cell, so it glues the side of one triangle to the facing side of the
-next.  Connected sets of glued triangle sides are *shells* (the oriented
-boundaries of cells); their signed volumes come from Eq. 1 (sum of
-``det[a, b, c] / 6``).  In each connected piece of surface the shell of most
-negative volume faces the outside.  Then
-
-* an edge with one triangle is **open**;
-* an edge with three or more triangles is fine when every wedge around it
-  belongs to a different shell (an interface meeting the boundary: regions A, B
-  and the outside);
-* it is **non-manifold** (an error) when an inner shell - the volume of a
-  region - meets itself across the edge: a fin or sheet sticking into it;
-* it is an **edge contact** (a warning) when the outside shell of a piece meets
-  itself there: two solids touching only along the edge.  TetGen meshes that
-  and ``Assembly.to_plc()`` produces it for parts that touch along an edge;
-* a piece lying inside another piece's volume (a winding-number test on one
-  of its points) is *nested*: its outside faces a region, not the void;
-* a facet of a top-level piece both of whose sides face the outside shell is
-  **dangling** (it bounds no region);
-* a facet on the outside shell of a top-level piece is **inverted** when its
-  normal points inwards; a surface with both kinds is **inconsistently
-  oriented**.  Interface facets between two regions and nested pieces have no
-  preferred orientation and are not judged.
-
-Orientation findings are warnings: TetGen reads facets without orientation and
-its tetrahedra are positively oriented either way; they matter to consumers that
-use windings (STL export, inside tests).  Other validity findings are errors.
+The topology rule (how non-manifold edges are told from region interfaces,
+shells, nesting, dangling and inverted facets) is written out in
+:mod:`tetpipe._plctopo`, which computes it.
 """
 
 from __future__ import annotations

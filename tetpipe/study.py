@@ -9,13 +9,14 @@ the backend's peak memory and the quality summary.
 
 from __future__ import annotations
 
+import contextlib
 import math
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from ._progress import progress_bar
 from .errors import OptionError
 from .poly import PLC
 
@@ -164,18 +165,6 @@ class RefineStudy:
         return "\n".join(rows)
 
 
-def _progress(total: int, enabled: bool | None, desc: str) -> Any:
-    if enabled is None:
-        enabled = sys.stderr.isatty()
-    if not enabled:
-        return None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:  # pragma: no cover - tqdm is in the viz extra
-        return None
-    return tqdm(total=total, desc=desc, unit="level", leave=False)
-
-
 def _next_bound(levels: list[StudyLevel], total_volume: float | None, target: int, remaining: int) -> float:
     """The next volume bound of a refinement schedule.
 
@@ -212,6 +201,7 @@ def refine_study(
     progress: bool | None = None,
     callback: Callable[[StudyLevel], None] | None = None,
     params: dict[str, Any] | None = None,
+    executor: Any = None,
     client: Any = None,
     **options: Any,
 ) -> RefineStudy:
@@ -236,18 +226,26 @@ def refine_study(
         Keep every level's TetMesh in ``RefineStudy.meshes`` (memory!).
     progress : bool, optional
         Show a progress bar (default: when stderr is a terminal).
+    executor : object with ``run(tasks, progress=, desc=, what=)``, optional
+        Run the levels as tasks there (e.g. :class:`tetpipe._dask.DaskExecutor`).
+        With explicit `max_volumes` every level runs at once.  Otherwise the raw
+        mesh and the first bounded level run first (that bound is exactly the
+        serial path's), and the remaining bounds are planned at once from the
+        same count model with the fill measured on level 1: the serial path
+        re-aims at each level from the counts reached, so the later counts land
+        a little differently.  Most of a study's time is its finest level, so a
+        study gains little from a cluster by itself; many studies (or a
+        :func:`tetpipe.sweep` over models) do.
     client : distributed.Client, str, optional
-        Run the levels as tasks on a Dask cluster (a Client, a scheduler address,
-        or ``"local"`` for a LocalCluster here); see
-        :func:`tetpipe.parallel.refine_study_on`.  None: this process, serially.
+        Shorthand for ``executor=DaskExecutor(client)`` (a Client, a scheduler
+        address, or ``"local"`` for a LocalCluster here).  None: this process,
+        serially.
     **options
         Passed to :func:`tetpipe.tetrahedralize`.
     """
-    if client is not None:
-        from .parallel import refine_study_on
-
-        return refine_study_on(
-            None if client == "local" else client, model_or_plc, levels, backend, max_volumes,
+    if client is not None or executor is not None:
+        return _refine_on(
+            executor, client, model_or_plc, levels, backend, max_volumes,
             target_tets=target_tets, radius_edge=radius_edge, min_dihedral=min_dihedral, keep_meshes=keep_meshes,
             progress=progress, callback=callback, params=params, options=options,
         )
@@ -263,7 +261,7 @@ def refine_study(
         bounds = [None] * levels
     opts = dict(radius_edge=radius_edge, min_dihedral=min_dihedral, **options)
     study = RefineStudy(name=name, backend=backend, options={k: v for k, v in opts.items() if v is not None})
-    bar = _progress(len(bounds), progress, f"refine {name}")
+    bar = progress_bar(len(bounds), progress, f"refine {name}", "level")
     total_volume = None
     for i, bound in enumerate(bounds):
         if i > 0 and bound is None:
@@ -451,6 +449,7 @@ def capacitor_study(
     rtol: float = 1e-10,
     params: dict[str, Any] | None = None,
     progress: bool | None = None,
+    executor: Any = None,
     client: Any = None,
 ) -> CapacitorStudy:
     """The paper's capacitor study, with numbers.
@@ -462,18 +461,18 @@ def capacitor_study(
     counts the tets crossing or touching the plane x = `section_x`, and computes
     the capacitance with eps0 in F/cm.
 
-    With `client` (a Dask Client, a scheduler address or ``"local"``) each level
-    is one task on the cluster (:func:`tetpipe.parallel.capacitor_study_on`).
+    With `executor` (see :func:`refine_study`) or `client` (a Dask Client, a
+    scheduler address or ``"local"``) each level is one task there: each worker
+    builds the capacitor, meshes it near its target and solves; the kept
+    solutions travel back with their meshes.
 
     Returns
     -------
     CapacitorStudy
     """
-    if client is not None:
-        from .parallel import capacitor_study_on
-
-        return capacitor_study_on(
-            None if client == "local" else client, targets, voltage=voltage, section_x=section_x, order=order,
+    if client is not None or executor is not None:
+        return _capacitor_on(
+            executor, client, targets, voltage=voltage, section_x=section_x, order=order,
             backend=backend, keep_solutions=keep_solutions, rtol=rtol, params=params, progress=progress,
         )
     from . import fem
@@ -489,7 +488,7 @@ def capacitor_study(
         voltage=voltage,
         palmer=palmer_capacitance(defaults["length"], defaults["width"], defaults["separation"]),
     )
-    bar = _progress(len(targets), progress, "capacitor")
+    bar = progress_bar(len(targets), progress, "capacitor", "level")
     for i, target in enumerate(targets):
         t0 = time.perf_counter()
         if i == 0:
@@ -519,4 +518,180 @@ def capacitor_study(
             bar.update(1)
     if bar is not None:
         bar.close()
+    return study
+
+
+# ====================================================================== studies on an executor
+def _executor(executor: Any, client: Any, n_tasks: int) -> Any:
+    """A context manager yielding something with ``run(tasks, ...)``: `executor`, or a DaskExecutor on `client`."""
+    if executor is not None:
+        return contextlib.nullcontext(executor)
+    from ._dask import DaskExecutor
+
+    return DaskExecutor(None if client == "local" else client, n_tasks=n_tasks)
+
+
+def _level_row(plc: PLC, backend: str, bound: float | None, opts: dict[str, Any], keep_mesh: bool,
+               keep_quality: bool) -> dict[str, Any]:
+    """One refinement level as a task (picklable, top level): mesh, measure; counts and timings."""
+    from . import quality
+    from .backends import tetrahedralize
+
+    t0 = time.perf_counter()
+    mesh = tetrahedralize(plc, backend=backend, max_volume=bound, **opts)
+    row: dict[str, Any] = {"seconds_mesh": time.perf_counter() - t0, "n_points": mesh.n_points,
+                           "n_tets": mesh.n_tets, "volume": float(mesh.volume()),
+                           "seconds_backend": mesh.info.get("seconds_backend"),
+                           "peak_memory_mb": mesh.info.get("peak_memory_mb"), "switches": mesh.info.get("switches")}
+    t0 = time.perf_counter()
+    # a kept Quality carries all six dihedral angles, like the serial study's raw/fine ones
+    q = quality.measure(mesh, dihedrals=True) if keep_quality else quality.measure(mesh)
+    row["quality"] = q.summary()
+    row["seconds_quality"] = time.perf_counter() - t0
+    if keep_quality:
+        row["quality_object"] = q
+    if keep_mesh:
+        row["mesh"] = mesh
+    return row
+
+
+def _refine_on(
+    executor: Any,
+    client: Any,
+    model_or_plc: Any,
+    levels: int,
+    backend: str,
+    max_volumes: Sequence[float] | None,
+    *,
+    target_tets: int,
+    radius_edge: float | None,
+    min_dihedral: float | None,
+    keep_meshes: bool,
+    progress: bool | None,
+    callback: Callable[[Any], None] | None,
+    params: dict[str, Any] | None,
+    options: dict[str, Any],
+) -> Any:
+    """:func:`refine_study` with its levels as tasks on `executor` (or a DaskExecutor on `client`).
+
+    With explicit `max_volumes` every level runs at once.  Otherwise the raw mesh
+    and the first bounded level run first (that bound is exactly the serial
+    path's), and the remaining bounds are planned at once from the same count
+    model (:func:`_next_bound`) with the fill measured on level 1:
+    the serial path re-aims at each level from the counts reached, so the later
+    counts land a little differently.  Most of a study's time is its finest
+    level, so a study gains little from a cluster by itself; many studies (or a
+    :func:`sweep` over models) do.  The raw and
+    finest Quality objects (with their meshes) come back, as in the serial path.
+    """
+    name, plc = resolve_model(model_or_plc, **(params or {}))
+    opts = dict(radius_edge=radius_edge, min_dihedral=min_dihedral, **options)
+    study = RefineStudy(name=name, backend=backend, options={k: v for k, v in opts.items() if v is not None})
+    if max_volumes is None and levels < 1:
+        raise OptionError(f"`levels` must be at least 1, got {levels}")
+
+    def run(items: list[tuple[int, float | None, bool]], cl: Any) -> list[dict[str, Any]]:
+        tasks = [(f"{name}-level{i}", _level_row, (plc, backend, bound, opts, keep_meshes, keep_q))
+                 for i, bound, keep_q in items]
+        return cl.run(tasks, progress=progress, desc=f"refine {name}", what="level")
+
+    rows: list[tuple[float | None, dict[str, Any]]] = []
+    with _executor(executor, client, max(levels, 1 + len(max_volumes or ()))) as cl:
+        if max_volumes is not None:
+            bounds: list[float | None] = [None, *[float(v) for v in max_volumes]]
+            got = run([(i, b, i in (0, len(bounds) - 1)) for i, b in enumerate(bounds)], cl)
+            rows = list(zip(bounds, got))
+        else:
+            # the raw level and the first bounded one run first (the first bound is the serial
+            # path's own); the rest are planned with the count model of study._next_bound and
+            # the fill measured on level 1, then run at once
+            from types import SimpleNamespace
+
+            raw = run([(0, None, True)], cl)[0]
+            rows.append((None, raw))
+            total = float(raw["volume"])
+            done: list[Any] = [SimpleNamespace(n_tets=int(raw["n_tets"]), max_volume=None)]
+            if levels >= 2:
+                b1 = _next_bound(done, total, target_tets, levels - 1)
+                r1 = run([(1, b1, levels == 2)], cl)[0]
+                rows.append((b1, r1))
+                done.append(SimpleNamespace(n_tets=int(r1["n_tets"]), max_volume=b1))
+                n_q = done[0].n_tets
+                fill = total / ((done[1].n_tets - n_q) * b1) if done[1].n_tets > n_q else 0.2
+                later: list[float] = []
+                for i in range(2, levels):
+                    b = _next_bound(done, total, target_tets, levels - i)
+                    done.append(SimpleNamespace(n_tets=n_q + total / (fill * b), max_volume=b))
+                    later.append(b)
+                if later:
+                    got = run([(i, b, i == levels - 1) for i, b in enumerate(later, start=2)], cl)
+                    rows += list(zip(later, got))
+    for i, (bound, r) in enumerate(rows):
+        lv = StudyLevel(level=i, max_volume=bound, n_points=r["n_points"], n_tets=r["n_tets"],
+                        seconds_backend=float(r["seconds_backend"] if r["seconds_backend"] is not None else r["seconds_mesh"]),
+                        seconds_total=r["seconds_mesh"], seconds_quality=r["seconds_quality"],
+                        peak_memory_mb=r["peak_memory_mb"], summary=r["quality"], switches=str(r["switches"] or ""))
+        study.levels.append(lv)
+        q = r.get("quality_object")
+        if i == 0:
+            study.raw_quality = q
+        if i == len(rows) - 1:
+            study.fine_quality = q
+        if keep_meshes:
+            study.meshes.append(r.get("mesh"))
+        if callback is not None:
+            callback(lv)
+    return study
+
+
+def _capacitor_level(p: dict[str, Any], i: int, target: int, voltage: float, section_x: float, order: int,
+                     backend: str, rtol: float, keep: bool, paper: dict[str, int] | None) -> Any:
+    """One level of :func:`capacitor_study` as a task (the serial loop's body)."""
+    from . import fem
+    from .geometry import MODELS
+
+    plc = MODELS["capacitor"](**p).to_plc()
+    t0 = time.perf_counter()
+    mesh = _coarsest_near(plc, int(target), backend) if i == 0 else mesh_near(plc, int(target), backend=backend)
+    t_mesh = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    sol = fem.solve_laplace(mesh, {1: voltage, 2: 0.0}, permittivity=EPS0_F_PER_CM, order=order, rtol=rtol)
+    t_solve = time.perf_counter() - t1
+    sec = sol.section((section_x, 0.0, 0.0), (1.0, 0.0, 0.0))
+    return CapacitorLevel(n_points=mesh.n_points, n_tets=mesh.n_tets, n_section_tets=sec.n_tets,
+                          capacitance=sol.capacitance(), energy=sol.energy(), seconds_mesh=t_mesh,
+                          seconds_solve=t_solve, iterations=sol.info.get("iterations"), paper=paper,
+                          solution=sol if keep else None)
+
+
+def _capacitor_on(
+    executor: Any,
+    client: Any,
+    targets: Sequence[int],
+    *,
+    voltage: float,
+    section_x: float,
+    order: int,
+    backend: str,
+    keep_solutions: int,
+    rtol: float,
+    params: dict[str, Any] | None,
+    progress: bool | None,
+) -> Any:
+    """:func:`capacitor_study` with one task per level on `executor` (or a DaskExecutor on `client`).
+
+    Each worker builds the capacitor, meshes it near its target and solves; the
+    kept solutions (the first `keep_solutions` levels, for the section plot)
+    travel back with their meshes.
+    """
+    p = dict(params or {})
+    defaults = {"length": 0.020, "width": 0.020, "separation": 0.004}
+    defaults.update({k: v for k, v in p.items() if k in defaults})
+    study = CapacitorStudy(section_x=section_x, voltage=voltage,
+                           palmer=palmer_capacitance(defaults["length"], defaults["width"], defaults["separation"]))
+    tasks = [(f"capacitor-{i}-{int(t)}", _capacitor_level,
+              (p, i, int(t), voltage, section_x, order, backend, rtol, i < keep_solutions,
+               PAPER_CAPACITOR[i] if i < len(PAPER_CAPACITOR) else None)) for i, t in enumerate(targets)]
+    with _executor(executor, client, len(tasks)) as cl:
+        study.levels = cl.run(tasks, progress=progress, desc="capacitor", what="capacitor level")
     return study

@@ -1,4 +1,5 @@
-"""Crash isolation for in-process backends (pytetwild, tetgen-lib).
+"""The one process runner: crash isolation for in-process backends (pytetwild, tetgen-lib,
+gmsh) and for the cases of a sweep (:func:`call_case`), with one way to end a child.
 
 A native abort or segfault inside fTetWild or TetGen must not take the caller's
 Python process (a Jupyter kernel, a long script) with it.  :func:`call` runs a
@@ -17,6 +18,14 @@ named ``"module:function"`` -- either
   :class:`~tetpipe.errors.BackendError` naming it; Ctrl-C kills the child too.
 * or in the caller's process (``isolate=False``) for the last bit of speed.
 
+:func:`call_case` runs any picklable call ``fn(*args)`` (a sweep case, one Dask
+task) in a child started the same way, killed past its timeout; its faults come
+back as a small dict.
+
+Failure injection for tests is owned by the tests: the environment variable
+``TETPIPE_TEST_FAULT`` (``abort``, ``segfault``, ``sleep``, ``raise``) makes every
+isolated kernel child fail that way before the backend's work (:func:`_fault`).
+
 A subprocess rather than :mod:`multiprocessing` (spawn/forkserver) because those
 re-import the caller's ``__main__`` script in the child, which breaks scripts
 without an ``if __name__ == "__main__"`` guard.
@@ -24,14 +33,18 @@ without an ``if __name__ == "__main__"`` guard.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import pickle
+import select
 import signal
 import subprocess
 import sys
 import tempfile
 import time
+import traceback
+from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Any
@@ -40,7 +53,7 @@ import numpy as np
 
 from ..errors import BackendError, BackendTimeout, TetpipeError
 
-__all__ = ["call", "run_kernel", "failure_hook"]
+__all__ = ["call", "run_kernel", "call_case", "kill_group", "case_deadline", "CaseTimeout", "CaseCrashed"]
 
 #: seconds a child gets to exit after sending its result before it is killed
 _GRACE = 10.0
@@ -51,27 +64,32 @@ def _resolve(target: str) -> Any:
     return getattr(importlib.import_module(mod), fn)
 
 
-def failure_hook(options: dict[str, Any]) -> None:
-    """Test-only failure injection, called by kernels before the native work.
+#: environment variable naming a fault every isolated kernel child injects (tests only)
+FAULT_ENV = "TETPIPE_TEST_FAULT"
 
-    ``options["_test_hook"]``: ``"abort"`` (``os.abort()``, like a C++ ``terminate``),
-    ``"segfault"`` (SIGSEGV), ``"sleep"`` (hang for 10 minutes), ``"raise"`` (a
-    Python exception inside the kernel).
+
+def _fault() -> None:
+    """Test-only failure injection in a kernel child, from ``$TETPIPE_TEST_FAULT``.
+
+    ``"abort"`` (``os.abort()``, like a C++ ``terminate``), ``"segfault"``
+    (SIGSEGV), ``"sleep"`` (hang for 10 minutes), ``"raise"`` (a Python exception
+    inside the kernel).
     """
-    hook = options.pop("_test_hook", None)
-    if hook is None:
+    fault = os.environ.get(FAULT_ENV)
+    if not fault:
         return
-    print(f"tetpipe test hook: {hook}", flush=True)
-    if hook == "abort":
+    sys.stdout.write(f"tetpipe test hook: {fault}\n")
+    sys.stdout.flush()
+    if fault == "abort":
         os.abort()
-    elif hook == "segfault":
+    elif fault == "segfault":
         os.kill(os.getpid(), signal.SIGSEGV)
-    elif hook == "sleep":
+    elif fault == "sleep":
         time.sleep(600)
-    elif hook == "raise":
+    elif fault == "raise":
         raise RuntimeError("tetpipe test hook: exception inside the kernel")
     else:
-        raise ValueError(f"unknown _test_hook {hook!r}")
+        raise ValueError(f"unknown ${FAULT_ENV} {fault!r}")
 
 
 def run_kernel(
@@ -117,6 +135,7 @@ def _child(fd_in: int, fd_out: int) -> None:
     (target, options), arrays = _recv_arrays(cin)
     cin.close()
     try:
+        _fault()
         out, info = run_kernel(target, arrays, options)
     except BaseException as exc:  # report every failure, never die silently
         err = {"type": type(exc).__name__, "message": str(exc)}
@@ -135,11 +154,22 @@ def _child(fd_in: int, fd_out: int) -> None:
 
 
 # ----------------------------------------------------------------------------- parent side
-def _kill(proc: subprocess.Popen[bytes]) -> None:
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
+def kill_group(proc: subprocess.Popen[bytes], grace: float | None = None) -> None:
+    """End a child started in its own session, with its whole process group.
+
+    With `grace`, SIGTERM first (the child's handler unwinds, so backends kill
+    their own programs), then SIGKILL if it is still there after `grace` seconds
+    (and wait up to 10 s for it); without, SIGKILL at once (the caller waits).
+    """
+    steps = ((signal.SIGTERM, grace), (signal.SIGKILL, 10.0)) if grace else ((signal.SIGKILL, None),)
+    for sig, wait_s in steps:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, sig)
+        if wait_s is None:
+            return
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=wait_s)
+            return
 
 
 def _grow_pipes(*fds: int) -> None:
@@ -252,7 +282,7 @@ def call(
         try:
             head, out = _exchange(proc, cin, cout, target, arrays, options, timeout, backend, log_path, t0)
         except BaseException:
-            _kill(proc)
+            kill_group(proc)
             proc.wait()
             raise
         finally:
@@ -262,7 +292,7 @@ def call(
         try:
             proc.wait(timeout=_GRACE)
         except subprocess.TimeoutExpired:
-            _kill(proc)
+            kill_group(proc)
             proc.wait()
         text = _read_log(log_path)
     status, payload = head
@@ -300,7 +330,7 @@ def _exchange(
         ready = wait([cin], timeout=remaining)
         if ready:
             break
-        _kill(proc)
+        kill_group(proc)
         proc.wait()
         raise BackendTimeout(
             f"{backend} did not finish within {float(timeout):g} s and was killed", _read_log(log_path), backend
@@ -339,3 +369,151 @@ def _rebuild_error(err: dict[str, Any], text: str, backend: str) -> Exception:
     if isinstance(exc, TetpipeError):
         return exc
     return BackendError(f"{backend} failed: {err['type']}: {err['message']}", text, backend)
+
+
+# ----------------------------------------------------------------------------- sweep cases
+#: seconds a case's child process gets to import tetpipe before its own timeout starts
+_STARTUP_SECONDS = 120.0
+#: seconds a case's child gets past its timeout to stop itself (and on SIGTERM) before SIGKILL
+_CASE_GRACE = 5.0
+#: deadline (time.monotonic()) of the case running in this process, set in a case child
+_CASE_DEADLINE: float | None = None
+
+
+class CaseTimeout(TetpipeError, TimeoutError):
+    """A case ran past its timeout (becomes reason ``"timeout"``)."""
+
+
+class CaseCrashed(TetpipeError, RuntimeError):
+    """A case's child process died (signal or exit without a result): counted like a lost worker."""
+
+
+def case_deadline() -> float | None:
+    """Deadline (``time.monotonic()``) of the case running in this process, None outside a case child."""
+    return _CASE_DEADLINE
+
+
+def call_case(fn: Callable[..., Any], args: tuple[Any, ...], timeout: float | None) -> dict[str, Any]:
+    """Body of every Dask task: ``fn(*args)`` with faults turned into a small dict.
+
+    Returns ``{"ok": True, "value": ...}`` or ``{"ok": False, "reason", "detail",
+    "lost", "exception"}``; ``lost`` marks failures that count like a lost worker.
+    """
+    try:
+        value = fn(*args) if timeout is None else _isolated(fn, args, float(timeout))
+        return {"ok": True, "value": value}
+    except (CaseTimeout, BackendTimeout) as exc:
+        return {"ok": False, "reason": "timeout", "detail": str(exc).splitlines()[0] if str(exc) else "",
+                "lost": False, "exception": None}
+    except CaseCrashed as exc:
+        return {"ok": False, "reason": exc.args[0], "detail": exc.args[1] if len(exc.args) > 1 else "",
+                "lost": True, "exception": None}
+    except Exception as exc:
+        first = (str(exc).strip().splitlines() or [""])[0]
+        detail = getattr(exc, "_tetpipe_traceback", None) or traceback.format_exc()
+        try:
+            import pickle
+
+            pickle.loads(pickle.dumps(exc))
+            keep: BaseException | None = exc
+        except Exception:
+            keep = None
+        return {"ok": False, "reason": f"{type(exc).__name__}: {first}".rstrip(": "), "detail": detail,
+                "lost": False, "exception": keep}
+
+
+def _isolated(fn: Callable[..., Any], args: tuple[Any, ...], timeout: float) -> Any:
+    """``fn(*args)`` in a child process killed after `timeout` seconds (counted once tetpipe is imported)."""
+    import cloudpickle
+
+    with tempfile.TemporaryDirectory(prefix="tetpipe-case-") as tmp:
+        inp, outp, logp = Path(tmp, "in.pkl"), Path(tmp, "out.pkl"), Path(tmp, "log.txt")
+        inp.write_bytes(cloudpickle.dumps((fn, args, timeout)))
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+        r, w = os.pipe()
+        try:
+            with open(logp, "wb") as logf:
+                proc = subprocess.Popen(
+                    [sys.executable, "-c", "import sys, tetpipe.backends._isolate as r; sys.exit(r._case_child(sys.argv[1:]))",
+                     str(inp), str(outp), str(w)],
+                    stdin=subprocess.DEVNULL, stdout=logf, stderr=subprocess.STDOUT, pass_fds=(w,),
+                    start_new_session=True, env=env,
+                )
+        finally:
+            os.close(w)
+        try:
+            # the case's clock starts when the child is ready (imports done, case unpickled)
+            ready, _, _ = select.select([r], [], [], _STARTUP_SECONDS)
+            if ready:
+                os.read(r, 1)  # b"r", or b"" when the child died first (handled below)
+            try:
+                # the child stops itself at `timeout` (SIGALRM, TetGen killed by its backend);
+                # the grace covers that clean-up, then its process group is ended from here
+                proc.wait(timeout=timeout + _CASE_GRACE if ready else 0.1)
+            except subprocess.TimeoutExpired:
+                kill_group(proc, grace=_CASE_GRACE)
+                if not ready:
+                    raise CaseTimeout(f"the case process did not start within {_STARTUP_SECONDS:g} s") from None
+                raise CaseTimeout(f"killed after {timeout:g} s") from None
+        finally:
+            os.close(r)
+            if proc.poll() is None:
+                kill_group(proc, grace=_CASE_GRACE)
+        said = logp.read_text(errors="replace")[-2000:]
+        if proc.returncode != 0 or not outp.exists():
+            code = proc.returncode
+            if code is not None and code < 0:
+                with contextlib.suppress(ValueError):
+                    code_name = signal.Signals(-code).name
+                    raise CaseCrashed(f"crashed ({code_name})", said)
+                raise CaseCrashed(f"crashed (signal {-code})", said)
+            raise CaseCrashed(f"crashed (exit status {code})", said)
+        import pickle
+
+        status, value, tb = pickle.loads(outp.read_bytes())
+        if status == "ok":
+            return value
+        with contextlib.suppress(Exception):
+            value._tetpipe_traceback = tb
+        raise value
+
+
+def _case_child(argv: Sequence[str]) -> int:
+    """Entry point of a case's child process: run the pickled call, pickle the outcome."""
+    global _CASE_DEADLINE
+    import pickle
+
+    import cloudpickle
+
+    inp, outp, fd = argv[0], argv[1], int(argv[2])
+    fn, args, timeout = pickle.loads(Path(inp).read_bytes())
+
+    def on_alarm(signum: int, frame: Any) -> None:
+        raise CaseTimeout(f"stopped after {timeout:g} s")
+
+    def on_term(signum: int, frame: Any) -> None:
+        raise SystemExit(143)
+
+    # an exception raised in the main thread unwinds the case: TetGen's backend kills
+    # TetGen on any BaseException, so nothing is left running after the deadline
+    signal.signal(signal.SIGALRM, on_alarm)
+    signal.signal(signal.SIGTERM, on_term)
+    _CASE_DEADLINE = time.monotonic() + timeout
+    signal.setitimer(signal.ITIMER_REAL, timeout)
+    os.write(fd, b"r")
+    os.close(fd)
+    try:
+        payload = ("ok", fn(*args), "")
+    except BaseException as exc:  # noqa: BLE001 - everything goes back to the worker
+        try:
+            cloudpickle.dumps(exc)
+            payload = ("error", exc, traceback.format_exc())
+        except Exception:
+            payload = ("error", TetpipeError(f"{type(exc).__name__}: {exc}"), traceback.format_exc())
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+    tmp = outp + ".tmp"
+    Path(tmp).write_bytes(cloudpickle.dumps(payload))
+    os.replace(tmp, outp)
+    return 0

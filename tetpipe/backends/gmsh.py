@@ -231,7 +231,6 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
 
     import gmsh
 
-    _isolate.failure_hook(options)
     points = np.asarray(arrays["points"], np.float64)
     tris = np.asarray(arrays["tris"], np.int64)
     tri_surf = np.asarray(arrays["tri_surf"], np.int64)
@@ -412,7 +411,6 @@ def tetrahedralize(
     optimize_netgen: bool = False,
     gmsh_options: dict[str, float | str] | None = None,
     verbose: bool = False,
-    _test_hook: str | None = None,
     **unknown: Any,
 ) -> TetMesh:
     """Mesh `plc` with Gmsh (HXT or Delaunay) from discrete entities.
@@ -557,8 +555,6 @@ def tetrahedralize(
         "gmsh_options": dict(gmsh_options or {}),
         "verbose": bool(verbose),
     }
-    if _test_hook is not None:
-        opts["_test_hook"] = _test_hook
     t_prep = time.perf_counter() - t0
     if timeout is None and isolate:
         est_v = max_volume if max_volume else (size**3 / 8.5 if size else None)
@@ -577,7 +573,7 @@ def tetrahedralize(
         faces=Handover(faces),
         face_markers=Handover(markers),
     ).oriented()
-    info_opts = {k: v for k, v in opts.items() if k not in ("n_loops", "_test_hook")}
+    info_opts = {k: v for k, v in opts.items() if k != "n_loops"}
     info_opts["algorithm"] = algorithm
     mesh.info.update(
         info,

@@ -134,7 +134,6 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
     """Worker side: one fTetWild call on the triangle soup."""
     from pytetwild import PyfTetWildWrapper
 
-    _isolate.failure_hook(options)
     bg = arrays.get("bg_points")
     bg_v = np.zeros((0, 3)) if bg is None else np.array(bg, dtype=np.float64)
     bg_t = np.zeros((0, 4), np.int32) if bg is None else np.array(arrays["bg_tets"], dtype=np.int32)
@@ -185,7 +184,6 @@ def tetrahedralize(
     loglevel: int = 6,
     quiet: bool = True,
     samples_per_component: int = 8,
-    _test_hook: str | None = None,
     **unknown: Any,
 ) -> TetMesh:
     """Mesh `plc` with fTetWild, recovering regions, holes and facet markers.
@@ -285,8 +283,6 @@ def tetrahedralize(
         "quiet": bool(quiet),
     }
     info_opts = dict(opts)
-    if _test_hook is not None:
-        opts["_test_hook"] = _test_hook
     arrays: dict[str, np.ndarray] = {"points": plc.points, "tris": tris}
     if sizing_field is not None:
         if not optimize:

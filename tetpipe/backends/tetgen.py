@@ -33,6 +33,7 @@ from ..errors import BackendError, BackendTimeout, BackendUnavailable, OptionErr
 from ..mesh import TetMesh
 from ._common import drop_unused
 from ._follow import Follower
+from ._isolate import kill_group
 
 __all__ = ["tetrahedralize", "available", "version", "executable", "build_switches", "run"]
 
@@ -168,7 +169,7 @@ def run(
     try:
         status, peak_mb = _wait(proc, t0 + timeout, poll)
     except BaseException:  # timeout or Ctrl-C: never leave TetGen running
-        _kill(proc)
+        kill_group(proc)
         with contextlib.suppress(ChildProcessError):
             os.wait4(proc.pid, 0)
         proc.returncode = -9
@@ -218,13 +219,6 @@ def _wait(proc: subprocess.Popen[bytes], deadline: float, poll: Callable[[], Non
             raise BackendTimeout("TetGen did not finish within its timeout and was killed", "", NAME)
         time.sleep(min(delay, deadline - now))
         delay = min(delay * 2, 0.01 if poll is not None else 0.05)
-
-
-def _kill(proc: subprocess.Popen[bytes]) -> None:
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
 
 
 def tetrahedralize(

@@ -49,7 +49,6 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
     """Worker side: load the triangulated PLC into ``PyTetgen``, run, return arrays."""
     from tetgen import _tetgen
 
-    _isolate.failure_hook(options)
     tg = _tetgen.PyTetgen()
     tg.load_mesh(np.array(arrays["points"], dtype=np.float64), np.array(arrays["tris"], dtype=np.int32))
     tg.load_facet_markers(np.array(arrays["markers"], dtype=np.int32))
@@ -92,7 +91,6 @@ def tetrahedralize(
     optimize: int | None = None,
     switches: str = "",
     isolate: bool = True,
-    _test_hook: str | None = None,
     **unknown: Any,
 ) -> TetMesh:
     """Mesh `plc` with TetGen 1.6 in process (isolated in a child process by default).
@@ -146,8 +144,6 @@ def tetrahedralize(
         "holes": plc.holes,
     }
     opts: dict[str, Any] = {"switches": sw}
-    if _test_hook is not None:
-        opts["_test_hook"] = _test_hook
     if timeout is None and isolate:
         timeout = default_timeout(plc, max_volume)
     out, info = _isolate.call(f"{__name__}:_kernel", arrays, opts, backend=NAME, isolate=isolate, timeout=timeout)
