@@ -5,7 +5,9 @@
   ``tetpipe.io`` and ``tetpipe.render``, as scikit-fem's ``Mesh.load`` does);
 - the ``_kernels`` layer imports nothing of tetpipe above it;
 - no module over 800 lines;
-- no private name imported from another public module;
+- no private name imported from another public module (nor read through a
+  module alias, ``tg._num``), but for the two uses in optimization.py listed in
+  ``KNOWN_PRIVATE_USES`` (that module is being rewritten in parallel);
 - no test-hook parameter in a public signature;
 - every public function and class has a docstring.
 
@@ -179,14 +181,51 @@ def test_no_module_over_800_lines():
     assert long == {}
 
 
+#: private attributes read across modules that this issue leaves to their owners
+#: (optimization.py is being rewritten in parallel: only its import lines may change here)
+KNOWN_PRIVATE_USES = {
+    ("tetpipe.optimization", "tetpipe.backends.tetgen._num"),
+    ("tetpipe.optimization", "tetpipe.backends.tetgen._raise_for_failure"),
+}
+
+
+def _module_aliases(name: str) -> dict[str, str]:
+    """Local names bound to public tetpipe modules in `name` (``from . import quality``, ``... as tg``)."""
+    tree = _tree(name)
+    mods = _modules()
+    out: dict[str, str] = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and _resolve(name, node).split(".")[0] == "tetpipe":
+            base = _resolve(name, node)
+            for a in node.names:
+                if f"{base}.{a.name}" in mods:
+                    out[a.asname or a.name] = f"{base}.{a.name}"
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.asname and a.name in mods:
+                    out[a.asname] = a.name
+    return out
+
+
 def test_no_private_name_from_another_public_module():
-    bad = []
+    bad = set()
     for m in _modules():
         for target, names, _top in _imports(m):
             if target == m or not _is_public(target) or target not in _modules():
                 continue
-            bad += [f"{m}: {target}.{n}" for n in names if n.startswith("_") and not n.startswith("__")]
-    assert bad == []
+            bad |= {(m, f"{target}.{n}") for n in names if n.startswith("_") and not n.startswith("__")}
+        # attribute access through a module alias: `tg._num(...)`
+        aliases = {k: v for k, v in _module_aliases(m).items() if _is_public(v) and v != m}
+        for node in ast.walk(_tree(m)):
+            if (
+                isinstance(node, ast.Attribute)
+                and isinstance(node.value, ast.Name)
+                and node.value.id in aliases
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+            ):
+                bad.add((m, f"{aliases[node.value.id]}.{node.attr}"))
+    assert sorted(bad - KNOWN_PRIVATE_USES) == []
 
 
 def _public_defs(name: str):

@@ -9,9 +9,9 @@ import pytest
 from _shapes import box, nested_boxes, two_boxes
 
 import tetpipe as tp
+from tetpipe._kernels.locate import TriangleLocator
 from tetpipe._triangulate import triangulate_plc
 from tetpipe.backends import gmsh as gb
-from tetpipe._kernels.locate import TriangleLocator
 from tetpipe.errors import BackendError, OptionError
 
 pytestmark = pytest.mark.skipif(not gb.available(), reason="gmsh is not installed")
