@@ -13,6 +13,7 @@ import pytest
 from _shapes import box, nested_boxes, two_boxes
 
 import tetpipe as tp
+from tetpipe._kernels import locate, shells
 from tetpipe.backends import pytetwild as ptw
 from tetpipe.errors import BackendError, BackendTimeout, OptionError
 
@@ -146,7 +147,7 @@ def test_closest_points_on_triangles_all_voronoi_regions():
     x = np.array([[0.2, 0.2, 1], [-1, -1, 0], [2, -1, 0], [-1, 2, 0], [0.5, -1, 0], [-1, 0.5, 0], [1, 1, 3]])
     want = np.array([[0.2, 0.2, 0], [0, 0, 0], [1, 0, 0], [0, 1, 0], [0.5, 0, 0], [0, 0.5, 0], [0.5, 0.5, 0]])
     n = len(x)
-    got = ptw.closest_points_on_triangles(x, np.tile(a, (n, 1)), np.tile(b, (n, 1)), np.tile(c, (n, 1)))
+    got = locate.closest_points_on_triangles(x, np.tile(a, (n, 1)), np.tile(b, (n, 1)), np.tile(c, (n, 1)))
     np.testing.assert_allclose(got, want, atol=1e-15)
 
 
@@ -155,13 +156,13 @@ def test_triangle_locator_is_exact_against_brute_force():
 
     plc = two_boxes(-1, -1)
     tris, _ = triangulate_plc(plc)
-    loc = ptw.TriangleLocator(plc.points, tris, max_samples=5000)
+    loc = locate.TriangleLocator(plc.points, tris, max_samples=5000)
     x = np.random.default_rng(1).uniform(-0.5, 2.5, (400, 3))
     d, _, _ = loc.query(x)
     n, t = len(x), len(tris)
     xr = np.repeat(x, t, axis=0)
     tv = np.tile(tris, (n, 1))
-    cp = ptw.closest_points_on_triangles(xr, *(plc.points[tv[:, i]] for i in range(3)))
+    cp = locate.closest_points_on_triangles(xr, *(plc.points[tv[:, i]] for i in range(3)))
     brute = np.linalg.norm(cp - xr, axis=1).reshape(n, t).min(axis=1)
     np.testing.assert_allclose(d, brute, rtol=0, atol=1e-14)
 
@@ -171,10 +172,10 @@ def test_shells_and_winding_signatures_identify_cells():
 
     plc = nested_boxes(hole=False, regions=False)
     tris, _ = triangulate_plc(plc)
-    side_shell, n = ptw.surface_shells(plc.points, tris)
+    side_shell, n = shells.surface_shells(plc.points, tris)
     assert n == 4  # outside of the outer box, shell region, both sides of the inner box
     x = np.array([[-1.0, 2, 2], [0.5, 0.5, 0.5], [2.0, 2, 2], [3.5, 3.5, 0.5]])
-    sig = ptw.winding_signatures(x, plc.points, tris, side_shell, n)
+    sig = shells.winding_signatures(x, plc.points, tris, side_shell, n)
     assert not np.any(sig[0])  # outside: every winding number 0
     assert np.array_equal(sig[1], sig[3])  # two points of the shell region
     assert len({tuple(s) for s in sig[:3]}) == 3
@@ -206,9 +207,10 @@ def _worker_children() -> list[int]:
 
 @pytest.mark.parametrize("backend", IN_PROCESS)
 @pytest.mark.parametrize("hook, signame", [("abort", "SIGABRT"), ("segfault", "SIGSEGV")])
-def test_native_crash_in_worker_becomes_backend_error(backend, hook, signame):
-    with pytest.raises(BackendError, match=signame) as ei:
-        tp.tetrahedralize(box(), backend=backend, _test_hook=hook)
+def test_native_crash_in_worker_becomes_backend_error(backend, hook, signame, monkeypatch):
+    with monkeypatch.context() as mp, pytest.raises(BackendError, match=signame) as ei:
+        mp.setenv("TETPIPE_TEST_FAULT", hook)
+        tp.tetrahedralize(box(), backend=backend)
     assert ei.value.backend == backend
     assert f"test hook: {hook}" in ei.value.output  # what the child printed before dying
     # this process survived and the backend still works
@@ -220,16 +222,18 @@ def test_timeout_kills_the_worker_and_cleans_up(backend, tmp_path, monkeypatch):
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     t0 = time.perf_counter()
     with pytest.raises(BackendTimeout, match="did not finish within 1 s"):
-        tp.tetrahedralize(box(), backend=backend, timeout=1.0, _test_hook="sleep")
+        monkeypatch.setenv("TETPIPE_TEST_FAULT", "sleep")
+        tp.tetrahedralize(box(), backend=backend, timeout=1.0)
     assert time.perf_counter() - t0 < 30
     assert _worker_children() == []
     assert list(tmp_path.iterdir()) == []  # the log folder is gone
 
 
 @pytest.mark.skipif("tetgen-lib" not in BACKENDS, reason="the tetgen package is not installed")
-def test_kernel_exception_is_reported():
+def test_kernel_exception_is_reported(monkeypatch):
+    monkeypatch.setenv("TETPIPE_TEST_FAULT", "raise")
     with pytest.raises(BackendError, match="exception inside the kernel"):
-        tp.tetrahedralize(box(), backend="tetgen-lib", _test_hook="raise")
+        tp.tetrahedralize(box(), backend="tetgen-lib")
 
 
 @pytest.mark.skipif("tetgen-lib" not in BACKENDS, reason="the tetgen package is not installed")

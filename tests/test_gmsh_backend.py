@@ -9,9 +9,9 @@ import pytest
 from _shapes import box, nested_boxes, two_boxes
 
 import tetpipe as tp
+from tetpipe._kernels.locate import TriangleLocator
 from tetpipe._triangulate import triangulate_plc
 from tetpipe.backends import gmsh as gb
-from tetpipe.backends.pytetwild import TriangleLocator
 from tetpipe.errors import BackendError, OptionError
 
 pytestmark = pytest.mark.skipif(not gb.available(), reason="gmsh is not installed")
@@ -160,6 +160,7 @@ def test_options_are_checked():
         tp.tetrahedralize(box(), backend="gmsh", radius_edge=1.5, mesh_size=0.5, algorithm="delaunay")
 
 
-def test_gmsh_abort_is_a_backend_error():
+def test_gmsh_abort_is_a_backend_error(monkeypatch):
+    monkeypatch.setenv("TETPIPE_TEST_FAULT", "abort")
     with pytest.raises(BackendError, match="SIGABRT"):
-        tp.tetrahedralize(box(), backend="gmsh", _test_hook="abort")
+        tp.tetrahedralize(box(), backend="gmsh")

@@ -58,6 +58,8 @@ from ._common import drop_unused, edge_length_for_volume, package_available, pac
 __all__ = ["tetrahedralize", "available", "version", "ALGORITHMS", "surface_cells"]
 
 NAME = "gmsh"
+#: Gmsh meshes intersecting facets silently wrong (an overlap counted twice): check them first
+HANDLES_INTERSECTIONS = False
 
 #: option value -> Gmsh's ``Mesh.Algorithm3D``
 ALGORITHMS = {"delaunay": 1, "hxt": 10}
@@ -67,10 +69,12 @@ SURFACES = ("remesh", "triangle", "keep")
 
 
 def available() -> bool:
+    """True when the gmsh package can be imported here."""
     return package_available("gmsh")
 
 
 def version() -> str:
+    """The gmsh package's version, as a display string."""
     return package_version("gmsh", "{name} {version}")
 
 
@@ -97,7 +101,7 @@ def surface_cells(plc: poly.PLC, tris: np.ndarray) -> tuple[np.ndarray, np.ndarr
     cell_region : (c,) int64
         Row of the region list whose seed lies in the cell (the last one, as in TetGen), or -1.
     """
-    from .pytetwild import surface_shells, winding_signatures
+    from .._kernels.shells import surface_shells, winding_signatures
 
     pts = plc.points
     side_shell, n_shells = surface_shells(pts, tris)
@@ -227,7 +231,6 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
 
     import gmsh
 
-    _isolate.failure_hook(options)
     points = np.asarray(arrays["points"], np.float64)
     tris = np.asarray(arrays["tris"], np.int64)
     tri_surf = np.asarray(arrays["tri_surf"], np.int64)
@@ -408,7 +411,6 @@ def tetrahedralize(
     optimize_netgen: bool = False,
     gmsh_options: dict[str, float | str] | None = None,
     verbose: bool = False,
-    _test_hook: str | None = None,
     **unknown: Any,
 ) -> TetMesh:
     """Mesh `plc` with Gmsh (HXT or Delaunay) from discrete entities.
@@ -553,8 +555,6 @@ def tetrahedralize(
         "gmsh_options": dict(gmsh_options or {}),
         "verbose": bool(verbose),
     }
-    if _test_hook is not None:
-        opts["_test_hook"] = _test_hook
     t_prep = time.perf_counter() - t0
     if timeout is None and isolate:
         est_v = max_volume if max_volume else (size**3 / 8.5 if size else None)
@@ -573,7 +573,7 @@ def tetrahedralize(
         faces=Handover(faces),
         face_markers=Handover(markers),
     ).oriented()
-    info_opts = {k: v for k, v in opts.items() if k not in ("n_loops", "_test_hook")}
+    info_opts = {k: v for k, v in opts.items() if k != "n_loops"}
     info_opts["algorithm"] = algorithm
     mesh.info.update(
         info,
