@@ -17,6 +17,17 @@ from tetpipe.optimization import boundary_changes, boundary_key, optimize
 needs_gmsh = pytest.mark.skipif(not gb.available(), reason="gmsh is not installed")
 
 
+@pytest.fixture(autouse=True, params=["compiled", "numpy"])
+def kernels(request, monkeypatch):
+    """Every test twice: with the numba kernels of tetpipe._optkernels and with the numpy fallback."""
+    from tetpipe import _optkernels
+
+    if request.param == "compiled" and not _optkernels.ENABLED:
+        pytest.skip("numba is not installed (or TETPIPE_NO_NUMBA is set)")
+    monkeypatch.setattr(_optkernels, "ENABLED", request.param == "compiled")
+    return request.param
+
+
 @functools.cache
 def raw(shape: str) -> tp.TetMesh:
     """A TetGen mesh with poor angles (no quality bound), several regions and markers."""
@@ -311,3 +322,80 @@ def test_widened_passes_leave_fewer_tets_outside_and_keep_the_boundary(shape, mo
         assert (q1 < 1).sum() == (q0 < 1).sum()
     _same_geometry(m, wide)
     assert wide.info["boundary"]["same_triangles"]
+
+
+# ----------------------------------------------------------------------------- speed-ups keep the results
+def test_compiled_quality_matches_numpy():
+    from tetpipe import _flips, _optkernels
+
+    if not _optkernels.ENABLED:
+        pytest.skip("compiled kernels off (numpy run, or numba not installed)")
+    m = raw("nested")
+    rng = np.random.default_rng(3)
+    p = m.points[m.tets]
+    p = np.concatenate([p, p[:, [1, 0, 2, 3]], rng.random((500, 4, 3)), np.repeat(p[:1, :1], 4, axis=1)])
+    got = _optkernels.quality_points(p, _T)
+    _optkernels.ENABLED = False
+    try:
+        ref = _flips.tet_quality(p, _T)
+        star_ref = _flips._star_quality(p[:7, :3], p[:9, 3], _T)
+    finally:
+        _optkernels.ENABLED = True
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+    assert (got == -1).sum() == (ref == -1).sum() > 0  # inverted and flat tets: -1 on both paths
+    np.testing.assert_allclose(_optkernels.quality_indexed(m.points, m.tets, _T), ref[: m.n_tets], atol=1e-12)
+    np.testing.assert_allclose(_flips._star_quality(p[:7, :3], p[:9, 3], _T), star_ref, atol=1e-12)
+
+
+def test_improve_is_deterministic():
+    """The same input gives the very same output, run after run (threads or not: numba's loops are per tet)."""
+    m = raw("two")
+    a, b = optimize(m, "improve"), optimize(m, "improve")
+    for f in ("points", "tets", "tet_regions", "faces", "face_markers"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+
+
+def test_improve_does_not_depend_on_the_thread_count():
+    from tetpipe import _optkernels
+
+    if not _optkernels.ENABLED:
+        pytest.skip("compiled kernels off (numpy run, or numba not installed)")
+    import numba
+
+    m = raw("nested")
+    n = numba.get_num_threads()
+    a = optimize(m, "improve")
+    numba.set_num_threads(1)
+    try:
+        b = optimize(m, "improve")
+    finally:
+        numba.set_num_threads(n)
+    for f in ("points", "tets", "tet_regions", "faces", "face_markers"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+
+
+def test_widened_pass_stays_near_the_stuck_tets(monkeypatch):
+    """A raised-target pass changes only tets within WIDEN_RINGS vertex rings of those left outside the target."""
+    from tetpipe import optimization
+
+    m = raw("two")
+    target = (28.0, 125.0)
+    monkeypatch.setattr(optimization, "WIDEN", 0)
+    plain, _ = optimization.improve(m, target=target)
+    arrs = optimization._Arrays(plain.points, plain.tets, plain.tet_regions, plain.faces)
+    q = _flips_quality(plain, target)
+    near = optimization._near(plain.tets, plain.n_points, q < 1.0, optimization.WIDEN_RINGS)
+    st = dict.fromkeys(("rounds", "flips", "inserted", "moves", "removed_points", "widened"), 0)
+    got = optimization._widened(arrs, q, target, (29.0, 123.0), 8, 30, True, True, 100, st)
+    if got is None:
+        pytest.skip("the raised pass found nothing better here")
+    new, _ = got
+    far = _tetset(plain.tets[~near])
+    assert far <= _tetset(new.tets)  # every tet away from the stuck ones is still there
+    np.testing.assert_array_equal(new.points[np.unique(plain.tets[~near])], plain.points[np.unique(plain.tets[~near])])
+
+
+def _flips_quality(mesh, target):
+    from tetpipe import _flips
+
+    return _flips.quality_of(mesh.points, mesh.tets, target)

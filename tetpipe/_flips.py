@@ -34,6 +34,7 @@ import time
 
 import numpy as np
 
+from . import _optkernels
 from .mesh import TET_FACES
 
 log = logging.getLogger(__name__)
@@ -49,8 +50,10 @@ def tet_quality(p: np.ndarray, target: tuple[float, float]) -> np.ndarray:
 
     1 means the tet meets both bounds; inverted or flat tets get -1.  The
     dihedral angle at the edge between faces i and j is pi minus the angle of
-    their outward normals.
+    their outward normals.  Compiled (:mod:`tetpipe._optkernels`) when numba is there.
     """
+    if _optkernels.ENABLED:
+        return _optkernels.quality_points(p, target)
     e1, e2, e3 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
     vol = np.einsum("ij,ij->i", e1, np.cross(e2, e3))
     # outward normals of the faces opposite each corner (for vol > 0)
@@ -66,6 +69,13 @@ def tet_quality(p: np.ndarray, target: tuple[float, float]) -> np.ndarray:
     lo, hi = target
     q = np.minimum(ang.min(axis=1) / lo, (180.0 - ang.max(axis=1)) / (180.0 - hi))
     return np.where(vol > 0, q, -1.0)
+
+
+def quality_of(points: np.ndarray, tets: np.ndarray, target: tuple[float, float]) -> np.ndarray:
+    """(m,) :func:`tet_quality` of ``points[tets]`` (without the (m, 4, 3) corner array when compiled)."""
+    if _optkernels.ENABLED:
+        return _optkernels.quality_indexed(points, tets, target)
+    return tet_quality(points[tets], target)
 
 
 def _triangulations(k: int) -> np.ndarray:
@@ -121,7 +131,7 @@ class _Local:
         prot |= np.isin(key, prot_keys).reshape(m, 4)
         prot |= (nbr >= 0) & (reg[np.maximum(nbr, 0)] != reg[:, None])
         self.nbr, self.prot = nbr, prot
-        self.q = tet_quality(pts[tets], target) if q is None else q
+        self.q = quality_of(pts, tets, target) if q is None else q
 
 
 def _flip23(L: _Local, bad: np.ndarray):
@@ -196,8 +206,8 @@ def _edge_removal(L: _Local, bad: np.ndarray):
         V = ring[:, uniq]  # (ne, u, 3)
         up = np.concatenate([V, np.broadcast_to(B[:, None, None], V.shape[:2] + (1,))], axis=2)
         lo = np.concatenate([V[:, :, [0, 2, 1]], np.broadcast_to(A[:, None, None], V.shape[:2] + (1,))], axis=2)
-        qu = tet_quality(L.pts[up.reshape(-1, 4)], L.target).reshape(V.shape[:2])
-        ql = tet_quality(L.pts[lo.reshape(-1, 4)], L.target).reshape(V.shape[:2])
+        qu = quality_of(L.pts, up.reshape(-1, 4), L.target).reshape(V.shape[:2])
+        ql = quality_of(L.pts, lo.reshape(-1, 4), L.target).reshape(V.shape[:2])
         qt = np.minimum(qu, ql)  # (ne, u)
         qtri = qt[:, inv].min(axis=2)  # (ne, nt)
         best = np.argmax(qtri, axis=1)
@@ -227,7 +237,7 @@ def flip_pass(L: _Local, bad: np.ndarray, rng: np.random.Generator):
         if len(o) == 0:
             continue
         qold = q[o].min(axis=1)
-        qn = tet_quality(L.pts[nw.reshape(-1, 4)], L.target).reshape(nw.shape[:2]).min(axis=1)
+        qn = quality_of(L.pts, nw.reshape(-1, 4), L.target).reshape(nw.shape[:2]).min(axis=1)
         acc = qn > qold + _EPS
         o, nw, qn = o[acc], nw[acc], qn[acc]
         ids = base + np.arange(len(o))
@@ -286,6 +296,8 @@ def _cavity(L: _Local, t: int, x: np.ndarray, cc: np.ndarray, r2: np.ndarray, us
 
 def _star_quality(fp: np.ndarray, xs: np.ndarray, target: tuple[float, float]) -> np.ndarray:
     """(c,) worst quality of the star of each point `xs` (c, 3) on the faces `fp` (f, 3, 3)."""
+    if _optkernels.ENABLED:
+        return _optkernels.star_quality(fp, xs, target)
     P = np.concatenate(
         [
             np.broadcast_to(fp[None], (len(xs),) + fp.shape),
@@ -394,12 +406,36 @@ def improve_topology(
     never removed.  Points no tet uses any more (interior points swallowed by an
     insertion cavity) are dropped.
     """
+    out = improve_topology_q(points, tets, regions, faces, target, passes=passes, insert=insert, seed=seed)
+    return out[:5]
+
+
+def improve_topology_q(
+    points: np.ndarray,
+    tets: np.ndarray,
+    regions: np.ndarray,
+    faces: np.ndarray,
+    target: tuple[float, float],
+    *,
+    q: np.ndarray | None = None,
+    passes: int = 20,
+    insert: bool = True,
+    seed: int = 0,
+    keep_points: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, int], np.ndarray]:
+    """:func:`improve_topology` that takes the tets' quality `q` (if known) and returns that of its output last.
+
+    The qualities of the tets it does not change are carried over, so a caller
+    running rounds pays for the whole mesh once.  With `keep_points`, points no
+    tet uses any more stay (the caller drops them), so point ids stay valid.
+    """
     rng = np.random.default_rng(seed)
-    q = tet_quality(points[tets], target)
+    if q is None:
+        q = quality_of(points, tets, target)
     bad = q < 1.0
     stats = {"flips": 0, "inserted": 0, "removed_points": 0}
     if not np.any(bad):
-        return points, tets, regions, faces, stats
+        return points, tets, regions, faces, stats, q
     vbad = np.zeros(len(points), bool)
     vbad[tets[bad].reshape(-1)] = True
     insub = vbad[tets].any(axis=1)
@@ -434,7 +470,7 @@ def improve_topology(
         keep[rem] = False
         lt = np.concatenate([lt[keep], add])
         lreg = np.concatenate([lreg[keep], reg_of])
-        lq = np.concatenate([lq[keep], tet_quality(lpts[add], target)])
+        lq = np.concatenate([lq[keep], quality_of(lpts, add, target)])
 
     def flips() -> int:
         done = 0
@@ -475,14 +511,15 @@ def improve_topology(
     pts = np.concatenate([points, lpts[n_old:]])
     tets_out = np.concatenate([tets[~insub], gids[lt]])
     reg_out = np.concatenate([regions[~insub], lreg])
+    q_out = np.concatenate([q[~insub], lq])
     used = np.zeros(len(pts), bool)
     used[tets_out.reshape(-1)] = True
     faces_out = faces
-    if not np.all(used):
+    if not keep_points and not np.all(used):
         ren = np.cumsum(used) - 1
         pts, tets_out, faces_out = pts[used], ren[tets_out], ren[faces]
-    stats["removed_points"] = int((~used).sum())
-    return pts, tets_out, reg_out.astype(regions.dtype), faces_out, stats
+    stats["removed_points"] = 0 if keep_points else int((~used).sum())
+    return pts, tets_out, reg_out.astype(regions.dtype), faces_out, stats, q_out
 
 
 def search_smooth(
@@ -507,7 +544,7 @@ def search_smooth(
     pts = points.copy()
     rng = np.random.default_rng(seed)
     stars = Stars(tets, len(pts))
-    q = tet_quality(pts[tets], target)
+    q = quality_of(pts, tets, target)
     steps = np.array([0.3, 0.1, 0.03])
     moves = 0
     for _ in range(int(sweeps)):
@@ -539,7 +576,7 @@ def search_smooth(
         moves += int(moved.sum())
         pts[sel[moved]] = best_x[moved]
         touched = np.unique(st[moved[owner]])
-        q[touched] = tet_quality(pts[tets[touched]], target)
+        q[touched] = quality_of(pts, tets[touched], target)
     return pts, moves
 
 

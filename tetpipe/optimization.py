@@ -209,7 +209,9 @@ def boundary_changes(before: TetMesh, after: TetMesh) -> dict[str, Any]:
     lo, hi = before.points.min(axis=0), before.points.max(axis=0)
     diag = float(np.linalg.norm(hi - lo))
     dist = 0.0
-    for m in np.unique(np.r_[before.face_markers, after.face_markers]).tolist():
+    # the very same triangles and markers: every face of `after` is one of `before`
+    # (distance 0); else measure each face's distance from the old faces of its marker
+    for m in [] if same_tris else np.unique(np.r_[before.face_markers, after.face_markers]).tolist():
         f0, f1 = before.faces[before.face_markers == m], after.faces[after.face_markers == m]
         if len(f0) == 0 or len(f1) == 0:
             dist = np.inf
@@ -419,7 +421,7 @@ def smooth(mesh: TetMesh, *, sweeps: int = 30, target: tuple[float, float] = (15
     fixed[boundary_faces(tets, mesh.tet_regions)[0].reshape(-1)] = True
     stars = _flips.Stars(tets, len(pts))
     rng = np.random.default_rng(seed)
-    q = _tet_quality(pts[tets], target)
+    q = _flips.quality_of(pts, tets, target)
     alphas = np.array([1.0, 0.6, 0.3, 0.1])
     for _ in range(int(sweeps)):
         sel = stars.independent_bad(q, fixed, rng)
@@ -451,7 +453,7 @@ def smooth(mesh: TetMesh, *, sweeps: int = 30, target: tuple[float, float] = (15
             continue
         pts[sel[moved]] = best_x[moved]
         touched = np.unique(st[moved[owner]])
-        q[touched] = _tet_quality(pts[tets[touched]], target)
+        q[touched] = _flips.quality_of(pts, tets[touched], target)
     return mesh.replace(points=pts)
 
 
@@ -487,32 +489,55 @@ def improve(
         swallowed by an insertion cavity), ``widened`` (raised-target passes kept).
     """
     total = {"rounds": 0, "flips": 0, "inserted": 0, "removed_points": 0, "moves": 0, "widened": 0}
-    out = _rounds(mesh, target, rounds, sweeps, insert, search, seed, total)
+    arrs = _Arrays(mesh.points, mesh.tets, mesh.tet_regions, mesh.faces)
+    q = _flips.quality_of(arrs.points, arrs.tets, target)
+    arrs, q = _rounds(arrs, q, target, rounds, sweeps, insert, search, seed, total)
     lo, hi = target
-    q = _tet_quality(out.points[out.tets], target)
     for k in range(1, WIDEN + 1):
         if q.min() >= 1.0:
             break
         # stuck: aim higher, so that the bad tets' neighbours join the working set and
-        # the flips and insertions around a stuck tet can use them; kept only when it
-        # leaves fewer tets outside `target` and no worse a worst one
+        # the flips and insertions around a stuck tet can use them; only the tets within
+        # WIDEN_RINGS vertex rings of the stuck ones take part (the rest of the mesh is
+        # within `target` and stays as it is); kept only when it leaves fewer tets outside
+        # `target` and no worse a worst one
         st = dict.fromkeys(total, 0)
-        cand = _rounds(out, (lo + k, hi - 2 * k), rounds, sweeps, insert, search, seed + 100 * k, st)
-        qc = _tet_quality(cand.points[cand.tets], target)
-        if (qc < 1.0).sum() < (q < 1.0).sum() and qc.min() >= q.min():
-            out, q = cand, qc
+        cand = _widened(arrs, q, target, (lo + k, hi - 2 * k), rounds, sweeps, insert, search, seed + 100 * k, st)
+        if cand is not None:
+            arrs, q = cand
             for key in st:
                 total[key] += st[key]
             total["widened"] += 1
-    return out, total
+    arrs = arrs.drop_unused()
+    total["removed_points"] = mesh.n_points + total["inserted"] - len(arrs.points)
+    return mesh.replace(points=arrs.points, tets=arrs.tets, tet_regions=arrs.regions, faces=arrs.faces), total
 
 
 #: passes of :func:`improve` with a raised target when tets are left below it
 WIDEN = 4
+#: vertex rings around the stuck tets that a raised-target pass works on
+WIDEN_RINGS = 3
+
+
+class _Arrays:
+    """The arrays :func:`improve` changes (points, tets, regions, faces), without a TetMesh's copies per step."""
+
+    def __init__(self, points: np.ndarray, tets: np.ndarray, regions: np.ndarray, faces: np.ndarray) -> None:
+        self.points, self.tets, self.regions, self.faces = points, tets, regions, faces
+
+    def drop_unused(self) -> _Arrays:
+        """Without the points no tet uses (interior points swallowed by an insertion cavity)."""
+        used = np.zeros(len(self.points), bool)
+        used[self.tets.reshape(-1)] = True
+        if used.all():
+            return self
+        ren = np.cumsum(used) - 1
+        return _Arrays(self.points[used], ren[self.tets], self.regions, ren[self.faces])
 
 
 def _rounds(
-    mesh: TetMesh,
+    arrs: _Arrays,
+    q: np.ndarray,
     target: tuple[float, float],
     rounds: int,
     sweeps: int,
@@ -520,56 +545,125 @@ def _rounds(
     search: bool,
     seed: int,
     total: dict[str, int],
-) -> TetMesh:
-    """Up to `rounds` rounds of topology changes and smoothing toward `target`; counts added to `total`."""
-    out = mesh
+) -> tuple[_Arrays, np.ndarray]:
+    """Up to `rounds` rounds of topology changes and smoothing toward `target`; counts added to `total`.
+
+    `q` is the tets' quality toward `target`; it is kept up to date (only the
+    tets a round changes are evaluated again) and returned with the arrays.
+    Points no tet uses any more are kept (dropped at the end of :func:`improve`).
+    """
     for r in range(int(rounds)):
-        pts, tets, reg, faces, st = _flips.improve_topology(
-            out.points, out.tets, out.tet_regions, out.faces, target, insert=insert, seed=seed + r
-        )
-        out = out.replace(points=pts, tets=tets, tet_regions=reg, faces=faces)
         t0 = time.perf_counter()
-        out, mv = _smooth_near_bad(out, target, sweeps, seed + r + 1, search)
-        log.debug("round %d: %s, smoothing %.2f s, %d moves", r, st, time.perf_counter() - t0, mv)
+        pts, tets, reg, faces, st, q = _flips.improve_topology_q(
+            arrs.points,
+            arrs.tets,
+            arrs.regions,
+            arrs.faces,
+            target,
+            q=q,
+            insert=insert,
+            seed=seed + r,
+            keep_points=True,
+        )
+        arrs = _Arrays(pts, tets, reg, faces)
+        t1 = time.perf_counter()
+        arrs, q, mv = _smooth_near_bad(arrs, q, target, sweeps, seed + r + 1, search)
+        log.debug(
+            "round %d: %s, topology %.2f s, smoothing %.2f s, %d moves", r, st, t1 - t0, time.perf_counter() - t1, mv
+        )
         total["rounds"] += 1
         total["moves"] += mv
-        for k in ("flips", "inserted", "removed_points"):
+        for k in ("flips", "inserted"):
             total[k] += st[k]
         if st["flips"] == 0 and st["inserted"] == 0 and mv == 0:
             break
-    return out
+    return arrs, q
+
+
+def _near(tets: np.ndarray, n: int, seed_tets: np.ndarray, rings: int) -> np.ndarray:
+    """(m,) bool: the tets sharing a vertex with `seed_tets` (bool), grown `rings` times."""
+    sel = seed_tets
+    for _ in range(int(rings)):
+        vb = np.zeros(n, bool)
+        vb[tets[sel].reshape(-1)] = True
+        sel = vb[tets].any(axis=1)
+    return sel
+
+
+def _widened(
+    arrs: _Arrays,
+    q: np.ndarray,
+    target: tuple[float, float],
+    raised: tuple[float, float],
+    rounds: int,
+    sweeps: int,
+    insert: bool,
+    search: bool,
+    seed: int,
+    total: dict[str, int],
+) -> tuple[_Arrays, np.ndarray] | None:
+    """A raised-target pass on the tets near those below `target`; the new arrays and quality, or None if no better.
+
+    The part's outer faces are protected and its outer vertices fixed (as for any
+    submesh of :func:`tetpipe._flips.improve_topology_q`), so the rest of the mesh
+    is untouched and the part's new tets fill exactly the old ones.
+    """
+    bad = q < 1.0
+    part = _near(arrs.tets, len(arrs.points), bad, WIDEN_RINGS)
+    sub = np.flatnonzero(part)
+    gids, lt = np.unique(arrs.tets[sub], return_inverse=True)
+    loc = np.full(len(arrs.points), -1, np.int64)
+    loc[gids] = np.arange(len(gids))
+    lf = loc[arrs.faces]
+    lf = lf[(lf >= 0).all(axis=1)]
+    sa = _Arrays(arrs.points[gids], lt.reshape(-1, 4), arrs.regions[sub], lf)
+    sq = _flips.quality_of(sa.points, sa.tets, raised)
+    sa, _ = _rounds(sa, sq, raised, rounds, sweeps, insert, search, seed, total)
+    qn = _flips.quality_of(sa.points, sa.tets, target)
+    if not ((qn < 1.0).sum() < bad.sum() and qn.min() >= q.min()):
+        return None
+    # splice back: the part's first len(gids) points are the old ones (moved or not), the rest are new
+    n0, ng = len(arrs.points), len(gids)
+    pts = np.concatenate([arrs.points, sa.points[ng:]])
+    pts[gids] = sa.points[:ng]
+    glob = np.r_[gids, n0 + np.arange(len(sa.points) - ng)]
+    keep = ~part
+    tets = np.concatenate([arrs.tets[keep], glob[sa.tets]])
+    regions = np.concatenate([arrs.regions[keep], sa.regions])
+    return _Arrays(pts, tets, regions, arrs.faces), np.concatenate([q[keep], qn])
 
 
 def _smooth_near_bad(
-    mesh: TetMesh, target: tuple[float, float], sweeps: int, seed: int, search: bool
-) -> tuple[TetMesh, int]:
+    arrs: _Arrays, q: np.ndarray, target: tuple[float, float], sweeps: int, seed: int, search: bool
+) -> tuple[_Arrays, np.ndarray, int]:
     """:func:`smooth` (then :func:`tetpipe._flips.search_smooth`) on the tets sharing a vertex with a bad tet.
 
     The submesh's outer vertices stay fixed, so every vertex that moves has its
     whole star in it: the same as smoothing the whole mesh, at the cost of the
-    bad tets' neighbourhood only.
+    bad tets' neighbourhood only.  `q` (the tets' quality) is updated on that
+    submesh and returned.
     """
-    q = _tet_quality(mesh.points[mesh.tets], target)
     bad = q < 1.0
     if not np.any(bad):
-        return mesh, 0
-    vb = np.zeros(mesh.n_points, bool)
-    vb[mesh.tets[bad].reshape(-1)] = True
-    sub = np.flatnonzero(vb[mesh.tets].any(axis=1))
-    gids, lt = np.unique(mesh.tets[sub], return_inverse=True)
-    loc = np.full(mesh.n_points, -1, np.int64)
+        return arrs, q, 0
+    tets = arrs.tets
+    sub = np.flatnonzero(_near(tets, len(arrs.points), bad, 1))
+    gids, lt = np.unique(tets[sub], return_inverse=True)
+    loc = np.full(len(arrs.points), -1, np.int64)
     loc[gids] = np.arange(len(gids))
-    lf = loc[mesh.faces]
+    lf = loc[arrs.faces]
     lf = lf[(lf >= 0).all(axis=1)]
-    part = TetMesh(points=mesh.points[gids], tets=lt.reshape(-1, 4), tet_regions=mesh.tet_regions[sub], faces=lf)
+    part = TetMesh(points=arrs.points[gids], tets=lt.reshape(-1, 4), tet_regions=arrs.regions[sub], faces=lf)
     part = smooth(part, sweeps=sweeps, target=target, seed=seed)
     moves = 0
     pts = part.points
     if search:
         pts, moves = _flips.search_smooth(pts, part.tets, _fixed(part), target, sweeps=sweeps, seed=seed)
-    out = mesh.points.copy()
+    out = arrs.points.copy()
     out[gids] = pts
-    return mesh.replace(points=out), moves
+    q = q.copy()
+    q[sub] = _flips.quality_of(out, tets[sub], target)
+    return _Arrays(out, tets, arrs.regions, arrs.faces), q, moves
 
 
 def _fixed(mesh: TetMesh) -> np.ndarray:
