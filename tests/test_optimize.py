@@ -344,6 +344,15 @@ def test_compiled_quality_matches_numpy():
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
     assert (got == -1).sum() == (ref == -1).sum() > 0  # inverted and flat tets: -1 on both paths
     np.testing.assert_allclose(_optkernels.quality_indexed(m.points, m.tets, _T), ref[: m.n_tets], atol=1e-12)
+    # the threaded loops (used from PARALLEL_MIN tets on) give the serial ones' very values
+    serial = _optkernels.quality_points(p, _T), _optkernels.quality_indexed(m.points, m.tets, _T)
+    old = _optkernels.PARALLEL_MIN
+    _optkernels.PARALLEL_MIN = 0
+    try:
+        np.testing.assert_array_equal(_optkernels.quality_points(p, _T), serial[0])
+        np.testing.assert_array_equal(_optkernels.quality_indexed(m.points, m.tets, _T), serial[1])
+    finally:
+        _optkernels.PARALLEL_MIN = old
     np.testing.assert_allclose(_flips._star_quality(p[:7, :3], p[:9, 3], _T), star_ref, atol=1e-12)
 
 
@@ -355,13 +364,14 @@ def test_improve_is_deterministic():
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
 
 
-def test_improve_does_not_depend_on_the_thread_count():
+def test_improve_does_not_depend_on_the_thread_count(monkeypatch):
     from tetpipe import _optkernels
 
     if not _optkernels.ENABLED:
         pytest.skip("compiled kernels off (numpy run, or numba not installed)")
     import numba
 
+    monkeypatch.setattr(_optkernels, "PARALLEL_MIN", 0)  # the threaded loops even on this small mesh
     m = raw("nested")
     n = numba.get_num_threads()
     a = optimize(m, "improve")
@@ -386,7 +396,7 @@ def test_widened_pass_stays_near_the_stuck_tets(monkeypatch):
     q = _flips_quality(plain, target)
     near = optimization._near(plain.tets, plain.n_points, q < 1.0, optimization.WIDEN_RINGS)
     st = dict.fromkeys(("rounds", "flips", "inserted", "moves", "removed_points", "widened"), 0)
-    got = optimization._widened(arrs, q, target, (29.0, 123.0), 8, 30, True, True, 100, st)
+    got = optimization._widened(arrs, q, target, (29.0, 123.0), optimization.WIDEN_RINGS, 8, 30, True, True, 100, st)
     if got is None:
         pytest.skip("the raised pass found nothing better here")
     new, _ = got

@@ -509,9 +509,10 @@ def improve_topology_q(
     n_old = len(gids)
     gids = np.r_[gids, len(points) + np.arange(len(lpts) - n_old)]
     pts = np.concatenate([points, lpts[n_old:]])
-    tets_out = np.concatenate([tets[~insub], gids[lt]])
-    reg_out = np.concatenate([regions[~insub], lreg])
-    q_out = np.concatenate([q[~insub], lq])
+    keep = ~insub
+    tets_out = _splice(tets, keep, gids[lt])
+    reg_out = _splice(regions, keep, lreg.astype(regions.dtype))
+    q_out = _splice(q, keep, lq)
     used = np.zeros(len(pts), bool)
     used[tets_out.reshape(-1)] = True
     faces_out = faces
@@ -520,6 +521,15 @@ def improve_topology_q(
         pts, tets_out, faces_out = pts[used], ren[tets_out], ren[faces]
     stats["removed_points"] = 0 if keep_points else int((~used).sum())
     return pts, tets_out, reg_out.astype(regions.dtype), faces_out, stats, q_out
+
+
+def _splice(a: np.ndarray, keep: np.ndarray, add: np.ndarray) -> np.ndarray:
+    """``concatenate([a[keep], add])`` without the temporary ``a[keep]`` (the big arrays are the whole mesh's)."""
+    k = int(np.count_nonzero(keep))
+    out = np.empty((k + len(add),) + a.shape[1:], a.dtype)
+    np.compress(keep, a, axis=0, out=out[:k])
+    out[k:] = add
+    return out
 
 
 def search_smooth(

@@ -138,6 +138,38 @@ if _nb is not None:
         return out
 
     @_jit
+    def _quality_points_serial(P, lo, hi):  # pragma: no cover - compiled
+        m = P.shape[0]
+        out = np.empty(m)
+        for t in range(m):
+            out[t] = _q1(P[t], lo, hi)
+        return out
+
+    @_jit
+    def _quality_indexed_serial(points, tets, lo, hi):  # pragma: no cover - compiled
+        m = tets.shape[0]
+        out = np.empty(m)
+        for t in range(m):
+            a, b, c, d = tets[t, 0], tets[t, 1], tets[t, 2], tets[t, 3]
+            out[t] = _q12(
+                points[a, 0],
+                points[a, 1],
+                points[a, 2],
+                points[b, 0],
+                points[b, 1],
+                points[b, 2],
+                points[c, 0],
+                points[c, 1],
+                points[c, 2],
+                points[d, 0],
+                points[d, 1],
+                points[d, 2],
+                lo,
+                hi,
+            )
+        return out
+
+    @_jit
     def _star_quality(fp, xs, lo, hi):  # pragma: no cover - compiled
         c, f = xs.shape[0], fp.shape[0]
         out = np.empty(c)
@@ -168,17 +200,24 @@ if _nb is not None:
         return out
 
 
+#: below this many tets one thread does it: starting the thread pool costs more (and, on a
+#: loaded machine, waiting for a descheduled thread at the join costs much more)
+PARALLEL_MIN = 50_000
+
+
 def quality_points(P: np.ndarray, target: tuple[float, float]) -> np.ndarray:
     """(m,) :func:`tetpipe._flips.tet_quality` of tets with corners `P` (m, 4, 3)."""
     P = np.ascontiguousarray(P, dtype=np.float64).reshape(-1, 4, 3)
-    return _quality_points(P, float(target[0]), float(target[1]))
+    f = _quality_points if len(P) >= PARALLEL_MIN else _quality_points_serial
+    return f(P, float(target[0]), float(target[1]))
 
 
 def quality_indexed(points: np.ndarray, tets: np.ndarray, target: tuple[float, float]) -> np.ndarray:
     """(m,) quality of ``points[tets]`` without building the (m, 4, 3) corner array."""
     pts = np.ascontiguousarray(points, dtype=np.float64)
     tt = np.ascontiguousarray(tets, dtype=np.int64).reshape(-1, 4)
-    return _quality_indexed(pts, tt, float(target[0]), float(target[1]))
+    f = _quality_indexed if len(tt) >= PARALLEL_MIN else _quality_indexed_serial
+    return f(pts, tt, float(target[0]), float(target[1]))
 
 
 def star_quality(fp: np.ndarray, xs: np.ndarray, target: tuple[float, float]) -> np.ndarray:

@@ -67,7 +67,7 @@ import numpy as np
 
 from . import _flips, poly
 from .errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
-from .mesh import TetMesh
+from .mesh import Handover, TetMesh
 
 log = logging.getLogger(__name__)
 
@@ -161,7 +161,7 @@ def optimize(
     if len(mesh.faces) == 0:
         raise OptionError("`mesh` has no boundary faces: optimization needs them to keep the boundary")
     steps = list(mesh.info.get("optimize", []))
-    vol0 = mesh.region_volumes()
+    vol0 = _region_volumes(mesh)
     out = mesh
     for m in methods:
         t0 = time.perf_counter()
@@ -234,11 +234,24 @@ def _check_same(before: TetMesh, after: TetMesh, vol0: dict[int, float]) -> dict
     ch = boundary_changes(before, after)
     if not ch["same_vertices"] or ch["max_distance"] > 1e-12 or ch["max_area_change"] > 1e-12:
         raise BackendError(f"the optimizer changed the boundary or interfaces: {ch}", "", "optimize")
-    vol1 = after.region_volumes()
+    vol1 = _region_volumes(after)
     scale = max(abs(v) for v in vol0.values())
     if sorted(vol1) != sorted(vol0) or any(abs(vol1[r] - vol0[r]) > 1e-9 * scale for r in vol0):
         raise BackendError(f"the optimizer changed the region volumes: {vol0} -> {vol1}", "", "optimize")
     return ch
+
+
+def _region_volumes(mesh: TetMesh, chunk: int = 1 << 18) -> dict[int, float]:
+    """:meth:`TetMesh.region_volumes` in chunks of tets: the same sums without a dozen (m,) temporaries at once."""
+    from .mesh import signed_volumes
+
+    regs, inv = np.unique(mesh.tet_regions, return_inverse=True)
+    inv = inv.reshape(-1)
+    sums = np.zeros(len(regs))
+    for s in range(0, mesh.n_tets, chunk):
+        v = signed_volumes(mesh.points, mesh.tets[s : s + chunk])
+        sums += np.bincount(inv[s : s + chunk], weights=v, minlength=len(regs))
+    return {int(r): float(x) for r, x in zip(regs, sums)}
 
 
 # ----------------------------------------------------------------------------- TetGen
@@ -472,10 +485,14 @@ def improve(
     Each round runs :func:`tetpipe._flips.improve_topology` (2-3 flips and edge
     removal until none improves, insertion of an interior point in each bad tet
     whose corners are all on the boundary, flips again) and then :func:`smooth`;
-    rounds stop when one makes no flip and no insertion.  When tets are still
+    rounds stop when one makes no flip and no insertion.  The tets' quality is
+    computed once and carried along (only changed tets are evaluated again), and
+    every step works on the bad tets' neighbourhood only.  When tets are still
     below `target`, up to :data:`WIDEN` more passes aim at a raised target (1 to 4
     degrees higher, 2 to 8 lower), so that the neighbours of a stuck tet can
-    change too; such a pass is kept only when fewer tets are left below `target`
+    change too; each works on the tets within :data:`WIDEN_RINGS` vertex rings of
+    the stuck ones (then, if tets are still left, up to :data:`WIDEN` more on twice
+    as many rings), and is kept only when fewer tets are left below `target`
     and the worst is no worse.  Every change raises
     the worst quality of the tets it replaces, never removes a face of
     ``mesh.faces`` or a face between two regions: the boundary triangles, their
@@ -493,29 +510,40 @@ def improve(
     q = _flips.quality_of(arrs.points, arrs.tets, target)
     arrs, q = _rounds(arrs, q, target, rounds, sweeps, insert, search, seed, total)
     lo, hi = target
-    for k in range(1, WIDEN + 1):
-        if q.min() >= 1.0:
-            break
-        # stuck: aim higher, so that the bad tets' neighbours join the working set and
-        # the flips and insertions around a stuck tet can use them; only the tets within
-        # WIDEN_RINGS vertex rings of the stuck ones take part (the rest of the mesh is
-        # within `target` and stays as it is); kept only when it leaves fewer tets outside
-        # `target` and no worse a worst one
-        st = dict.fromkeys(total, 0)
-        cand = _widened(arrs, q, target, (lo + k, hi - 2 * k), rounds, sweeps, insert, search, seed + 100 * k, st)
-        if cand is not None:
-            arrs, q = cand
-            for key in st:
-                total[key] += st[key]
-            total["widened"] += 1
+    # stuck: aim higher, so that the bad tets' neighbours join the working set and the flips
+    # and insertions around a stuck tet can use them; only the tets within `rings` vertex
+    # rings of the stuck ones take part (the rest of the mesh is within `target` and stays
+    # as it is), first WIDEN_RINGS, then twice as many if tets are still left outside; a pass
+    # is kept only when it leaves fewer tets outside `target` and no worse a worst one
+    for rings in (WIDEN_RINGS, 2 * WIDEN_RINGS):
+        for k in range(1, WIDEN + 1):
+            if q.min() >= 1.0:
+                break
+            st = dict.fromkeys(total, 0)
+            raised = (lo + k, hi - 2 * k)
+            sd = seed + 100 * k + 1000 * rings
+            cand = _widened(arrs, q, target, raised, rings, rounds, sweeps, insert, search, sd, st)
+            if cand is not None:
+                arrs, q = cand
+                for key in st:
+                    total[key] += st[key]
+                total["widened"] += 1
     arrs = arrs.drop_unused()
     total["removed_points"] = mesh.n_points + total["inserted"] - len(arrs.points)
-    return mesh.replace(points=arrs.points, tets=arrs.tets, tet_regions=arrs.regions, faces=arrs.faces), total
+    # the arrays are this function's own (or the input's, read-only): no defensive copies
+    out = mesh.replace(
+        points=Handover(arrs.points),
+        tets=Handover(arrs.tets),
+        tet_regions=Handover(arrs.regions),
+        faces=Handover(arrs.faces),
+        face_markers=Handover(mesh.face_markers),
+    )
+    return out, total
 
 
 #: passes of :func:`improve` with a raised target when tets are left below it
 WIDEN = 4
-#: vertex rings around the stuck tets that a raised-target pass works on
+#: vertex rings around the stuck tets that a raised-target pass works on (then twice as many)
 WIDEN_RINGS = 3
 
 
@@ -595,6 +623,7 @@ def _widened(
     q: np.ndarray,
     target: tuple[float, float],
     raised: tuple[float, float],
+    rings: int,
     rounds: int,
     sweeps: int,
     insert: bool,
@@ -602,14 +631,17 @@ def _widened(
     seed: int,
     total: dict[str, int],
 ) -> tuple[_Arrays, np.ndarray] | None:
-    """A raised-target pass on the tets near those below `target`; the new arrays and quality, or None if no better.
+    """A raised-target pass on the tets within `rings` vertex rings of those below `target`.
+
+    Returns the new arrays and quality, or None when the pass leaves no fewer tets
+    below `target` or a worse worst one.
 
     The part's outer faces are protected and its outer vertices fixed (as for any
     submesh of :func:`tetpipe._flips.improve_topology_q`), so the rest of the mesh
     is untouched and the part's new tets fill exactly the old ones.
     """
     bad = q < 1.0
-    part = _near(arrs.tets, len(arrs.points), bad, WIDEN_RINGS)
+    part = _near(arrs.tets, len(arrs.points), bad, rings)
     sub = np.flatnonzero(part)
     gids, lt = np.unique(arrs.tets[sub], return_inverse=True)
     loc = np.full(len(arrs.points), -1, np.int64)

@@ -1,0 +1,161 @@
+"""Issue 22: mesh + ``tp.optimize`` against meshing alone, on the paper's models (side by side, alternating).
+
+Run: ``python benchmarks/optimize_speed.py [--models pm-motor ...] [--backend gmsh] [--tets 2.75e6] [--reps 3]``
+
+Each repetition meshes every model in turn with the backend (gmsh: HXT, the default
+surface ``"remesh"``, isolated in a child process as ``tp.tetrahedralize`` does by
+default; tetgen: ``-q1.414/10`` and a volume bound) and then runs the default
+``tp.optimize(mesh)`` on that very mesh, so meshing and optimizing alternate and
+share the machine's state.  Per model it prints the median meshing time, the
+median optimization time, the ratio (mesh + optimize) / mesh of the medians and
+the median of the paired ratios, the dihedral range before and after, tets
+outside 15 / 150 degrees, the boundary check (``same_triangles``) and the largest
+region volume change, and the optimizer's peak memory: the growth of the
+process's peak resident set (``VmHWM``, reset through ``/proc/self/clear_refs``)
+during ``optimize``, against the bytes of the input mesh's arrays plus the output's.
+
+The compiled kernels (numba) are loaded and compiled (or read from numba's cache)
+once before the first timing, as a long-lived process would have them;
+``--cold`` leaves that out, so the first optimization pays for it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+import warnings
+
+import numpy as np
+
+import tetpipe as tp
+from tetpipe import _flips, _optkernels
+from tetpipe.optimization import optimize
+
+TARGET = (15.0, 150.0)
+
+#: gmsh mesh size giving about 2.75M tets with HXT and Gmsh's surface (fitted n ~ size^-3 on
+#: peers-calibration.json and measured here: pm-motor 0.131 -> 2.55M)
+GMSH_SIZE_275M = {"c-magnet": 0.0877, "turbocompressor": 0.214, "klein-bottle": 0.0599, "pm-motor": 0.128}
+#: TetGen volume bound for -q1.414/10 at about the paper's finest count (benchmarks/optimize_finest.py)
+TETGEN_VOL = {"c-magnet": 1.54e-4, "turbocompressor": 6.9e-5, "klein-bottle": 5.4e-6, "pm-motor": 4.5e-4}
+
+
+def _kb(field: str) -> int:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return int(line.split()[1])
+    return -1
+
+
+def _reset_peak() -> bool:
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def _nbytes(m: tp.TetMesh) -> int:
+    return sum(a.nbytes for a in (m.points, m.tets, m.tet_regions, m.faces, m.face_markers))
+
+
+def mesh_model(name: str, backend: str, tets: float) -> tp.TetMesh:
+    plc = tp.MODELS[name]().to_plc()
+    if backend == "gmsh":
+        size = GMSH_SIZE_275M[name] * (2.75e6 / tets) ** (1 / 3)
+        return tp.tetrahedralize(plc, backend="gmsh", mesh_size=size)
+    vol = TETGEN_VOL[name] * 2.75e6 / tets
+    return tp.tetrahedralize(plc, backend="tetgen", radius_edge=1.414, min_dihedral=10.0, max_volume=vol)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--models", nargs="*", default=list(GMSH_SIZE_275M))
+    ap.add_argument("--backend", default="gmsh", choices=["gmsh", "tetgen"])
+    ap.add_argument("--tets", type=float, default=2.75e6, help="about this many tets")
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--cold", action="store_true", help="no warm-up of the compiled kernels")
+    args = ap.parse_args()
+    warnings.simplefilter("ignore")
+    print(
+        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; backend {args.backend}; ~{args.tets:.3g} tets; "
+        f"{args.reps} alternating reps; numba kernels {_optkernels.ENABLED}; load {os.getloadavg()[0]:.1f}",
+        flush=True,
+    )
+    if _optkernels.ENABLED and not args.cold:
+        t0 = time.perf_counter()
+        _flips.quality_of(np.eye(4, 3), np.arange(4)[None], TARGET)
+        _flips._star_quality(np.eye(3)[None], np.ones((1, 3)), TARGET)
+        _flips.tet_quality(np.eye(4, 3)[None], TARGET)
+        print(f"numba kernels loaded in {time.perf_counter() - t0:.2f} s (not in the timings)", flush=True)
+    res: dict[str, list[dict]] = {n: [] for n in args.models}
+    for rep in range(args.reps):
+        for name in args.models:
+            t0 = time.perf_counter()
+            m = mesh_model(name, args.backend, args.tets)
+            tm = time.perf_counter() - t0
+            rss0 = _kb("VmRSS")
+            ok = _reset_peak()
+            t0 = time.perf_counter()
+            o = optimize(m)
+            to = time.perf_counter() - t0
+            peak = (_kb("VmHWM") - rss0) * 1024 if ok else -1
+            q0 = _flips.quality_of(m.points, m.tets, TARGET)
+            q1 = _flips.quality_of(o.points, o.tets, TARGET)
+            s0, s1 = tp.quality.measure(m).summary(), tp.quality.measure(o).summary()
+            v0, v1 = m.region_volumes(), o.region_volumes()
+            r = {
+                "mesh": tm,
+                "opt": to,
+                "n0": m.n_tets,
+                "n1": o.n_tets,
+                "q0": (s0["min_dihedral"], s0["max_dihedral"], int((q0 < 1).sum())),
+                "q1": (s1["min_dihedral"], s1["max_dihedral"], int((q1 < 1).sum())),
+                "same": o.info["boundary"]["same_triangles"],
+                "dv": max(abs(v1[k] - v0[k]) / abs(v0[k]) for k in v0),
+                "peak": peak,
+                "bytes": _nbytes(m) + _nbytes(o),
+                "in": _nbytes(m),
+                "step": {k: v for k, v in o.info["optimize"][-1].items() if k not in ("seconds", "method")},
+            }
+            res[name].append(r)
+            print(
+                f"  rep {rep} {name}: mesh {tm:.2f} s ({m.n_tets:,} tets), optimize {to:.2f} s -> {o.n_tets:,} tets, "
+                f"ratio {(tm + to) / tm:.3f}; {r['q0'][0]:.2f}/{r['q0'][1]:.2f} ({r['q0'][2]} outside) -> "
+                f"{r['q1'][0]:.2f}/{r['q1'][1]:.2f} ({r['q1'][2]} outside); same triangles {r['same']}, "
+                f"volume change {r['dv']:.1e}; peak +{peak / 2**20:.0f} MB vs in+out arrays "
+                f"{r['bytes'] / 2**20:.0f} MB; {r['step']}",
+                flush=True,
+            )
+    print()
+    print(
+        "| model | tets (mesh) | mesh s (median) | optimize s (median) | (mesh + optimize) / mesh | median of paired "
+        "| min / max dihedral before | after | outside 15/150 after | same triangles | region volume change "
+        "| optimize peak MB | in + out arrays MB | (in + peak) / (in + out) |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|---:|---:|")
+    for name, rs in res.items():
+        tm = statistics.median(r["mesh"] for r in rs)
+        to = statistics.median(r["opt"] for r in rs)
+        paired = statistics.median((r["mesh"] + r["opt"]) / r["mesh"] for r in rs)
+        lo1 = min(r["q1"][0] for r in rs)
+        hi1 = max(r["q1"][1] for r in rs)
+        out1 = max(r["q1"][2] for r in rs)
+        peak = max(r["peak"] for r in rs)
+        nb = rs[0]["bytes"]
+        inb = rs[0]["in"]
+        print(
+            f"| {name} | {rs[0]['n0']:,} | {tm:.2f} | {to:.2f} | {(tm + to) / tm:.3f} | {paired:.3f} "
+            f"| {rs[0]['q0'][0]:.2f} / {rs[0]['q0'][1]:.2f} | {lo1:.2f} / {hi1:.2f} | {out1} "
+            f"| {all(r['same'] for r in rs)} | {max(r['dv'] for r in rs):.1e} | {peak / 2**20:.0f} "
+            f"| {nb / 2**20:.0f} | {(inb + peak) / nb:.2f} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
