@@ -36,8 +36,9 @@ from tetpipe.optimization import optimize
 TARGET = (15.0, 150.0)
 
 #: gmsh mesh size giving about 2.75M tets with HXT and Gmsh's surface (fitted n ~ size^-3 on
-#: peers-calibration.json and measured here: pm-motor 0.131 -> 2.55M)
-GMSH_SIZE_275M = {"c-magnet": 0.0877, "turbocompressor": 0.214, "klein-bottle": 0.0599, "pm-motor": 0.128}
+#: peers-calibration.json, corrected by runs here: pm-motor 0.131 -> 2.55M, c-magnet 0.0877 -> 0.89M;
+#: turbocompressor 0.3 -> 0.58M in 98 s of Gmsh here, so 0.214 is a guess)
+GMSH_SIZE_275M = {"c-magnet": 0.0603, "turbocompressor": 0.214, "klein-bottle": 0.0599, "pm-motor": 0.1255}
 #: TetGen volume bound for -q1.414/10 at about the paper's finest count (benchmarks/optimize_finest.py)
 TETGEN_VOL = {"c-magnet": 1.54e-4, "turbocompressor": 6.9e-5, "klein-bottle": 5.4e-6, "pm-motor": 4.5e-4}
 
@@ -79,6 +80,9 @@ def main() -> None:
     ap.add_argument("--tets", type=float, default=2.75e6, help="about this many tets")
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--cold", action="store_true", help="no warm-up of the compiled kernels")
+    ap.add_argument(
+        "--peers", default="", help="comma-separated other tp.optimize methods run on the same meshes (e.g. tetgen)"
+    )
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     print(
@@ -93,6 +97,8 @@ def main() -> None:
         _flips.tet_quality(np.eye(4, 3)[None], TARGET)
         print(f"numba kernels loaded in {time.perf_counter() - t0:.2f} s (not in the timings)", flush=True)
     res: dict[str, list[dict]] = {n: [] for n in args.models}
+    peers = [p for p in args.peers.split(",") if p]
+    peer_rows: dict[tuple[str, str], list[tuple[float, float, float, int, bool]]] = {}
     for rep in range(args.reps):
         for name in args.models:
             t0 = time.perf_counter()
@@ -131,6 +137,23 @@ def main() -> None:
                 f"{r['bytes'] / 2**20:.0f} MB; {r['step']}",
                 flush=True,
             )
+            for peer in peers:  # the same mesh, the same quality code
+                t0 = time.perf_counter()
+                try:
+                    po = optimize(m, peer)
+                except tp.TetpipeError as exc:
+                    print(f"  rep {rep} {name} {peer}: failed: {exc}", flush=True)
+                    continue
+                tp_ = time.perf_counter() - t0
+                sp = tp.quality.measure(po).summary()
+                nq = int((_flips.quality_of(po.points, po.tets, TARGET) < 1).sum())
+                row = (tp_, sp["min_dihedral"], sp["max_dihedral"], nq, po.info["boundary"]["same_triangles"])
+                peer_rows.setdefault((name, peer), []).append(row)
+                print(
+                    f"  rep {rep} {name} optimize({peer!r}): {tp_:.2f} s, {sp['min_dihedral']:.2f}/"
+                    f"{sp['max_dihedral']:.2f} ({nq} outside), same triangles {row[4]}",
+                    flush=True,
+                )
     print()
     print(
         "| model | tets (mesh) | mesh s (median) | optimize s (median) | (mesh + optimize) / mesh | median of paired "
@@ -154,6 +177,14 @@ def main() -> None:
             f"| {all(r['same'] for r in rs)} | {max(r['dv'] for r in rs):.1e} | {peak / 2**20:.0f} "
             f"| {nb / 2**20:.0f} | {(inb + peak) / nb:.2f} |",
             flush=True,
+        )
+    for (name, peer), rows in peer_rows.items():
+        t = statistics.median(r[0] for r in rows)
+        tm = statistics.median(r["mesh"] for r in res[name])
+        print(
+            f"| {name} | optimize({peer!r}) | {t:.2f} s | (mesh + it) / mesh {(tm + t) / tm:.3f} "
+            f"| {min(r[1] for r in rows):.2f} / {max(r[2] for r in rows):.2f} | {max(r[3] for r in rows)} outside "
+            f"| same triangles {all(r[4] for r in rows)} |"
         )
 
 

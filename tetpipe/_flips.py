@@ -505,6 +505,8 @@ def improve_topology_q(
             apply(act[rem], add, reg_new)
             stats["inserted"] += len(newp)
             stats["flips"] += flips()
+    if stats["flips"] == 0 and stats["inserted"] == 0:  # nothing changed: no whole-mesh copies
+        return points, tets, regions, faces, stats, q
     # splice back: the submesh's tets replace those taken out, the inserted points go at the end
     n_old = len(gids)
     gids = np.r_[gids, len(points) + np.arange(len(lpts) - n_old)]

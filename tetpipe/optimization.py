@@ -660,9 +660,9 @@ def _widened(
     pts[gids] = sa.points[:ng]
     glob = np.r_[gids, n0 + np.arange(len(sa.points) - ng)]
     keep = ~part
-    tets = np.concatenate([arrs.tets[keep], glob[sa.tets]])
-    regions = np.concatenate([arrs.regions[keep], sa.regions])
-    return _Arrays(pts, tets, regions, arrs.faces), np.concatenate([q[keep], qn])
+    tets = _flips._splice(arrs.tets, keep, glob[sa.tets])
+    regions = _flips._splice(arrs.regions, keep, sa.regions.astype(arrs.regions.dtype))
+    return _Arrays(pts, tets, regions, arrs.faces), _flips._splice(q, keep, qn)
 
 
 def _smooth_near_bad(
