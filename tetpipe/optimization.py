@@ -67,7 +67,7 @@ import numpy as np
 
 from . import _flips, poly
 from .errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
-from .mesh import TetMesh
+from .mesh import Handover, TetMesh
 
 log = logging.getLogger(__name__)
 
@@ -161,7 +161,7 @@ def optimize(
     if len(mesh.faces) == 0:
         raise OptionError("`mesh` has no boundary faces: optimization needs them to keep the boundary")
     steps = list(mesh.info.get("optimize", []))
-    vol0 = mesh.region_volumes()
+    vol0 = _region_volumes(mesh)
     out = mesh
     for m in methods:
         t0 = time.perf_counter()
@@ -209,7 +209,9 @@ def boundary_changes(before: TetMesh, after: TetMesh) -> dict[str, Any]:
     lo, hi = before.points.min(axis=0), before.points.max(axis=0)
     diag = float(np.linalg.norm(hi - lo))
     dist = 0.0
-    for m in np.unique(np.r_[before.face_markers, after.face_markers]).tolist():
+    # the very same triangles and markers: every face of `after` is one of `before`
+    # (distance 0); else measure each face's distance from the old faces of its marker
+    for m in [] if same_tris else np.unique(np.r_[before.face_markers, after.face_markers]).tolist():
         f0, f1 = before.faces[before.face_markers == m], after.faces[after.face_markers == m]
         if len(f0) == 0 or len(f1) == 0:
             dist = np.inf
@@ -232,11 +234,24 @@ def _check_same(before: TetMesh, after: TetMesh, vol0: dict[int, float]) -> dict
     ch = boundary_changes(before, after)
     if not ch["same_vertices"] or ch["max_distance"] > 1e-12 or ch["max_area_change"] > 1e-12:
         raise BackendError(f"the optimizer changed the boundary or interfaces: {ch}", "", "optimize")
-    vol1 = after.region_volumes()
+    vol1 = _region_volumes(after)
     scale = max(abs(v) for v in vol0.values())
     if sorted(vol1) != sorted(vol0) or any(abs(vol1[r] - vol0[r]) > 1e-9 * scale for r in vol0):
         raise BackendError(f"the optimizer changed the region volumes: {vol0} -> {vol1}", "", "optimize")
     return ch
+
+
+def _region_volumes(mesh: TetMesh, chunk: int = 1 << 18) -> dict[int, float]:
+    """:meth:`TetMesh.region_volumes` in chunks of tets: the same sums without a dozen (m,) temporaries at once."""
+    from .mesh import signed_volumes
+
+    regs, inv = np.unique(mesh.tet_regions, return_inverse=True)
+    inv = inv.reshape(-1)
+    sums = np.zeros(len(regs))
+    for s in range(0, mesh.n_tets, chunk):
+        v = signed_volumes(mesh.points, mesh.tets[s : s + chunk])
+        sums += np.bincount(inv[s : s + chunk], weights=v, minlength=len(regs))
+    return {int(r): float(x) for r, x in zip(regs, sums)}
 
 
 # ----------------------------------------------------------------------------- TetGen
@@ -419,7 +434,7 @@ def smooth(mesh: TetMesh, *, sweeps: int = 30, target: tuple[float, float] = (15
     fixed[boundary_faces(tets, mesh.tet_regions)[0].reshape(-1)] = True
     stars = _flips.Stars(tets, len(pts))
     rng = np.random.default_rng(seed)
-    q = _tet_quality(pts[tets], target)
+    q = _flips.quality_of(pts, tets, target)
     alphas = np.array([1.0, 0.6, 0.3, 0.1])
     for _ in range(int(sweeps)):
         sel = stars.independent_bad(q, fixed, rng)
@@ -451,7 +466,7 @@ def smooth(mesh: TetMesh, *, sweeps: int = 30, target: tuple[float, float] = (15
             continue
         pts[sel[moved]] = best_x[moved]
         touched = np.unique(st[moved[owner]])
-        q[touched] = _tet_quality(pts[tets[touched]], target)
+        q[touched] = _flips.quality_of(pts, tets[touched], target)
     return mesh.replace(points=pts)
 
 
@@ -470,10 +485,14 @@ def improve(
     Each round runs :func:`tetpipe._flips.improve_topology` (2-3 flips and edge
     removal until none improves, insertion of an interior point in each bad tet
     whose corners are all on the boundary, flips again) and then :func:`smooth`;
-    rounds stop when one makes no flip and no insertion.  When tets are still
+    rounds stop when one makes no flip and no insertion.  The tets' quality is
+    computed once and carried along (only changed tets are evaluated again), and
+    every step works on the bad tets' neighbourhood only.  When tets are still
     below `target`, up to :data:`WIDEN` more passes aim at a raised target (1 to 4
     degrees higher, 2 to 8 lower), so that the neighbours of a stuck tet can
-    change too; such a pass is kept only when fewer tets are left below `target`
+    change too; each works on the tets within :data:`WIDEN_RINGS` vertex rings of
+    the stuck ones (then, if tets are still left, up to :data:`WIDEN` more on twice
+    as many rings), and is kept only when fewer tets are left below `target`
     and the worst is no worse.  Every change raises
     the worst quality of the tets it replaces, never removes a face of
     ``mesh.faces`` or a face between two regions: the boundary triangles, their
@@ -487,32 +506,66 @@ def improve(
         swallowed by an insertion cavity), ``widened`` (raised-target passes kept).
     """
     total = {"rounds": 0, "flips": 0, "inserted": 0, "removed_points": 0, "moves": 0, "widened": 0}
-    out = _rounds(mesh, target, rounds, sweeps, insert, search, seed, total)
+    arrs = _Arrays(mesh.points, mesh.tets, mesh.tet_regions, mesh.faces)
+    q = _flips.quality_of(arrs.points, arrs.tets, target)
+    arrs, q = _rounds(arrs, q, target, rounds, sweeps, insert, search, seed, total)
     lo, hi = target
-    q = _tet_quality(out.points[out.tets], target)
-    for k in range(1, WIDEN + 1):
-        if q.min() >= 1.0:
-            break
-        # stuck: aim higher, so that the bad tets' neighbours join the working set and
-        # the flips and insertions around a stuck tet can use them; kept only when it
-        # leaves fewer tets outside `target` and no worse a worst one
-        st = dict.fromkeys(total, 0)
-        cand = _rounds(out, (lo + k, hi - 2 * k), rounds, sweeps, insert, search, seed + 100 * k, st)
-        qc = _tet_quality(cand.points[cand.tets], target)
-        if (qc < 1.0).sum() < (q < 1.0).sum() and qc.min() >= q.min():
-            out, q = cand, qc
-            for key in st:
-                total[key] += st[key]
-            total["widened"] += 1
+    # stuck: aim higher, so that the bad tets' neighbours join the working set and the flips
+    # and insertions around a stuck tet can use them; only the tets within `rings` vertex
+    # rings of the stuck ones take part (the rest of the mesh is within `target` and stays
+    # as it is), first WIDEN_RINGS, then twice as many if tets are still left outside; a pass
+    # is kept only when it leaves fewer tets outside `target` and no worse a worst one
+    for rings in (WIDEN_RINGS, 2 * WIDEN_RINGS):
+        for k in range(1, WIDEN + 1):
+            if q.min() >= 1.0:
+                break
+            st = dict.fromkeys(total, 0)
+            raised = (lo + k, hi - 2 * k)
+            sd = seed + 100 * k + 1000 * rings
+            cand = _widened(arrs, q, target, raised, rings, rounds, sweeps, insert, search, sd, st)
+            if cand is not None:
+                arrs, q = cand
+                for key in st:
+                    total[key] += st[key]
+                total["widened"] += 1
+    arrs = arrs.drop_unused()
+    total["removed_points"] = mesh.n_points + total["inserted"] - len(arrs.points)
+    # the arrays are this function's own (or the input's, read-only): no defensive copies
+    out = mesh.replace(
+        points=Handover(arrs.points),
+        tets=Handover(arrs.tets),
+        tet_regions=Handover(arrs.regions),
+        faces=Handover(arrs.faces),
+        face_markers=Handover(mesh.face_markers),
+    )
     return out, total
 
 
 #: passes of :func:`improve` with a raised target when tets are left below it
 WIDEN = 4
+#: vertex rings around the stuck tets that a raised-target pass works on (then twice as many)
+WIDEN_RINGS = 3
+
+
+class _Arrays:
+    """The arrays :func:`improve` changes (points, tets, regions, faces), without a TetMesh's copies per step."""
+
+    def __init__(self, points: np.ndarray, tets: np.ndarray, regions: np.ndarray, faces: np.ndarray) -> None:
+        self.points, self.tets, self.regions, self.faces = points, tets, regions, faces
+
+    def drop_unused(self) -> _Arrays:
+        """Without the points no tet uses (interior points swallowed by an insertion cavity)."""
+        used = np.zeros(len(self.points), bool)
+        used[self.tets.reshape(-1)] = True
+        if used.all():
+            return self
+        ren = np.cumsum(used) - 1
+        return _Arrays(self.points[used], ren[self.tets], self.regions, ren[self.faces])
 
 
 def _rounds(
-    mesh: TetMesh,
+    arrs: _Arrays,
+    q: np.ndarray,
     target: tuple[float, float],
     rounds: int,
     sweeps: int,
@@ -520,56 +573,129 @@ def _rounds(
     search: bool,
     seed: int,
     total: dict[str, int],
-) -> TetMesh:
-    """Up to `rounds` rounds of topology changes and smoothing toward `target`; counts added to `total`."""
-    out = mesh
+) -> tuple[_Arrays, np.ndarray]:
+    """Up to `rounds` rounds of topology changes and smoothing toward `target`; counts added to `total`.
+
+    `q` is the tets' quality toward `target`; it is kept up to date (only the
+    tets a round changes are evaluated again) and returned with the arrays.
+    Points no tet uses any more are kept (dropped at the end of :func:`improve`).
+    """
     for r in range(int(rounds)):
-        pts, tets, reg, faces, st = _flips.improve_topology(
-            out.points, out.tets, out.tet_regions, out.faces, target, insert=insert, seed=seed + r
-        )
-        out = out.replace(points=pts, tets=tets, tet_regions=reg, faces=faces)
         t0 = time.perf_counter()
-        out, mv = _smooth_near_bad(out, target, sweeps, seed + r + 1, search)
-        log.debug("round %d: %s, smoothing %.2f s, %d moves", r, st, time.perf_counter() - t0, mv)
+        pts, tets, reg, faces, st, q = _flips.improve_topology_q(
+            arrs.points,
+            arrs.tets,
+            arrs.regions,
+            arrs.faces,
+            target,
+            q=q,
+            insert=insert,
+            seed=seed + r,
+            keep_points=True,
+        )
+        arrs = _Arrays(pts, tets, reg, faces)
+        t1 = time.perf_counter()
+        arrs, q, mv = _smooth_near_bad(arrs, q, target, sweeps, seed + r + 1, search)
+        log.debug(
+            "round %d: %s, topology %.2f s, smoothing %.2f s, %d moves", r, st, t1 - t0, time.perf_counter() - t1, mv
+        )
         total["rounds"] += 1
         total["moves"] += mv
-        for k in ("flips", "inserted", "removed_points"):
+        for k in ("flips", "inserted"):
             total[k] += st[k]
         if st["flips"] == 0 and st["inserted"] == 0 and mv == 0:
             break
-    return out
+    return arrs, q
+
+
+def _near(tets: np.ndarray, n: int, seed_tets: np.ndarray, rings: int) -> np.ndarray:
+    """(m,) bool: the tets sharing a vertex with `seed_tets` (bool), grown `rings` times."""
+    sel = seed_tets
+    for _ in range(int(rings)):
+        vb = np.zeros(n, bool)
+        vb[tets[sel].reshape(-1)] = True
+        sel = vb[tets].any(axis=1)
+    return sel
+
+
+def _widened(
+    arrs: _Arrays,
+    q: np.ndarray,
+    target: tuple[float, float],
+    raised: tuple[float, float],
+    rings: int,
+    rounds: int,
+    sweeps: int,
+    insert: bool,
+    search: bool,
+    seed: int,
+    total: dict[str, int],
+) -> tuple[_Arrays, np.ndarray] | None:
+    """A raised-target pass on the tets within `rings` vertex rings of those below `target`.
+
+    Returns the new arrays and quality, or None when the pass leaves no fewer tets
+    below `target` or a worse worst one.
+
+    The part's outer faces are protected and its outer vertices fixed (as for any
+    submesh of :func:`tetpipe._flips.improve_topology_q`), so the rest of the mesh
+    is untouched and the part's new tets fill exactly the old ones.
+    """
+    bad = q < 1.0
+    part = _near(arrs.tets, len(arrs.points), bad, rings)
+    sub = np.flatnonzero(part)
+    gids, lt = np.unique(arrs.tets[sub], return_inverse=True)
+    loc = np.full(len(arrs.points), -1, np.int64)
+    loc[gids] = np.arange(len(gids))
+    lf = loc[arrs.faces]
+    lf = lf[(lf >= 0).all(axis=1)]
+    sa = _Arrays(arrs.points[gids], lt.reshape(-1, 4), arrs.regions[sub], lf)
+    sq = _flips.quality_of(sa.points, sa.tets, raised)
+    sa, _ = _rounds(sa, sq, raised, rounds, sweeps, insert, search, seed, total)
+    qn = _flips.quality_of(sa.points, sa.tets, target)
+    if not ((qn < 1.0).sum() < bad.sum() and qn.min() >= q.min()):
+        return None
+    # splice back: the part's first len(gids) points are the old ones (moved or not), the rest are new
+    n0, ng = len(arrs.points), len(gids)
+    pts = np.concatenate([arrs.points, sa.points[ng:]])
+    pts[gids] = sa.points[:ng]
+    glob = np.r_[gids, n0 + np.arange(len(sa.points) - ng)]
+    keep = ~part
+    tets = _flips._splice(arrs.tets, keep, glob[sa.tets])
+    regions = _flips._splice(arrs.regions, keep, sa.regions.astype(arrs.regions.dtype))
+    return _Arrays(pts, tets, regions, arrs.faces), _flips._splice(q, keep, qn)
 
 
 def _smooth_near_bad(
-    mesh: TetMesh, target: tuple[float, float], sweeps: int, seed: int, search: bool
-) -> tuple[TetMesh, int]:
+    arrs: _Arrays, q: np.ndarray, target: tuple[float, float], sweeps: int, seed: int, search: bool
+) -> tuple[_Arrays, np.ndarray, int]:
     """:func:`smooth` (then :func:`tetpipe._flips.search_smooth`) on the tets sharing a vertex with a bad tet.
 
     The submesh's outer vertices stay fixed, so every vertex that moves has its
     whole star in it: the same as smoothing the whole mesh, at the cost of the
-    bad tets' neighbourhood only.
+    bad tets' neighbourhood only.  `q` (the tets' quality) is updated on that
+    submesh and returned.
     """
-    q = _tet_quality(mesh.points[mesh.tets], target)
     bad = q < 1.0
     if not np.any(bad):
-        return mesh, 0
-    vb = np.zeros(mesh.n_points, bool)
-    vb[mesh.tets[bad].reshape(-1)] = True
-    sub = np.flatnonzero(vb[mesh.tets].any(axis=1))
-    gids, lt = np.unique(mesh.tets[sub], return_inverse=True)
-    loc = np.full(mesh.n_points, -1, np.int64)
+        return arrs, q, 0
+    tets = arrs.tets
+    sub = np.flatnonzero(_near(tets, len(arrs.points), bad, 1))
+    gids, lt = np.unique(tets[sub], return_inverse=True)
+    loc = np.full(len(arrs.points), -1, np.int64)
     loc[gids] = np.arange(len(gids))
-    lf = loc[mesh.faces]
+    lf = loc[arrs.faces]
     lf = lf[(lf >= 0).all(axis=1)]
-    part = TetMesh(points=mesh.points[gids], tets=lt.reshape(-1, 4), tet_regions=mesh.tet_regions[sub], faces=lf)
+    part = TetMesh(points=arrs.points[gids], tets=lt.reshape(-1, 4), tet_regions=arrs.regions[sub], faces=lf)
     part = smooth(part, sweeps=sweeps, target=target, seed=seed)
     moves = 0
     pts = part.points
     if search:
         pts, moves = _flips.search_smooth(pts, part.tets, _fixed(part), target, sweeps=sweeps, seed=seed)
-    out = mesh.points.copy()
+    out = arrs.points.copy()
     out[gids] = pts
-    return mesh.replace(points=out), moves
+    q = q.copy()
+    q[sub] = _flips.quality_of(out, tets[sub], target)
+    return _Arrays(out, tets, arrs.regions, arrs.faces), q, moves
 
 
 def _fixed(mesh: TetMesh) -> np.ndarray:
