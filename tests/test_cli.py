@@ -173,7 +173,8 @@ def test_convert_mesh_round_trips_read_back_with_meshio(work: Path) -> None:
         r = run("convert", src, dst, cwd=work)
         assert r.returncode == 0, (src, dst, r.stderr)
         if not dst.endswith(".node"):  # meshio reads TetGen sets by their .node name too
-            m = meshio.read(work / dst)
+            # .xdmf is dolfinx's layout, three Grids, which meshio does not read (one Grid per file)
+            m = tp.TetMesh.load(work / dst).to_meshio() if dst.endswith(".xdmf") else meshio.read(work / dst)
             assert len(m.cells_dict["tetra"]) == len(m0.cells_dict["tetra"]), dst
             assert len(m.points) == len(m0.points), dst
     m4 = meshio.read(work / "m4.vtu")

@@ -1,10 +1,13 @@
 """Saving and loading `TetMesh` in common formats.
 
 TetGen's ``.node``/``.ele``/``.face`` go through tetpipe's own numpy readers and
-writers (:mod:`tetpipe.poly`); VTU, Gmsh MSH, XDMF and the rest through meshio.
+writers (:mod:`tetpipe.poly`); XDMF through :mod:`tetpipe._xdmf` (``x.xdmf`` + ``x.h5``,
+the layout dolfinx reads: Grid ``"mesh"``, meshtags ``"cell_tags"`` and ``"facet_tags"``);
+VTU, Gmsh MSH and the rest through meshio.
 Region attributes and face markers survive every round trip:
 
 * TetGen: region attribute as the ``.ele`` attribute, markers in ``.face``;
+* XDMF: region attribute as ``cell_tags``, markers as ``facet_tags``;
 * meshio formats: cell data ``region`` (tets) and ``marker`` (triangles), and for
   Gmsh ``gmsh:physical`` / ``gmsh:geometrical`` (tets: region, triangles: marker).
 """
@@ -35,10 +38,21 @@ def save_mesh(mesh: TetMesh, path: str | os.PathLike[str], **kwargs: Any) -> Pat
     """Write `mesh` to `path` (format by suffix); returns the path written.
 
     For ``.node``/``.ele``/``.face`` all three files are written beside each other
-    (``first_index`` 0 or 1 may be given).  Other suffixes go through meshio; each
+    (``first_index`` 0 or 1 may be given).  ``.xdmf`` writes ``.xdmf`` + ``.h5`` for
+    dolfinx (``layout="meshio"``: meshio's one-grid inline file instead, which
+    ``meshio.read`` takes but dolfinx does not).  Other suffixes go through meshio; each
     file is written under a temporary name and renamed into place.
     """
     path = Path(path)
+    layout = kwargs.pop("layout", "dolfinx") if path.suffix.lower() == ".xdmf" else None
+    if layout not in (None, "dolfinx", "meshio"):
+        raise MeshError(f"cannot write {path.name}: `layout` must be 'dolfinx' or 'meshio', got {layout!r}")
+    if layout == "dolfinx":
+        from . import _xdmf
+
+        if kwargs:
+            raise MeshError(f"cannot write {path.name}: unknown options {sorted(kwargs)} for the dolfinx layout")
+        return _xdmf.write(mesh, path)
     if path.suffix in TETGEN_SUFFIXES:
         base = _tetgen_base(path)
         first = int(kwargs.pop("first_index", 0))
@@ -92,6 +106,13 @@ def load_mesh(path: str | os.PathLike[str], **kwargs: Any) -> TetMesh:
 
     if not path.exists():
         raise MeshError(f"{path}: no such file")
+    if path.suffix.lower() == ".xdmf" and not kwargs:
+        from . import _xdmf
+
+        # the dolfinx layout, or several Grids: tetpipe's reader; one other Grid: meshio's
+        gs = _xdmf.grids(path)
+        if _xdmf.MESH in gs or len(gs) != 1:
+            return _xdmf.read(path)
     try:
         m = meshio.read(path, **kwargs)
     except (Exception, SystemExit) as exc:  # meshio raises anything (even sys.exit) on malformed files
