@@ -377,6 +377,22 @@ class TetMesh:
             boundaries = {f"marker_{int(k)}": np.sort(idx[self.face_markers == k]) for k in self.markers}
         return MeshTet(m.doflocs, m.t, _boundaries=boundaries or None, _subdomains=subdomains)
 
+    def to_ngsolve(self) -> Any:
+        """An ``ngsolve.Mesh``: materials ``"region<k>"`` (region attribute k), boundaries ``"marker<k>"``.
+
+        Every face with marker k is on boundary ``"marker<k>"``, region interfaces
+        included; needs the ``ngsolve`` extra (see :mod:`tetpipe._ngsolve`).
+
+        Examples
+        --------
+        >>> import tetpipe as tp  # doctest: +SKIP
+        >>> m = tp.tetrahedralize(tp.geometry.MODELS["capacitor"]().to_plc()).to_ngsolve()  # doctest: +SKIP
+        >>> fes = ngsolve.H1(m, order=1, dirichlet="marker1|marker2")  # doctest: +SKIP
+        """
+        from ._ngsolve import to_ngsolve
+
+        return to_ngsolve(self)
+
     def plot(
         self,
         *,
