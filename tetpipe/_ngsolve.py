@@ -27,13 +27,36 @@ __all__ = ["to_ngsolve", "to_netgen"]
 
 
 def _face_sides(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For each face: (first tet, second tet or -1, face oriented outward of the first tet)."""
-    allf = mesh.tets[:, TET_FACES].reshape(-1, 3)
+    """For each face: (first tet, second tet or -1, face oriented outward of the first tet).
+
+    Only tet faces whose three vertices are all vertices of `faces` can match, a
+    small share of the 4 m: those are renumbered over the face vertices and packed
+    into one int64 key each, so one argsort of a short integer array does the work.
+    """
+    faces, tets = mesh.faces, mesh.tets
+    on = np.zeros(mesh.n_points, bool)
+    on[faces.reshape(-1)] = True
+    cand_f, cand_t = [], []
+    for i in range(4):
+        f = tets[:, TET_FACES[i]]
+        sel = np.flatnonzero(on[f[:, 0]] & on[f[:, 1]] & on[f[:, 2]])
+        cand_f.append(f[sel])
+        cand_t.append(sel)
+    cf, ct = np.concatenate(cand_f), np.concatenate(cand_t)
+    rid = np.cumsum(on) - 1  # face vertex -> 0..nb-1
+    nb = np.int64(on.sum())
+
     dt = np.dtype([("a", np.int64), ("b", np.int64), ("c", np.int64)])
-    ka = np.ascontiguousarray(np.sort(allf, axis=1)).view(dt).reshape(-1)
-    order = np.argsort(ka, kind="stable")
-    ks = ka[order]
-    kf = np.ascontiguousarray(np.sort(mesh.faces, axis=1)).view(dt).reshape(-1)
+
+    def key(rows: np.ndarray) -> np.ndarray:
+        s = np.sort(rid[rows], axis=1).astype(np.int64)
+        if nb < 2_000_000:  # nb^3 < 2^63: one packed int64 per face
+            return (s[:, 0] * nb + s[:, 1]) * nb + s[:, 2]
+        return np.ascontiguousarray(s).view(dt).reshape(-1)  # pragma: no cover - beyond ~50M tets
+
+    kc, kf = key(cf), key(faces)
+    order = np.argsort(kc, kind="stable")
+    ks = kc[order]
     pos = np.searchsorted(ks, kf)
     pos[pos == len(ks)] = 0
     if len(kf) and not np.all(ks[pos] == kf):
@@ -42,8 +65,8 @@ def _face_sides(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     first = order[pos]
     nxt = np.minimum(pos + 1, len(ks) - 1)
     has2 = (nxt != pos) & (ks[nxt] == kf)
-    second = np.where(has2, order[nxt] // 4, -1)
-    return first // 4, second, allf[first]
+    second = np.where(has2, ct[order[nxt]], -1)
+    return ct[first], second, cf[first]
 
 
 def to_netgen(mesh: TetMesh) -> Any:
