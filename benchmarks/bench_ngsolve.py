@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import statistics
 import time
@@ -55,7 +56,7 @@ def capacitor_mesh(target: int, cache: Path) -> tp.TetMesh:
     from tetpipe.study import mesh_near
 
     plc = tp.geometry.MODELS["capacitor"]().to_plc()
-    mesh = mesh_near(plc, target, radius_edge=1.414, tol=0.05)
+    mesh = mesh_near(plc, target, radius_edge=1.414, tol=0.1)
     cache.mkdir(parents=True, exist_ok=True)
     mesh.save(path)
     return mesh
@@ -153,6 +154,8 @@ def main() -> None:
         "iterations": {k: v[0]["iterations"] for k, v in rows.items()},
         "n_dofs": {k: v[0]["n_dofs"] for k, v in rows.items()},
         "peak_rss_mb": {k: round(v) for k, v in mem.items()},
+        "env": {k: os.environ[k] for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS") if k in os.environ},
+        "loadavg_end": os.getloadavg()[0],
     }
     print(json.dumps(out, indent=1))
     if args.json:
