@@ -50,7 +50,7 @@ def stage(name: str, target: int, cache: Path) -> dict:
 
     src = cache / f"capacitor-{target}.xdmf"
     out = cache / "out"
-    out.mkdir(exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
     mesh = None if name in ("mesh", "read-xdmf", "read-vtu") else load_mesh(src)
     if name == "read-vtu" and not (out / "m.vtu").exists():
         raise SystemExit("run write-vtu first")
