@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Sets up tetpipe on a fresh machine, in the checkout's own environment `.venv`:
 #   1. system packages through apt where it exists: the TetGen program (Debian `tetgen`),
-#      Mesa for off-screen pictures, Chromium for the report test, the venv module;
+#      Mesa for off-screen pictures, Chromium for the report test, dolfinx for the interop
+#      test, the venv module;
 #   2. `.venv` made with the Python it finds ($PY, else python3), after checking its version;
 #   3. every Python package at the exact version of `requirements.lock` (uv pip sync: what
 #      the lock does not name is removed, so a package missing from it fails the tests),
@@ -32,6 +33,11 @@ command -v tetgen >/dev/null 2>&1 || need_apt+=(tetgen)
 command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)
 # pyvista/VTK off-screen rendering needs an OpenGL implementation (Mesa's OSMesa/EGL)
 [ -e /usr/lib/x86_64-linux-gnu/libOSMesa.so.8 ] || [ -e /usr/lib/aarch64-linux-gnu/libOSMesa.so.8 ] || need_apt+=(libosmesa6 libgl1 libegl1 libxrender1)
+# dolfinx (Debian's python3-dolfinx, for /usr/bin/python3, with mpirun) reads tetpipe's .xdmf in
+# tests/test_dolfinx.py; about 1 GB; SKIP_DOLFINX=1 leaves it out (those tests then skip, saying why)
+if [ -z "${SKIP_DOLFINX:-}" ] && ! { [ -x /usr/bin/python3 ] && /usr/bin/python3 -c 'import dolfinx' >/dev/null 2>&1 && command -v mpirun >/dev/null 2>&1; }; then
+  need_apt+=(python3-dolfinx openmpi-bin)
+fi
 # Debian's Python has venv and ensurepip in packages of their own
 "$PY" -c 'import ensurepip, venv' >/dev/null 2>&1 || need_apt+=("python$ver-venv")
 if [ ${#need_apt[@]} -gt 0 ]; then

@@ -3,11 +3,13 @@
 Each format module registers itself (as meshio's ``register_format`` does):
 ``register_format(name, suffixes, reader, writer)``; :func:`save_mesh` and
 :func:`load_mesh` look the suffix up here, and a suffix no module claims goes
-through meshio (:mod:`tetpipe.io.generic`: VTU, XDMF and the rest).
+through meshio (:mod:`tetpipe.io.generic`: VTU and the rest).
 
 - :mod:`tetpipe.io.tetgen`: ``.node``/``.ele``/``.face`` sets, and the PLC files
   ``.poly``/``.smesh`` (public as :mod:`tetpipe.poly`);
 - :mod:`tetpipe.io.gmsh`: Gmsh ``.msh`` 2.2 with physical tags;
+- :mod:`tetpipe.io.xdmf`: ``.xdmf`` + ``.h5`` in dolfinx's layout (Grid ``"mesh"``, meshtags
+  ``"cell_tags"``, ``"facet_tags"``);
 - :mod:`tetpipe.io.generic`: everything else meshio knows.
 
 Region attributes and face markers survive every round trip.
@@ -24,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from ..mesh import TetMesh
-from . import generic, gmsh, tetgen  # noqa: F401  (each registers its suffixes)
+from . import generic, gmsh, tetgen, xdmf  # noqa: F401  (each registers its suffixes)
 from ._registry import REGISTRY as _REGISTRY
 from ._registry import register_format
 
