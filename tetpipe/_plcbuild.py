@@ -11,7 +11,10 @@ From triangle surfaces of disjoint solids to one conforming PLC:
    back onto the input vertices (new ones only where outlines cross);
 4. every vertex lying inside a polygon edge is inserted into that edge (no
    T-junctions: TetGen needs facets to meet at shared vertices and edges only,
-   TetGen manual section 5.1.1).
+   TetGen manual section 5.1.1);
+5. a facet with two straight runs of its outline on one line (a notch in a
+   straight side) is replaced by its triangles, one facet each: TetGen's facet
+   triangulation can lose such a facet entirely (:func:`split_fragile_facets`).
 """
 
 from __future__ import annotations
@@ -605,3 +608,123 @@ def drop_collinear(points: FloatArray, loops: list[IntArray], tol: float) -> lis
     new_flat = flat[keep]
     new_offs = np.concatenate([[0], np.cumsum(np.add.reduceat(keep.astype(np.int64), offs[:-1]))])
     return [new_flat[new_offs[i] : new_offs[i + 1]] for i in range(len(loops))]
+
+
+#: (edge, vertex) pairs handled at once by :func:`_fragile` (memory: about 100 bytes each)
+_PAIRS = 500_000
+
+
+def _fragile(points: FloatArray, facet_loops: list[list[IntArray]], tol: float) -> np.ndarray:
+    """Per facet: some vertex lies on the line of a loop edge without continuing that edge's straight run.
+
+    E.g. a straight side interrupted by a notch: the two pieces of the side lie on one
+    line but are not joined by collinear edges.  TetGen's facet triangulation
+    (``triangulate``/``sscoutsegment``) takes a vertex rounded onto the line of a
+    segment for a vertex *on* that segment and drops the segment; its hole carving then
+    removes every triangle of the facet, the surface opens and the region goes with it,
+    without an error.  `tol` is the distance below which a vertex is on a line.
+    """
+    nf = len(facet_loops)
+    out = np.zeros(nf, bool)
+    sizes = np.array([sum(map(len, lps)) for lps in facet_loops], np.int64)
+    # two runs on one line need five vertices; facets in batches of about _PAIRS pairs
+    cand = np.flatnonzero(sizes >= 5)
+    batch: list[int] = []
+    load = 0
+    for f in [*cand.tolist(), -1]:
+        if f >= 0 and (load + sizes[f] ** 2 <= _PAIRS or not batch):
+            batch.append(f)
+            load += int(sizes[f]) ** 2
+            continue
+        if batch:
+            out[batch] = _fragile_batch(points, [facet_loops[g] for g in batch], tol)
+        batch, load = ([f], int(sizes[f]) ** 2) if f >= 0 else ([], 0)
+    return out
+
+
+def _fragile_batch(points: FloatArray, facet_loops: list[list[IntArray]], tol: float) -> np.ndarray:
+    loops = [lp for lps in facet_loops for lp in lps]
+    loop_facet = np.repeat(np.arange(len(facet_loops)), [len(lps) for lps in facet_loops])
+    flat, offs, nx, pv = _csr(loops)
+    n = len(flat)
+    loop_of = np.repeat(np.arange(len(loops)), np.diff(offs))
+    fac = loop_facet[loop_of]  # facet of each position
+    f_start = np.searchsorted(fac, np.arange(len(facet_loops)))
+    f_size = np.bincount(fac, minlength=len(facet_loops))
+    pa, pb = points[flat], points[flat[nx]]
+    d = pb - pa
+    u = d / np.maximum(np.linalg.norm(d, axis=1), 1e-300)[:, None]
+    # straight runs: a position continues the run of the edge before it when its vertex
+    # lies between its loop neighbours (as in drop_collinear)
+    a, v, b = points[flat[pv]], pa, pb
+    ab = b - a
+    t = ((v - a) * ab).sum(1) / np.maximum((ab**2).sum(1), 1e-300)
+    straight = (np.linalg.norm(a + t[:, None] * ab - v, axis=1) < tol) & (t > 0) & (t < 1)
+    run = np.cumsum(~straight)  # run id of the edge starting at each position
+    for lo, hi in zip(offs[:-1], offs[1:]):  # edges before a loop's first corner close its last run
+        corner = np.flatnonzero(~straight[lo:hi])
+        if len(corner) and corner[0] > 0:
+            run[lo : lo + corner[0]] = run[hi - 1]
+    bad = np.zeros(len(facet_loops), bool)
+    reps = f_size[fac]
+    ends = np.cumsum(reps)
+    e0 = 0
+    while e0 < n:  # edges in blocks of about _PAIRS (edge, position) pairs of one facet
+        e1 = max(e0 + 1, int(np.searchsorted(ends, ends[e0] - reps[e0] + _PAIRS, side="right")))
+        r = reps[e0:e1]
+        e_idx = np.repeat(np.arange(e0, e1), r)
+        first = np.concatenate([[0], np.cumsum(r)[:-1]])
+        p_idx = f_start[fac[e_idx]] + np.arange(len(e_idx)) - np.repeat(first, r)
+        w = points[flat[p_idx]] - pa[e_idx]
+        along = np.einsum("ij,ij->i", w, u[e_idx])
+        dist = np.linalg.norm(w - along[:, None] * u[e_idx], axis=1)
+        on = (dist < tol) & (flat[p_idx] != flat[e_idx]) & (flat[p_idx] != flat[nx[e_idx]])
+        e_idx, p_idx = e_idx[on], p_idx[on]
+        # the vertex at p is on the run of edge e if the edge starting or ending there is
+        in_run = (run[p_idx] == run[e_idx]) | (run[pv[p_idx]] == run[e_idx])
+        bad[fac[e_idx[~in_run]]] = True
+        e0 = e1
+    return bad
+
+
+def split_fragile_facets(
+    points: FloatArray, facet_loops: list[list[IntArray]], normals: list[FloatArray], tol: float
+) -> list[list[IntArray] | None]:
+    """Triangles for each facet whose outline has two straight runs on one line, else None.
+
+    Such a facet (see :func:`_fragile`) goes to TetGen as one facet per triangle:
+    a three-vertex facet needs no facet triangulation, so no segment can be lost.
+    The triangles cover the facet exactly (their boundary edges are the loop edges)
+    and turn about the facet's normal like its outer loops; a facet whose
+    triangulation does not pass that check is left as it is.
+    """
+    out: list[list[IntArray] | None] = []
+    for loops, nrm, frag in zip(facet_loops, normals, _fragile(points, facet_loops, tol)):
+        if not frag:
+            out.append(None)
+            continue
+        e1, e2 = _frame(np.asarray(nrm, np.float64) / np.linalg.norm(nrm))
+        ids = np.concatenate(loops)
+        uv = [np.ascontiguousarray(np.c_[points[lp] @ e1, points[lp] @ e2]) for lp in loops]
+        tri = ids[np.asarray(_triangulate(uv), np.int64).reshape(-1, 3)]
+        out.append(_checked_triangles(points, tri, loops, e1, e2))
+    return out
+
+
+def _checked_triangles(
+    points: FloatArray, tri: IntArray, loops: list[IntArray], e1: FloatArray, e2: FloatArray
+) -> list[IntArray] | None:
+    """`tri` as loops if they are non-degenerate and their boundary is exactly the loops' edges."""
+    if len(tri) == 0:
+        return None
+    p = np.stack([points[tri] @ e1, points[tri] @ e2], axis=-1)
+    d1, d2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    area = 0.5 * (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    if np.any(area <= 0):
+        return None
+    edges = {(int(a), int(b)) for t in tri for a, b in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))}
+    boundary = {(a, b) for a, b in edges if (b, a) not in edges}
+    want = {(int(a), int(b)) for lp in loops for a, b in zip(lp, np.roll(lp, -1))}
+    if boundary != want or len(edges) != 3 * len(tri):
+        return None
+    return [t.copy() for t in tri]

@@ -329,7 +329,8 @@ class Assembly:
         -------
         PLC
             Polygon facets (coplanar triangles merged; facet holes where a facet
-            has holes), facet markers per part and per interface (see
+            has holes; a facet with two straight runs on one line as its
+            triangles), facet markers per part and per interface (see
             :meth:`markers`), one region seed per non-hole part (``x, y, z,
             attribute, max_volume``), one hole point per hole part, and the air
             region last.
@@ -390,6 +391,23 @@ class Assembly:
         flat_loops = [lp for f in facets for lp in f.loops] + air_loops
         flat_loops = _pb.drop_collinear(allpts, flat_loops, 1e-3 * tol)
         flat_loops = _pb.split_edges(allpts, flat_loops, tol)
+        # a facet with two straight runs on one line (a notch in a straight side) can lose
+        # all its triangles in TetGen's facet triangulation: it goes as triangles
+        fo = np.cumsum([0] + [len(f.loops) for f in facets])
+        tris_of = _pb.split_fragile_facets(
+            allpts, [flat_loops[fo[i] : fo[i + 1]] for i in range(len(facets))], facet_normal, 1e-3 * tol
+        )
+        if any(t is not None for t in tris_of):
+            new_facets: list[_pb.Facet] = []
+            new_loops: list[IntArray] = []
+            for i, (f, t) in enumerate(zip(facets, tris_of)):
+                if t is None:
+                    new_facets.append(f)
+                    new_loops.extend(flat_loops[fo[i] : fo[i + 1]])
+                else:  # the triangles cover the facet: its hole points are not needed
+                    new_facets.extend(_pb.Facet([lp], [], f.owners) for lp in t)
+                    new_loops.extend(t)
+            facets, flat_loops = new_facets, new_loops + flat_loops[fo[-1] :]
 
         part_marker = np.array([p.marker for p in self.parts], np.int32)
         markers = np.array(

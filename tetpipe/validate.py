@@ -58,14 +58,28 @@ facets, since an embedded polygon's edges are interior to its facet.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ._typing import FloatArray, IntArray
-from .errors import FacetError, InputError, IntersectionError, NestedShellError, OpenSurfaceError, ScaleError
+from .errors import (
+    BackendError,
+    FacetError,
+    InputError,
+    IntersectionError,
+    NestedShellError,
+    OpenSurfaceError,
+    ScaleError,
+)
 from .poly import PLC
+
+if TYPE_CHECKING:
+    from .mesh import TetMesh
 
 __all__ = [
     "validate_plc",
+    "check_mesh",
     "MAX_OFFSET_RATIO",
     "MIN_THICKNESS_RATIO",
     "MIN_EXTENT",
@@ -559,3 +573,87 @@ def _check_intersections(plc: PLC, backend: str | None) -> None:
         "'pytetwild' (meshes their union)",
         facets=np.unique(f.ids),
     )
+
+
+#: relative difference between a mesh's volume and its PLC's enclosed volume that raises.
+#: A lost facet opens the surface and takes the whole shell (a difference of 100 %);
+#: without -Y TetGen merges facets meeting at nearly 180 degrees and re-triangulates
+#: them, which moves a bent surface a little (1e-5 relative seen on a Catmull-Clark cube)
+VOLUME_RTOL = 1e-3
+
+
+def check_mesh(plc: PLC, mesh: TetMesh, backend: str | None = None) -> None:
+    """Raise a :class:`~tetpipe.errors.BackendError` if a boundary-conforming mesh lost part of `plc`.
+
+    TetGen exits normally when its facet triangulation loses triangles: the surface is
+    then open and the region behind it is carved away as exterior.  Two checks:
+
+    * every region seed's attribute (``plc.regions[:, 3]``) has tets, when the mesh
+      carries region attributes (TetGen ``-A`` in ``mesh.info["switches"]``);
+    * for a PLC that is one closed, consistently oriented surface without volume
+      holes, the mesh volume equals the enclosed volume (relative :data:`VOLUME_RTOL`);
+      skipped with TetGen ``-c`` (the mesh fills the convex hull).
+    """
+    sw = str(mesh.info.get("switches", "")).lstrip("-")
+    letters = {c for c in sw if c.isalpha()}
+    if len(plc.regions) and "A" in letters:
+        have = set(np.unique(mesh.tet_regions).tolist())
+        lost = [k for k, r in enumerate(plc.regions) if int(r[3]) not in have]
+        if lost:
+            where = "; ".join(
+                f"region {int(plc.regions[k, 3])} (seed {k} at {', '.join(f'{x:.6g}' for x in plc.regions[k, :3])})"
+                for k in lost
+            )
+            raise BackendError(
+                f"the mesh has no tets in {where}: the backend removed that region, because the seed lies "
+                "in a volume hole or outside the surface, or because a facet around it was lost in the "
+                "facet triangulation (the surface opened and the region went as exterior)",
+                "",
+                backend,
+            )
+    if "c" in letters or len(plc.holes):
+        return
+    v_plc = _closed_surface_volume(plc)
+    if v_plc is None:
+        return
+    v_mesh = float(mesh.signed_volumes().sum())
+    if abs(v_mesh - v_plc) > VOLUME_RTOL * max(abs(v_plc), 1e-300):
+        raise BackendError(
+            f"the mesh volume {v_mesh:.9g} differs from the volume {v_plc:.9g} enclosed by the PLC "
+            "(part of the domain was removed as exterior: a facet was lost or the surface is open)",
+            "",
+            backend,
+        )
+
+
+def _closed_surface_volume(plc: PLC) -> float | None:
+    """Enclosed volume if the facets form one closed, consistently oriented surface, else None.
+
+    Every directed polygon edge must be used once and its reverse once, and the facets
+    must be connected through their edges (one shell); the volume is then the
+    divergence-theorem sum of the polygons' area vectors (holes of a facet wind the
+    other way, so they subtract).
+    """
+    pv, po = plc.polygon_vertices, plc.polygon_offsets
+    if len(pv) == 0:
+        return None
+    nxt_pos, _ = _cycle(po)
+    a, b = pv, pv[nxt_pos]
+    n = plc.n_points
+    fwd = a * n + b
+    if len(np.unique(fwd)) != len(fwd) or not np.array_equal(np.sort(fwd), np.sort(b * n + a)):
+        return None
+    poly_of = np.repeat(np.arange(len(po) - 1), np.diff(po))
+    facet_of = plc.polygon_facets[poly_of]
+    order = np.argsort(np.minimum(a, b) * n + np.maximum(a, b), kind="stable")
+    pairs = facet_of[order].reshape(-1, 2)  # each undirected edge twice: its two facets
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nf = plc.n_facets
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(nf, nf))
+    if connected_components(g, directed=False)[0] != 1:
+        return None
+    p = plc.points
+    area2 = _cross(p[a], p[b])  # twice the area vector, summed per polygon (Newell)
+    return abs(float(np.einsum("ij,ij->", p[pv[po[:-1]][poly_of]], area2) / 6.0))

@@ -35,6 +35,10 @@ BACKENDS: dict[str, tuple[str, str]] = {
 }
 
 
+#: backends whose mesh keeps the PLC's boundary exactly (checked by validate.check_mesh)
+_CONFORMING = frozenset({"tetgen", "tetgen-lib"})
+
+
 def get(name: str) -> ModuleType:
     """The backend module called `name`; raises if unknown or not installed."""
     if name not in BACKENDS:
@@ -104,6 +108,13 @@ def tetrahedralize(
     -------
     TetMesh
         With ``info`` holding the backend, its version, options and seconds.
+
+    Raises
+    ------
+    BackendError
+        Also when a TetGen mesh lacks a seeded region or, for a PLC that is one
+        closed surface, its volume differs from the enclosed one
+        (:func:`tetpipe.validate.check_mesh`; whatever `check` is).
     """
     t0 = time.perf_counter()
     if not isinstance(plc, PLC):
@@ -129,6 +140,8 @@ def tetrahedralize(
     mesh = mod.tetrahedralize(
         plc, max_volume=max_volume, radius_edge=radius_edge, min_dihedral=min_dihedral, timeout=timeout, **options
     )
+    if backend in _CONFORMING:  # TetGen exits normally after losing a facet: say so
+        validate.check_mesh(plc, mesh, backend)
     mesh.info["backend"] = backend
     mesh.info["seconds_total"] = time.perf_counter() - t0
     return mesh
