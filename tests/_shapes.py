@@ -81,3 +81,23 @@ def cube_sphere(n: int) -> tuple[np.ndarray, np.ndarray]:
     flip = np.einsum("ij,ij->i", nrm, pts[tri].mean(1)) < 0
     tri[flip] = tri[flip][:, [0, 2, 1]]
     return pts, tri
+
+
+def torus_surface(n: int = 48, m: int = 24, big: float = 1.0, small: float = 0.35) -> tuple[np.ndarray, np.ndarray]:
+    """A torus around z triangulated on an n x m grid: (n m, 3) points, outward triangles."""
+    u = 2 * np.pi * np.arange(n) / n
+    v = 2 * np.pi * np.arange(m) / m
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    rad = big + small * np.cos(vv)
+    pts = np.stack([rad * np.cos(uu), rad * np.sin(uu), small * np.sin(vv)], -1).reshape(-1, 3)
+    i, j = np.arange(n)[:, None], np.arange(m)[None, :]
+    a, b = i * m + j, (i + 1) % n * m + j
+    c, d = (i + 1) % n * m + (j + 1) % m, i * m + (j + 1) % m
+    tri = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return pts, tri
+
+
+def enclosed_volume(points: np.ndarray, tris: np.ndarray) -> float:
+    """Signed volume enclosed by an outward triangle surface (divergence theorem)."""
+    p = points[tris]
+    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)

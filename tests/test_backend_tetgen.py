@@ -23,7 +23,7 @@ def test_paper_fig8_cube(cube_poly_path):
     mesh.validate()
     assert mesh.volume() == pytest.approx(8.0, rel=1e-12)
     assert mesh.n_tets > 8 / 0.05
-    assert mesh.info["switches"] == "-pq1.414a0.05zQ"
+    assert mesh.info["switches"] == "-p180q1.414a0.05zQ"
     assert mesh.info["backend"] == "tetgen" and mesh.info["seconds_backend"] > 0
     assert np.all(mesh.signed_volumes() > 0)
     # the boundary triangles cover the cube's surface exactly once
@@ -158,8 +158,8 @@ def test_keep_files_and_verbose(tmp_path):
 
 def test_switch_building():
     plc = two_boxes(0.1, -1)
-    assert tg.build_switches(plc, radius_edge=1.2, min_dihedral=18) == "pq1.2/18aAzQ"
-    assert tg.build_switches(None, max_volume=1e-3, quality=False, verbose=True) == "pa0.001zV"
+    assert tg.build_switches(plc, radius_edge=1.2, min_dihedral=18) == "p180q1.2/18aAzQ"
+    assert tg.build_switches(None, max_volume=1e-3, quality=False, verbose=True) == "p180a0.001zV"
     assert os.path.basename(tg.executable() or "") == "tetgen"
 
 

@@ -62,6 +62,10 @@ NAME = "gmsh"
 #: option value -> Gmsh's ``Mesh.Algorithm3D``
 ALGORITHMS = {"delaunay": 1, "hxt": 10}
 
+#: facets whose unit normals and offsets (/ bounding-box diagonal) agree to this many parts
+#: share one discrete surface; far above round-off, far below any real surface's curvature
+PLANE_RESOLUTION = 1e12
+
 #: ways to make the surface mesh (the ``surface`` option)
 SURFACES = ("remesh", "triangle", "keep")
 
@@ -169,7 +173,9 @@ def _surface_groups(
     cen /= np.maximum(cnt, 1)[:, None]
     diag = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
     d = np.einsum("ij,ij->i", nf, cen) / diag
-    plane = np.rint(np.c_[nf, d] * 1e7).astype(np.int64)
+    # exactly coplanar facets only (to round-off): nearly coplanar ones grouped at a coarser
+    # resolution (1e-7 before issue 19) were remeshed in one fitted plane, moving curved boundaries
+    plane = np.rint(np.c_[nf, d] * PLANE_RESOLUTION).astype(np.int64)
     key = np.c_[plc.facet_markers[tri_facet], side_shell, plane[tri_facet]]
     _, kid = np.unique(key, axis=0, return_inverse=True)
     kid = kid.reshape(-1)

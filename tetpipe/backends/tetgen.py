@@ -10,6 +10,17 @@ Switches (TetGen 1.5 manual, section 4.2): ``-p`` tetrahedralize a PLC, ``-q``
 quality bound (radius-edge ratio, ``/`` minimum dihedral angle), ``-a`` volume
 bound (a number: global; bare: per-region bounds from the region list), ``-A``
 region attributes, ``-z`` number output from zero, ``-Q`` quiet, ``-V`` verbose.
+
+Exact boundary by default (issue 19): ``-p180`` sets TetGen's facet-separation
+angle (``facet_separate_ang_tol``, 179.9 degrees by default) to 180, so TetGen no
+longer merges adjacent facets that are only *nearly* coplanar and re-triangulates
+them (which moves the boundary of curved, finely triangulated surfaces: volume
+errors of 1e-7 to 1e-5 relative).  Steiner points TetGen puts on the boundary
+lie on the input facets, so every input facet stays the union of output
+boundary triangles with its marker and the mesh encloses the input's volume to
+round-off.  ``exact_boundary=False`` restores TetGen's default merging (a little
+more freedom for quality, the boundary may move); ``-Y`` (``switches="Y"``)
+additionally keeps the input surface triangles themselves.
 """
 
 from __future__ import annotations
@@ -93,13 +104,16 @@ def build_switches(
     verbose: bool = False,
     refine: bool = False,
     switches: str = "",
+    exact_boundary: bool = True,
 ) -> str:
     """TetGen's command-line switches for the shared options.
 
     ``quality=True`` with no bound given uses TetGen's defaults (``-q``: radius-edge
-    2.0, min dihedral 0).  Extra raw `switches` are appended as given.
+    2.0, min dihedral 0).  `exact_boundary` (default) gives ``-p180``: no merging of
+    nearly coplanar facets (see the module docstring).  Extra raw `switches` are
+    appended as given.
     """
-    s = "r" if refine else "p"
+    s = "r" if refine else ("p180" if exact_boundary else "p")
     if quality or radius_edge is not None or min_dihedral is not None:
         s += "q"
         if radius_edge is not None:
@@ -236,6 +250,7 @@ def tetrahedralize(
     switches: str = "",
     verbose: bool = False,
     keep_files: str | os.PathLike[str] | None = None,
+    exact_boundary: bool = True,
     **unknown: Any,
 ) -> TetMesh:
     """Mesh `plc` with the TetGen program.
@@ -255,6 +270,11 @@ def tetrahedralize(
         ``-V`` instead of ``-Q``; TetGen's report goes into ``info["output"]``.
     keep_files : path, optional
         Copy the ``.poly`` and TetGen's outputs into this folder.
+    exact_boundary : bool
+        Default: ``-p180``, TetGen merges no nearly coplanar facets, so the mesh
+        keeps the input boundary (volume to round-off, every facet the union of
+        boundary triangles).  ``False``: TetGen's own facet merging (179.9
+        degrees), which may move the boundary of curved surfaces.
 
     Returns
     -------
@@ -276,6 +296,7 @@ def tetrahedralize(
         optimize=optimize,
         verbose=verbose,
         switches=switches,
+        exact_boundary=exact_boundary,
     )
     if timeout is None:
         timeout = default_timeout(plc, max_volume)

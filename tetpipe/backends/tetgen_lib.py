@@ -89,6 +89,7 @@ def tetrahedralize(
     optimize: int | None = None,
     switches: str = "",
     isolate: bool = True,
+    exact_boundary: bool = True,
     _test_hook: str | None = None,
     **unknown: Any,
 ) -> TetMesh:
@@ -100,8 +101,9 @@ def tetrahedralize(
     max_volume, radius_edge, min_dihedral, timeout
         Shared options (see :func:`tetpipe.tetrahedralize`); the switches are
         those of the ``tetgen`` backend.  ``timeout`` needs ``isolate=True``.
-    quality, optimize, switches
-        As for the ``tetgen`` backend.
+    quality, optimize, switches, exact_boundary
+        As for the ``tetgen`` backend (``exact_boundary``, default: ``-p180``,
+        no merging of nearly coplanar facets, the input boundary is kept).
     isolate : bool
         Run TetGen in a child process (default), so an abort or segfault becomes
         a :class:`~tetpipe.errors.BackendError`; ``False`` runs it here.
@@ -129,6 +131,7 @@ def tetrahedralize(
         quality=quality,
         optimize=optimize,
         switches=switches,
+        exact_boundary=exact_boundary,
     )
     t0 = time.perf_counter()
     tris, tri_facet = triangulate_plc(plc)
