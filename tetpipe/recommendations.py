@@ -55,6 +55,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from . import _predicates
 from ._triangulate import plane_basis, polygon_normals, triangulate_plc
 from ._typing import FloatArray, IntArray
 from .errors import GeometryError
@@ -91,6 +92,7 @@ ERROR_KINDS = (
 #: finding kinds that are advice (the paper's recommendations, orientation, planarity)
 WARNING_KINDS = (
     "edge-contact",
+    "near-contact",
     "inverted-orientation",
     "inconsistent-orientation",
     "non-planar-facet",
@@ -939,7 +941,23 @@ def check(
     if self_intersections and t:
         keep = S.dbl_area > 0
         idx = np.flatnonzero(keep)
-        hits = idx[_self_intersections(S.points, S.tris[keep], tol)]
+        # exact: robust predicates (tetpipe._predicates, issue 19), no tolerance
+        hits = idx[_predicates.self_intersections(S.points, S.tris[keep])]
+        near = idx[_predicates.near_contacts(S.points, S.tris[keep], tol)]
+        if len(near):
+            fn_ = np.unique(np.sort(S.tri_facet[near], axis=1), axis=0)
+            fn_ = fn_[fn_[:, 0] != fn_[:, 1]]
+            if len(fn_):
+                findings.append(
+                    Finding(
+                        "near-contact",
+                        "warning",
+                        fn_,
+                        f"{len(fn_)} facet pairs come within {tol:.3g} of each other without meeting "
+                        f"(a mesher's tolerance may see them touch): {_ids_text(fn_)}",
+                        "facet-pair",
+                    )
+                )
         if len(hits):
             fp = np.sort(S.tri_facet[hits], axis=1)
             fp = np.unique(fp, axis=0)
