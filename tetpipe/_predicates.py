@@ -101,12 +101,12 @@ def orient2d(a: FloatArray, b: FloatArray, c: FloatArray) -> NDArray[np.int8]:
     a, b, c : (m, 2) float64
     """
     a, b, c = (np.asarray(x, np.float64).reshape(-1, 2) for x in (a, b, c))
-    l = (a[:, 0] - c[:, 0]) * (b[:, 1] - c[:, 1])
-    r = (a[:, 1] - c[:, 1]) * (b[:, 0] - c[:, 0])
-    det = l - r
+    lhs = (a[:, 0] - c[:, 0]) * (b[:, 1] - c[:, 1])
+    rhs = (a[:, 1] - c[:, 1]) * (b[:, 0] - c[:, 0])
+    det = lhs - rhs
     out = np.sign(det).astype(np.int8)
-    undecided = ~(np.abs(det) > _O2D_BOUND * (np.abs(l) + np.abs(r)))
-    undecided &= (np.abs(l) + np.abs(r)) > 0
+    undecided = ~(np.abs(det) > _O2D_BOUND * (np.abs(lhs) + np.abs(rhs)))
+    undecided &= (np.abs(lhs) + np.abs(rhs)) > 0
     for i in np.flatnonzero(undecided):
         out[i] = _exact_det2(a[i].tolist(), b[i].tolist(), c[i].tolist())
     return out
@@ -246,7 +246,12 @@ def triangle_pairs_intersect(V1: FloatArray, V2: FloatArray, I1: IntArray, I2: I
     # nothing shared
     k = np.flatnonzero(ns == 0)
     if len(k):
-        sep = np.all(s1[k] > 0, axis=1) | np.all(s1[k] < 0, axis=1) | np.all(s2[k] > 0, axis=1) | np.all(s2[k] < 0, axis=1)
+        sep = (
+            np.all(s1[k] > 0, axis=1)
+            | np.all(s1[k] < 0, axis=1)
+            | np.all(s2[k] > 0, axis=1)
+            | np.all(s2[k] < 0, axis=1)
+        )
         kk = k[~sep]
         cop = coplanar[kk]
         h = np.zeros(len(kk), bool)

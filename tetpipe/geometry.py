@@ -485,7 +485,10 @@ def from_surface(
     Parameters
     ----------
     source : path or (points (n, 3) float, faces (t, 3) int)
-        Files are read with trimesh (coincident vertices merged, as STL needs).
+        Files are read by :func:`tetpipe._readers.read_surface` (OBJ, STL ascii and
+        binary, PLY, OFF/COFF/NOFF): vertices merged by exact position whatever
+        the file's indexing (texture seams), polygons triangulated; an open,
+        non-manifold or self-intersecting surface raises naming the defect.
     name : str, optional
         Default: the file stem, or ``"surface"``.
 
@@ -498,17 +501,14 @@ def from_surface(
         degenerate face.
     """
     if isinstance(source, (str, Path)):
-        import trimesh
+        from . import _readers  # files as they are (issue 19): merged by position, n-gons, groups
 
         path = Path(source)
-        if not path.exists():
-            raise GeometryError(f"{path}: no such file")
-        try:
-            tm = trimesh.load(str(path), force="mesh", process=True)
-        except Exception as exc:  # trimesh raises many types on bad files
-            raise GeometryError(f"{path}: cannot read the surface ({exc})") from None
-        points, faces = np.asarray(tm.vertices, np.float64), np.asarray(tm.faces, np.int64)
+        surf = _readers.read_surface(path)
         label = name or path.stem
+        _readers.check_closed(surf, label)
+        _readers.check_intersections(surf, label)
+        points, faces = surf.points, surf.faces
     else:
         try:
             points_in, faces_in = source
