@@ -240,3 +240,20 @@ def test_set_passes_backend_options_and_names_bad_ones(tmp_path):
     err = one_line_error(run("mesh", "cube", "--backend", "gmsh", "--set", "surfac=triangle", cwd=tmp_path))
     assert "unknown option(s) for the gmsh backend: surfac" in err
     assert "KEY=VALUE" in one_line_error(run("mesh", "cube", "--set", "oops", cwd=tmp_path))
+
+
+def test_invalid_input_shows_its_findings_without_debug(work: Path) -> None:
+    # two overlapping cubes: closed, manifold, self-intersecting (issue 19: the reason, not "(1 more lines)")
+    c = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], float)
+    q = np.array([[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]])
+    tp.poly.write_poly(
+        tp.PLC.from_triangles(np.concatenate([c, c + 0.5]), np.concatenate([q, q + 8])), work / "two.poly"
+    )
+    msg = one_line_error(run("mesh", "two.poly", cwd=work))
+    assert "not a valid PLC" in msg and "self-intersection: 6 facet pairs intersect" in msg and "--debug" not in msg
+    (work / "two.obj").write_text(
+        "".join(f"v {x} {y} {z}\n" for x, y, z in np.concatenate([c, c + 0.5]))
+        + "".join("f " + " ".join(str(i + 1) for i in f) + "\n" for f in np.concatenate([q, q + 8]))
+    )
+    msg = one_line_error(run("check", "two.obj", cwd=work))
+    assert "intersects itself: 18 triangle pairs" in msg and "near (" in msg

@@ -471,12 +471,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: findings (further lines of an error) shown on the one error line without --debug
+SHOWN_FINDINGS = 5
+
+
 def _one_line(exc: BaseException) -> str:
+    """The error as one line: its first line and its first few findings (each with its own counts)."""
     text = str(exc).strip()
-    lines = text.splitlines()
+    lines = [ln.strip().removeprefix("- ").strip() for ln in text.splitlines()]
+    lines = [ln for ln in lines if ln]
     first = lines[0] if lines else type(exc).__name__
-    if len(lines) > 1:
-        first += f" (and {len(lines) - 1} more lines; --debug shows them)"
+    rest = lines[1:]
+    if rest:
+        first = first.rstrip(":") + ": " + "; ".join(rest[:SHOWN_FINDINGS])
+    if len(rest) > SHOWN_FINDINGS:
+        first += f" (and {len(rest) - SHOWN_FINDINGS} more; --debug shows them)"
     return first
 
 
