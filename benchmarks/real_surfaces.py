@@ -1,0 +1,128 @@
+"""Real surfaces as a new user meets them (issue 19): one Markdown row per file.
+
+Usage::
+
+    python benchmarks/real_surfaces.py [DIR] [--backends tetgen,tetgen-lib,gmsh] [--gmsh-max-triangles N]
+                                       [--inexact]
+
+DIR defaults to ``../shared/corpus`` (from the project root) when it is there.
+For every surface file (OBJ, STL, PLY, OFF) in DIR: read it with
+:func:`tetpipe._readers.read_surface` (merged by position), whether it is
+closed, its bodies (connected components), the errors and warnings of
+:func:`tetpipe.recommendations.check`, then for every closed and valid one each
+backend's default run: tets, relative volume error against the enclosed volume
+of the read surface, min/max dihedral angle, seconds.  ``--inexact`` adds
+tetgen with ``exact_boundary=False`` (TetGen's own facet merging, the default
+before issue 19) for comparison.  Gmsh remeshes every facet of a curved
+surface separately, which takes minutes on tens of thousands of triangles:
+it runs on files up to ``--gmsh-max-triangles`` (default 8000) triangles.
+Each backend run is in its own call with a timeout of 600 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import tetpipe as tp
+from tetpipe import _readers
+
+ROOT = Path(__file__).resolve().parent.parent
+SUFFIXES = (".obj", ".stl", ".ply", ".off")
+
+
+def _bodies(faces: np.ndarray, n: int) -> int:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    return int(connected_components(g, directed=False)[0])
+
+
+def _enclosed(points: np.ndarray, faces: np.ndarray) -> float:
+    p = points[faces]
+    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+
+
+def row(path: Path, backends: list[str], gmsh_max: int, inexact: bool) -> str:
+    cells = [path.name]
+    t0 = time.perf_counter()
+    try:
+        s = _readers.read_surface(path)
+    except tp.TetpipeError as exc:
+        return f"| {path.name} | no: {str(exc)[:60]} |" + " |" * (4 + len(backends))
+    cells.append(f"ok ({len(s.faces)} tris, {time.perf_counter() - t0:.2f} s)")
+    found = _readers.defects(s.points, s.faces)
+    cells.append("yes" if not found else "no: " + ", ".join(f"{n} {k}" for k, n, _ in found))
+    cells.append(str(_bodies(s.faces, len(s.points))))
+    # the user's path: from_surface -> Assembly -> to_plc (coplanar triangles merged into polygons)
+    try:
+        part = tp.geometry.from_surface((s.points, s.faces), name=path.stem)
+        plc = tp.Assembly((part,)).to_plc(check=False)
+    except tp.TetpipeError:
+        plc = tp.PLC.from_triangles(s.points, s.faces, s.markers)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rep = tp.recommendations.check(plc)
+    errs = ", ".join(f"{f.kind} {len(f.ids)}" for f in rep.errors) or "0"
+    cells.append(f"{errs} / {len(rep.warnings)}")
+    ok = not found and not rep.errors
+    vol = _enclosed(s.points, s.faces)
+    runs = [(b, {}) for b in backends]
+    if inexact:
+        runs.append(("tetgen", {"exact_boundary": False}))
+    for b, kw in runs:
+        if not ok:
+            cells.append("-")
+            continue
+        if b == "gmsh" and len(s.faces) > gmsh_max:
+            cells.append(f"skipped (> {gmsh_max} tris)")
+            continue
+        t = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                m = tp.tetrahedralize(plc, backend=b, timeout=600, check=False, **kw)
+            q = tp.quality.measure(m)
+            err = abs(float(q.volume.sum()) - vol) / abs(vol)
+            cells.append(
+                f"{m.n_tets} tets, {err:.1e}, [{q.min_dihedral.min():.1f}, {q.max_dihedral.max():.1f}], "
+                f"{time.perf_counter() - t:.1f} s"
+            )
+        except tp.TetpipeError as exc:
+            cells.append(f"{type(exc).__name__}: {str(exc).splitlines()[0][:50]}")
+    return "| " + " | ".join(cells) + " |"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("dir", nargs="?", default=str(ROOT / ".." / "shared" / "corpus"))
+    ap.add_argument("--backends", default=",".join(b for b in ("tetgen", "tetgen-lib", "gmsh")))
+    ap.add_argument("--gmsh-max-triangles", type=int, default=8000)
+    ap.add_argument("--inexact", action="store_true", help="also tetgen with exact_boundary=False")
+    args = ap.parse_args(argv)
+    folder = Path(args.dir)
+    if not folder.is_dir():
+        print(f"no folder {folder}: pass a folder of surface files")
+        return 1
+    have = tp.backends.available()
+    backends = [b for b in args.backends.split(",") if b in have]
+    head = ["file", "read", "closed", "bodies", "check errors / warnings"] + [
+        f"{b} (tets, volume error, dihedral range, s)" for b in backends
+    ]
+    if args.inexact:
+        head.append("tetgen exact_boundary=False")
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for path in sorted(p for p in folder.iterdir() if p.suffix.lower() in SUFFIXES):
+        print(row(path, backends, args.gmsh_max_triangles, args.inexact), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
