@@ -168,3 +168,30 @@ SEAMED = ["bunny", "fish_low_resolution", "skull_low_resolution", "spot_low_reso
 def test_corpus_seam_split_files_are_closed(name):
     s = _readers.read_surface(CORPUS / f"{name}.obj")
     assert _readers.defects(s.points, s.faces) == []
+
+
+def _write_obj(path: Path, pts: np.ndarray, faces: np.ndarray) -> None:
+    path.write_text(
+        "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in pts.tolist())
+        + "".join("f " + " ".join(str(i + 1) for i in f) + "\n" for f in faces.tolist())
+    )
+
+
+@pytest.mark.parametrize("inner", ["apart", "region", "hole"])
+def test_several_bodies_become_an_assembly(tmp_path, inner):
+    small = 0.25 + 0.5 * CORNERS
+    second = {"apart": CORNERS + [3, 0, 0], "region": small, "hole": small}[inner]
+    quads2 = QUADS[:, ::-1] if inner == "hole" else QUADS  # inward: a cavity
+    path = tmp_path / "two.obj"
+    _write_obj(path, np.concatenate([CORNERS, second]), np.concatenate([QUADS, quads2 + 8]))
+    asm = tp.geometry.from_surface(path)
+    assert isinstance(asm, tp.Assembly) and len(asm.parts) == 2
+    holes = [p.hole for p in asm.parts]
+    assert holes.count(True) == (inner == "hole")
+    plc = asm.to_plc()
+    if tp.backends.available() and "tetgen" in tp.backends.available():
+        mesh = tp.tetrahedralize(plc, backend="tetgen")
+        want = {"apart": 2.0, "region": 1.0, "hole": 1.0 - 0.125}[inner]
+        assert mesh.volume() == pytest.approx(want, rel=1e-12)
+        if inner == "region":
+            assert len(np.unique(mesh.tet_regions)) == 2

@@ -491,3 +491,76 @@ def check_intersections(surface: Surface, label: str) -> None:
         "with backend='pytetwild' (meshes the union), or pass repair=True when it is available",
         facets=np.unique(hits),
     )
+
+
+# ---------------------------------------------------------------------------- several bodies
+def split_bodies(surface: Surface) -> list[tuple[FloatArray, IntArray]]:
+    """The surface's connected pieces (triangles joined through shared vertices), each (points, faces)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = surface.faces
+    n = len(surface.points)
+    e = f[:, [0, 1, 1, 2]].reshape(-1, 2)
+    k, lab = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+    face_lab = lab[f[:, 0]]
+    used = np.unique(face_lab)
+    if len(used) <= 1:
+        return [(surface.points, f)]
+    out = []
+    for c in used:
+        ff = f[face_lab == c]
+        keep = np.unique(ff)
+        remap = np.full(n, -1, np.int64)
+        remap[keep] = np.arange(len(keep))
+        out.append((surface.points[keep], remap[ff]))
+    return out
+
+
+def _winding(points: FloatArray, faces: IntArray, q: FloatArray) -> float:
+    """Generalized winding number of the closed surface at point `q` (Van Oosterom-Strackee solid angles)."""
+    a, b, c = (points[faces[:, k]] - q for k in range(3))
+    la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+    num = np.einsum("ij,ij->i", a, np.cross(b, c))
+    den = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la
+    den += np.einsum("ij,ij->i", c, a) * lb
+    return float(np.arctan2(num, den).sum() / (2 * np.pi))
+
+
+def assembly_of_bodies(
+    bodies: list[tuple[FloatArray, IntArray]], label: str, marker: int, region_attribute: int, max_volume: float | None
+):
+    """An Assembly of closed bodies: a body inside another is a hole when it is oriented inwards, else a region.
+
+    Body ``k`` (in file order) is named ``<label>-<k>``, gets facet marker
+    ``marker + k`` and region attribute ``region_attribute + k``.  Nested bodies
+    are listed first and the Assembly resolves with ``"csg"`` (outer minus inner),
+    so the outer body gets a cavity where the inner one is.
+    """
+    from .geometry import Assembly, from_surface
+
+    vols = [float(np.einsum("ij,ij->i", p[f[:, 0]], np.cross(p[f[:, 1]], p[f[:, 2]])).sum() / 6) for p, f in bodies]
+    depth = np.zeros(len(bodies), np.int64)
+    for i, (p, _) in enumerate(bodies):
+        for j, (pj, fj) in enumerate(bodies):
+            if i != j and abs(_winding(pj, fj, p[0])) > 0.5:
+                depth[i] += 1
+    parts = []
+    for k in np.argsort(-depth, kind="stable"):
+        p, f = bodies[k]
+        hole = vols[k] < 0
+        if hole and depth[k] == 0:
+            raise GeometryError(
+                f"{label}: body {k} is oriented inwards (signed volume {vols[k]:.6g}) but lies inside no other "
+                "body; flip its faces"
+            )
+        part = from_surface(
+            (p, f[:, ::-1] if hole else f),
+            f"{label}-{k}",
+            marker=marker + int(k),
+            region_attribute=region_attribute + int(k),
+            max_volume=max_volume,
+            hole=hole,
+        )
+        parts.append(part)
+    return Assembly(tuple(parts), name=label, resolve="csg")

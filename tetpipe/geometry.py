@@ -488,7 +488,9 @@ def from_surface(
         Files are read by :func:`tetpipe._readers.read_surface` (OBJ, STL ascii and
         binary, PLY, OFF/COFF/NOFF): vertices merged by exact position whatever
         the file's indexing (texture seams), polygons triangulated; an open,
-        non-manifold or self-intersecting surface raises naming the defect.
+        non-manifold or self-intersecting surface raises naming the defect.  A
+        file of several closed bodies gives an :class:`Assembly` (a body inside
+        another is a hole when oriented inwards, a region of its own otherwise).
     name : str, optional
         Default: the file stem, or ``"surface"``.
 
@@ -508,6 +510,9 @@ def from_surface(
         label = name or path.stem
         _readers.check_closed(surf, label)
         _readers.check_intersections(surf, label)
+        bodies = _readers.split_bodies(surf)
+        if len(bodies) > 1:  # several closed bodies: an Assembly (nested ones: holes or regions)
+            return _readers.assembly_of_bodies(bodies, label, marker, region_attribute, max_volume)  # type: ignore[return-value]
         points, faces = surf.points, surf.faces
     else:
         try:
