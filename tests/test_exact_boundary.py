@@ -10,11 +10,14 @@ must equal that triangle's area).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from _shapes import cube_sphere, enclosed_volume, torus_surface
 
 import tetpipe as tp
+from tetpipe import _readers
 
 EXACT = [b for b in ("tetgen", "tetgen-lib", "gmsh") if b in tp.backends.available()]
 
@@ -59,3 +62,25 @@ def test_tetgen_merging_is_named_and_off_by_default():
     assert exact.volume() == pytest.approx(volume, rel=1e-12, abs=0)
     # TetGen's own merging of nearly coplanar facets moves this boundary (issue 19: 1e-7 .. 1e-5)
     assert abs(merged.volume() - volume) > 1e-10 * volume
+
+
+CORPUS = Path(__file__).resolve().parents[1] / ".." / "shared" / "corpus"
+#: closed, valid corpus surfaces where TetGen's defaults moved the boundary (1e-9 .. 3e-7 relative)
+CORPUS_EXACT = ["bunny", "penguin", "spot_low_resolution", "torus"]
+
+
+@pytest.mark.skipif(not CORPUS.is_dir(), reason=f"the shared corpus is not at {CORPUS} (a user's own clone)")
+@pytest.mark.parametrize(
+    "backend", [b for b in EXACT if b != "gmsh"]
+)  # gmsh: minutes per file (every facet its own surface)
+@pytest.mark.parametrize("name", CORPUS_EXACT)
+def test_corpus_surfaces_mesh_to_their_enclosed_volume(backend, name):
+    path = CORPUS / f"{name}.obj"
+    s = _readers.read_surface(path)
+    volume = enclosed_volume(s.points, s.faces)
+    plc = tp.Assembly((tp.geometry.from_surface(path),)).to_plc()
+    mesh = tp.tetrahedralize(plc, backend=backend)
+    assert mesh.volume() == pytest.approx(volume, rel=1e-12, abs=0)
+    p = s.points[s.faces]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum()
+    assert sum(mesh.marker_areas().values()) == pytest.approx(area, rel=1e-12)

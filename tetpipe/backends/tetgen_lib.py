@@ -102,8 +102,9 @@ def tetrahedralize(
         Shared options (see :func:`tetpipe.tetrahedralize`); the switches are
         those of the ``tetgen`` backend.  ``timeout`` needs ``isolate=True``.
     quality, optimize, switches, exact_boundary
-        As for the ``tetgen`` backend (``exact_boundary``, default: ``-p180``,
-        no merging of nearly coplanar facets, the input boundary is kept).
+        As for the ``tetgen`` backend (``exact_boundary``, default: ``-p180//0``,
+        no merging of nearly coplanar facets and no small-angle facet treatment
+        (TetGen 1.6's ``facet_small_ang_tol`` = 0): the input boundary is kept).
     isolate : bool
         Run TetGen in a child process (default), so an abort or segfault becomes
         a :class:`~tetpipe.errors.BackendError`; ``False`` runs it here.
@@ -133,6 +134,11 @@ def tetrahedralize(
         switches=switches,
         exact_boundary=exact_boundary,
     )
+    if exact_boundary and sw.startswith("p180"):
+        # TetGen 1.6 also moves boundary vertices between facets meeting at small angles
+        # (facet_small_ang_tol, 15 degrees): volume errors up to 1e-5 on corpus surfaces
+        # (springer, penguin) with -p180 alone; -p180//0 keeps them exact (issue 19)
+        sw = "p180//0" + sw[4:]
     t0 = time.perf_counter()
     tris, tri_facet = triangulate_plc(plc)
     t_tri = time.perf_counter() - t0
