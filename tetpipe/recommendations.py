@@ -33,10 +33,10 @@ from ._fixes import (
     _subdivide_level,
     _triangulate_hanging,
 )
+from ._kernels import predicates
 from ._kernels.arrays import ids_text, unit
 from ._kernels.polygons import polygon_cycle
 from ._plctopo import _nested_components, _sharp_edges, _surface, corner_angles
-from ._selfintersect import _self_intersections
 from ._triangulate import triangulate_plc
 from .errors import GeometryError
 from .poly import PLC
@@ -73,6 +73,7 @@ ERROR_KINDS = (
 #: finding kinds that are advice (the paper's recommendations, orientation, planarity)
 WARNING_KINDS = (
     "edge-contact",
+    "near-contact",
     "inverted-orientation",
     "inconsistent-orientation",
     "non-planar-facet",
@@ -450,7 +451,23 @@ def check(
     if self_intersections and t:
         keep = S.dbl_area > 0
         idx = np.flatnonzero(keep)
-        hits = idx[_self_intersections(S.points, S.tris[keep], tol)]
+        # exact: robust predicates (tetpipe._kernels.predicates, issue 19), no tolerance
+        hits = idx[predicates.self_intersections(S.points, S.tris[keep])]
+        near = idx[predicates.near_contacts(S.points, S.tris[keep], tol)]
+        if len(near):
+            fn_ = np.unique(np.sort(S.tri_facet[near], axis=1), axis=0)
+            fn_ = fn_[fn_[:, 0] != fn_[:, 1]]
+            if len(fn_):
+                findings.append(
+                    Finding(
+                        "near-contact",
+                        "warning",
+                        fn_,
+                        f"{len(fn_)} facet pairs come within {tol:.3g} of each other without meeting "
+                        f"(a mesher's tolerance may see them touch): {ids_text(fn_)}",
+                        "facet-pair",
+                    )
+                )
         if len(hits):
             fp = np.sort(S.tri_facet[hits], axis=1)
             fp = np.unique(fp, axis=0)

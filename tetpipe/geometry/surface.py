@@ -9,7 +9,8 @@ from manifold3d import Error, Manifold, Mesh64
 
 from .._typing import ArrayLike, FloatArray, IntArray
 from ..errors import GeometryError
-from .model import Part
+from . import _readers  # files as they are (issue 19): merged by position, n-gons, groups
+from .model import Assembly, Part
 
 __all__ = ["from_surface", "check_surface"]
 
@@ -29,7 +30,12 @@ def from_surface(
     Parameters
     ----------
     source : path or (points (n, 3) float, faces (t, 3) int)
-        Files are read with trimesh (coincident vertices merged, as STL needs).
+        Files are read by :func:`tetpipe.geometry._readers.read_surface` (OBJ, STL ascii and
+        binary, PLY, OFF/COFF/NOFF): vertices merged by exact position whatever
+        the file's indexing (texture seams), polygons triangulated; an open,
+        non-manifold or self-intersecting surface raises naming the defect.  A
+        file of several closed bodies gives an :class:`Assembly` (a body inside
+        another is a hole when oriented inwards, a region of its own otherwise).
     name : str, optional
         Default: the file stem, or ``"surface"``.
 
@@ -42,17 +48,15 @@ def from_surface(
         degenerate face.
     """
     if isinstance(source, (str, Path)):
-        import trimesh
-
         path = Path(source)
-        if not path.exists():
-            raise GeometryError(f"{path}: no such file")
-        try:
-            tm = trimesh.load(str(path), force="mesh", process=True)
-        except Exception as exc:  # trimesh raises many types on bad files
-            raise GeometryError(f"{path}: cannot read the surface ({exc})") from None
-        points, faces = np.asarray(tm.vertices, np.float64), np.asarray(tm.faces, np.int64)
+        surf = _readers.read_surface(path)
         label = name or path.stem
+        _readers.check_closed(surf, label)
+        _readers.check_intersections(surf, label)
+        bodies = _readers.split_bodies(surf)
+        if len(bodies) > 1:  # several closed bodies: an Assembly (nested ones: holes or regions)
+            return assembly_of_bodies(bodies, label, marker, region_attribute, max_volume)  # type: ignore[return-value]
+        points, faces = surf.points, surf.faces
     else:
         try:
             points_in, faces_in = source
@@ -131,3 +135,40 @@ def check_surface(points: FloatArray, faces: IntArray, label: str = "surface") -
     vol = float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
     if vol <= 0:
         raise GeometryError(f"{label}: the surface is oriented inwards (signed volume {vol:.6g}); flip the faces")
+
+
+def assembly_of_bodies(
+    bodies: list[tuple[FloatArray, IntArray]], label: str, marker: int, region_attribute: int, max_volume: float | None
+):
+    """An Assembly of closed bodies: a body inside another is a hole when it is oriented inwards, else a region.
+
+    Body ``k`` (in file order) is named ``<label>-<k>``, gets facet marker
+    ``marker + k`` and region attribute ``region_attribute + k``.  Nested bodies
+    are listed first and the Assembly resolves with ``"csg"`` (outer minus inner),
+    so the outer body gets a cavity where the inner one is.
+    """
+    vols = [float(np.einsum("ij,ij->i", p[f[:, 0]], np.cross(p[f[:, 1]], p[f[:, 2]])).sum() / 6) for p, f in bodies]
+    depth = np.zeros(len(bodies), np.int64)
+    for i, (p, _) in enumerate(bodies):
+        for j, (pj, fj) in enumerate(bodies):
+            if i != j and abs(_readers._winding(pj, fj, p[0])) > 0.5:
+                depth[i] += 1
+    parts = []
+    for k in np.argsort(-depth, kind="stable"):
+        p, f = bodies[k]
+        hole = vols[k] < 0
+        if hole and depth[k] == 0:
+            raise GeometryError(
+                f"{label}: body {k} is oriented inwards (signed volume {vols[k]:.6g}) but lies inside no other "
+                "body; flip its faces"
+            )
+        part = from_surface(
+            (p, f[:, ::-1] if hole else f),
+            f"{label}-{k}",
+            marker=marker + int(k),
+            region_attribute=region_attribute + int(k),
+            max_volume=max_volume,
+            hole=hole,
+        )
+        parts.append(part)
+    return Assembly(tuple(parts), name=label, resolve="csg")

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._kernels.polygons import plane_basis
-from ._typing import FloatArray, IntArray
+from .._typing import FloatArray, IntArray
+from .polygons import plane_basis
 
 
 def _candidate_pairs(lo: FloatArray, hi: FloatArray, tol: float) -> IntArray:
