@@ -47,9 +47,12 @@ the very same ones too; Gmsh keeps them.
     of the ring) and interior vertex insertion (first in slivers whose corners are
     all on the boundary), alternated with :func:`smooth` and a pattern-search
     smoother; never across a boundary or interface face, so the very same
-    boundary triangles are kept.  On TetGen's ``-q1.414/10`` meshes of the paper's
-    models at 1.7-2.7M tets it reaches 15 / 150 degrees in 50-70 s
-    (``benchmarks/optimize_finest.py``), except where TetGen left zero-volume tets.
+    boundary triangles are kept.  The dihedral kernels are compiled with numba
+    when it is installed (:mod:`tetpipe._optkernels`, extra ``fast``; numpy
+    otherwise), and every step works on the bad tets' neighbourhood only: on
+    Gmsh HXT's 2.5M-tet meshes of the motor and the c-magnet it reaches
+    15 / 150 degrees in 0.26-0.35x Gmsh's own meshing time (medians, loaded machine)
+    (``benchmarks/optimize_speed.py``).
 
 Methods chain: ``method=("tetgen", "smooth", "gmsh", "tetgen")``.
 """
