@@ -49,10 +49,8 @@ the very same ones too; Gmsh keeps them.
     smoother; never across a boundary or interface face, so the very same
     boundary triangles are kept.  The dihedral kernels are compiled with numba
     when it is installed (:mod:`tetpipe._optkernels`, extra ``fast``; numpy
-    otherwise), and every step works on the bad tets' neighbourhood only: on
-    Gmsh HXT's 2.5M-tet meshes of the motor and the c-magnet it reaches
-    15 / 150 degrees in 0.26-0.35x Gmsh's own meshing time (medians, loaded machine)
-    (``benchmarks/optimize_speed.py``).
+    otherwise), and every step works on the bad tets' neighbourhood only
+    (its speed is measured in ``benchmarks/optimize_speed.py``, not stated here).
 
 Methods chain: ``method=("tetgen", "smooth", "gmsh", "tetgen")``.
 """
