@@ -6,8 +6,7 @@
 - the ``_kernels`` layer imports nothing of tetpipe above it;
 - no module over 800 lines;
 - no private name imported from another public module (nor read through a
-  module alias, ``tg._num``), but for the two uses in optimization.py listed in
-  ``KNOWN_PRIVATE_USES`` (that module is being rewritten in parallel);
+  module alias, ``tg._num``);
 - no test-hook parameter in a public signature;
 - every public function and class has a docstring.
 
@@ -181,14 +180,6 @@ def test_no_module_over_800_lines():
     assert long == {}
 
 
-#: private attributes read across modules that this issue leaves to their owners
-#: (optimization.py is being rewritten in parallel: only its import lines may change here)
-KNOWN_PRIVATE_USES = {
-    ("tetpipe.optimization", "tetpipe.backends.tetgen._num"),
-    ("tetpipe.optimization", "tetpipe.backends.tetgen._raise_for_failure"),
-}
-
-
 def _module_aliases(name: str) -> dict[str, str]:
     """Local names bound to public tetpipe modules in `name` (``from . import quality``, ``... as tg``)."""
     tree = _tree(name)
@@ -225,7 +216,7 @@ def test_no_private_name_from_another_public_module():
                 and not node.attr.startswith("__")
             ):
                 bad.add((m, f"{aliases[node.value.id]}.{node.attr}"))
-    assert sorted(bad - KNOWN_PRIVATE_USES) == []
+    assert sorted(bad) == []
 
 
 def _public_defs(name: str):

@@ -267,7 +267,7 @@ def _tetgen(
     # -r refine a mesh, -YY keep boundary and interface faces, -A keep attributes,
     # -q<loose>: TetGen 1.5 optimizes only after a quality pass, -O<level>/7 all
     # operations, -o/<angle> the dihedral bound the optimizer aims at, -z 0-based, -Q quiet
-    sw = f"rYYAq{tg._num(radius_edge)}O{level}/7o/{tg._num(max_dihedral)}zQ"
+    sw = f"rYYAq{tg.switch_number(radius_edge)}O{level}/7o/{tg.switch_number(max_dihedral)}zQ"
     if timeout is None:
         timeout = max(120.0, 1e-4 * mesh.n_tets)
     with tempfile.TemporaryDirectory(prefix="tetpipe-optimize-") as tmp:
@@ -281,7 +281,7 @@ def _tetgen(
             raise BackendTimeout(
                 f"TetGen's optimizer did not finish within {timeout:g} s (switches -{sw})", exc.output, "tetgen"
             ) from None
-        tg._raise_for_failure(rc, out, Path(tmp))
+        tg.raise_for_failure(rc, out, Path(tmp))
         res = tg.read_output(Path(f"{base}.1"))
     return res, "-" + sw
 

@@ -92,7 +92,8 @@ def version() -> str:
     return "unknown"
 
 
-def _num(x: float) -> str:
+def switch_number(x: float) -> str:
+    """`x` as TetGen reads it in a switch: the shortest repr, no trailing ``.0`` (``1.414``, ``1e-08``, ``2``)."""
     s = repr(float(x))
     return s[:-2] if s.endswith(".0") else s
 
@@ -121,11 +122,11 @@ def build_switches(
     if quality or radius_edge is not None or min_dihedral is not None:
         s += "q"
         if radius_edge is not None:
-            s += _num(radius_edge)
+            s += switch_number(radius_edge)
         if min_dihedral is not None:
-            s += "/" + _num(min_dihedral)
+            s += "/" + switch_number(min_dihedral)
     if max_volume is not None:
-        s += "a" + _num(max_volume)
+        s += "a" + switch_number(max_volume)
     has_regions = plc is not None and len(plc.regions) > 0
     if has_regions and np.any(plc.regions[:, 4] > 0):
         s += "a"  # bare -a: per-region volume bounds from the region list
@@ -313,7 +314,7 @@ def tetrahedralize(
                     exc.output,
                     NAME,
                 ) from None
-            _raise_for_failure(rc, out, Path(tmp))
+            raise_for_failure(rc, out, Path(tmp))
             t1 = time.perf_counter()
             mesh = follower.result()
         finally:
@@ -342,7 +343,8 @@ def tetrahedralize(
     return mesh
 
 
-def _raise_for_failure(rc: int, out: str, folder: Path) -> None:
+def raise_for_failure(rc: int, out: str, folder: Path) -> None:
+    """Raise the :class:`~tetpipe.errors.BackendError` a failed TetGen run (exit code `rc`, output `out`, in `folder`) deserves."""
     low = out.lower()
     if rc < 0:
         try:
