@@ -515,14 +515,3 @@ def split_bodies(surface: Surface) -> list[tuple[FloatArray, IntArray]]:
         remap[keep] = np.arange(len(keep))
         out.append((surface.points[keep], remap[ff]))
     return out
-
-
-def _winding(points: FloatArray, faces: IntArray, q: FloatArray) -> float:
-    """Generalized winding number of the closed surface at point `q` (Van Oosterom-Strackee solid angles)."""
-    a, b, c = (points[faces[:, k]] - q for k in range(3))
-    la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
-    num = np.einsum("ij,ij->i", a, np.cross(b, c))
-    den = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la
-    den += np.einsum("ij,ij->i", c, a) * lb
-    return float(np.arctan2(num, den).sum() / (2 * np.pi))
-

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 from manifold3d import Error, Manifold, Mesh64
 
+from .._kernels.shells import winding_number
 from .._typing import ArrayLike, FloatArray, IntArray
 from ..errors import GeometryError
 from . import _readers  # files as they are (issue 19): merged by position, n-gons, groups
@@ -151,7 +152,7 @@ def assembly_of_bodies(
     depth = np.zeros(len(bodies), np.int64)
     for i, (p, _) in enumerate(bodies):
         for j, (pj, fj) in enumerate(bodies):
-            if i != j and abs(_readers._winding(pj, fj, p[0])) > 0.5:
+            if i != j and abs(winding_number(p[0], pj[fj[:, 0]], pj[fj[:, 1]], pj[fj[:, 2]])) > 0.5:
                 depth[i] += 1
     parts = []
     for k in np.argsort(-depth, kind="stable"):
