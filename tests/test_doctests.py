@@ -24,7 +24,7 @@ def test_module_doctests(name):
     assert result.failed == 0, f"{result.failed} doctest(s) failed in {name}"
 
 
-@pytest.mark.parametrize("name, module", [("crosscheck", "compare"), ("optimize", "optimization"), ("sweep", "parallel")])
+@pytest.mark.parametrize("name, module", [("crosscheck", "compare"), ("optimize", "optimization"), ("refine", "sizing"), ("sweep", "parallel")])
 def test_public_functions_survive_their_module_being_imported(name, module):
     importlib.import_module(f"tetpipe.{module}")
     fn = getattr(tetpipe, name)

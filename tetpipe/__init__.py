@@ -67,6 +67,7 @@ __all__ = [
     "from_surface",
     "crosscheck",
     "optimize",
+    "refine",
     "sweep",
     "check",
     "measure",
@@ -77,7 +78,7 @@ __all__ = [
 # `import tetpipe` stays fast (manifold3d, scipy, matplotlib are not touched).
 _LAZY = {
     "geometry", "quality", "fem", "study", "recommendations", "backends", "formats", "io", "plot", "validate",
-    "blender", "compare", "optimization", "parallel", "cli", "demo", "report", "render",
+    "blender", "compare", "optimization", "sizing", "parallel", "cli", "demo", "report", "render",
 }
 #: public names that live in a lazily imported submodule: name -> (module, attribute).
 #: A module never shares its name with a public function here: importing
@@ -89,6 +90,7 @@ _LAZY_ATTRS = {
     "from_surface": ("geometry", "from_surface"),
     "crosscheck": ("compare", "crosscheck"),
     "optimize": ("optimization", "optimize"),
+    "refine": ("sizing", "refine"),
     "sweep": ("parallel", "sweep"),
     "check": ("recommendations", "check"),
     "measure": ("quality", "measure"),

@@ -58,16 +58,14 @@ Methods chain: ``method=("tetgen", "smooth", "gmsh", "tetgen")``.
 from __future__ import annotations
 
 import logging
-import tempfile
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import _flips, poly
-from .errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
+from . import _flips
+from .errors import BackendError, BackendUnavailable, OptionError
 from .mesh import Handover, TetMesh
 
 log = logging.getLogger(__name__)
@@ -261,28 +259,13 @@ def _tetgen(
 ) -> tuple[TetMesh, str]:
     from .backends import tetgen as tg
 
-    exe = tg.executable()
-    if exe is None:
-        raise BackendUnavailable("the TetGen program was not found on PATH or in $TETPIPE_TETGEN", backend="tetgen")
     # -r refine a mesh, -YY keep boundary and interface faces, -A keep attributes,
     # -q<loose>: TetGen 1.5 optimizes only after a quality pass, -O<level>/7 all
     # operations, -o/<angle> the dihedral bound the optimizer aims at, -z 0-based, -Q quiet
     sw = f"rYYAq{tg.switch_number(radius_edge)}O{level}/7o/{tg.switch_number(max_dihedral)}zQ"
     if timeout is None:
         timeout = max(120.0, 1e-4 * mesh.n_tets)
-    with tempfile.TemporaryDirectory(prefix="tetpipe-optimize-") as tmp:
-        base = Path(tmp) / "plc"
-        poly.write_node(f"{base}.node", mesh.points)
-        poly.write_ele(f"{base}.ele", mesh.tets, mesh.tet_regions.astype(np.float64)[:, None])
-        poly.write_face(f"{base}.face", mesh.faces, mesh.face_markers)
-        try:
-            rc, out, secs, _ = tg.run([exe, "-" + sw, base.name], tmp, timeout)
-        except BackendTimeout as exc:
-            raise BackendTimeout(
-                f"TetGen's optimizer did not finish within {timeout:g} s (switches -{sw})", exc.output, "tetgen"
-            ) from None
-        tg.raise_for_failure(rc, out, Path(tmp))
-        res = tg.read_output(Path(f"{base}.1"))
+    res = tg.run_on_mesh(mesh, sw, timeout, what="TetGen's optimizer")
     return res, "-" + sw
 
 

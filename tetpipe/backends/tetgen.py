@@ -46,7 +46,7 @@ from ._common import drop_unused
 from ._follow import Follower
 from ._isolate import kill_group
 
-__all__ = ["tetrahedralize", "available", "version", "executable", "build_switches", "run"]
+__all__ = ["tetrahedralize", "available", "version", "executable", "build_switches", "run", "run_on_mesh"]
 
 NAME = "tetgen"
 #: TetGen reports intersecting facets itself (a BackendError)
@@ -390,3 +390,59 @@ def read_output(base: Path) -> TetMesh:
     # TetGen jettisons unused input points by default; compact if some remain anyway
     points, tets, faces, markers = drop_unused(points, tets, faces, markers)
     return TetMesh(points=points, tets=tets, tet_regions=regions, faces=faces, face_markers=markers).oriented()
+
+
+def run_on_mesh(
+    mesh: TetMesh,
+    switches: str,
+    timeout: float,
+    *,
+    volumes: np.ndarray | None = None,
+    what: str = "TetGen",
+) -> TetMesh:
+    """Run TetGen in refine mode (``-r...`` in `switches`) on an existing `mesh`.
+
+    The mesh goes in as ``.node``, ``.ele`` (region attribute as the one element
+    attribute, for ``-A``) and ``.face`` (the boundary and interface triangles
+    with their markers: TetGen 1.5 reads them with ``-r`` as the mesh's subfaces,
+    so they and their markers survive); `volumes`, if given, as the ``.vol``
+    file of per-tet volume bounds (``-1`` for none) that ``-ra`` reads (TetGen
+    1.5 manual, sections 4.2.2 and 5.2.4).  The result is read back with
+    :func:`read_output`.
+
+    Parameters
+    ----------
+    mesh : TetMesh
+    switches : str
+        TetGen's switches without the leading ``-`` (e.g. ``"rYYAq1.5O2zQ"``).
+    timeout : float
+        Seconds; TetGen's process group is killed past it (:class:`BackendTimeout`,
+        the message starts with `what`).
+    volumes : (m,) float64, optional
+        Per-tet volume bounds, ``-1`` where none.
+    what : str
+        Who runs TetGen, for the messages (``"TetGen's optimizer"``).
+    """
+    exe = executable()
+    if exe is None:
+        raise BackendUnavailable("the TetGen program was not found on PATH or in $TETPIPE_TETGEN", backend=NAME)
+    with tempfile.TemporaryDirectory(prefix="tetpipe-refine-") as tmp:
+        base = Path(tmp) / "plc"
+        poly.write_node(f"{base}.node", mesh.points)
+        poly.write_ele(f"{base}.ele", mesh.tets, mesh.tet_regions.astype(np.float64)[:, None])
+        poly.write_face(f"{base}.face", mesh.faces, mesh.face_markers)
+        if volumes is not None:
+            vol = np.asarray(volumes, dtype=np.float64).reshape(-1)
+            with open(f"{base}.vol", "w") as fh:  # "<n>" then "<tet #> <bound>", 0-based like the .ele
+                fh.write(f"{len(vol)}\n")
+                np.savetxt(fh, np.column_stack([np.arange(len(vol)), vol]), fmt=["%d", "%.17g"])
+        try:
+            rc, out, _, _ = run([exe, "-" + switches, base.name], tmp, timeout)
+        except BackendTimeout as exc:
+            raise BackendTimeout(
+                f"{what} did not finish within {timeout:g} s and was killed (switches -{switches})", exc.output, NAME
+            ) from None
+        raise_for_failure(rc, out, Path(tmp))
+        res = read_output(Path(f"{base}.1"))
+    res.info.update(backend=NAME, version=version(), switches="-" + switches, output=out[-2000:])
+    return res
