@@ -400,6 +400,47 @@ def test_errors():
         fem.solve_laplace(mesh, {1: 2.0}).capacitance()
 
 
+def test_p1_blocked_assembly_equals_one_block(monkeypatch):
+    """Blocks of tets (here 11, tets shuffled so blocks share few edges) sum to the one-block matrix."""
+    from tetpipe import _assembly
+
+    rng = np.random.default_rng(7)
+    mesh = box_mesh(12)  # 10368 tets
+    mesh = mesh.replace(tets=mesh.tets[rng.permutation(mesh.n_tets)])
+    eps = rng.uniform(1.0, 4.0, mesh.n_tets)
+    dirichlet = {1: 0.0, 2: lambda p: 1.0 + p[:, 1] ** 2}
+
+    def run():
+        sol = fem.solve_laplace(mesh, dirichlet, permittivity=eps, solver="direct")
+        return sol, sol.capacitance(), sol.tet_energy()
+
+    one, c_one, e_one = run()
+    monkeypatch.setattr(_assembly, "P1_BLOCK", 1000)
+    assert len(_assembly._blocks(mesh.n_tets)) == 11
+    blk, c_blk, e_blk = run()
+    assert blk.info["nnz"] == one.info["nnz"]
+    np.testing.assert_allclose(blk.potential, one.potential, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(e_blk, e_one, rtol=1e-12, atol=1e-12 * e_one.max())
+    assert c_blk == pytest.approx(c_one, rel=1e-12)
+    # the same matrix and right-hand side, entry by entry
+    fmap = np.full(mesh.n_points, -1, np.int32)
+    free = ~one.dirichlet_mask
+    fmap[free] = np.arange(int(free.sum()))
+    args = (mesh.points, mesh.tets, eps, fmap, one.dirichlet_mask, one.values)
+    a_blk, b_blk = _assembly._assemble_p1(*args)
+    monkeypatch.setattr(_assembly, "P1_BLOCK", 2**30)
+    a_one, b_one = _assembly._assemble_p1(*args)
+    assert a_blk.indices.dtype == np.int32
+    assert abs(a_blk - a_one).max() <= 1e-13 * abs(a_one).max()
+    np.testing.assert_allclose(b_blk, b_one, rtol=1e-12, atol=1e-13 * np.abs(b_one).max())
+    # a flipped tet in a later block is reported with its index in the mesh
+    monkeypatch.setattr(_assembly, "P1_BLOCK", 1000)
+    tets = mesh.tets.copy()
+    tets[[5000, 9000]] = tets[[5000, 9000]][:, [1, 0, 2, 3]]
+    with pytest.raises(SolverError, match=r"^2 tets are not positively oriented \(first: tet 5000,"):
+        fem.solve_laplace(mesh.replace(tets=tets), dirichlet)
+
+
 def test_floating_region_is_an_error():
     a = box_mesh(2)
     b = box_mesh(2, lo=(2.0, 0, 0), hi=(3.0, 1, 1), marker_offset=10)

@@ -288,27 +288,40 @@ def _floating_message(
     )
 
 
-def _assemble_p1(
-    points: FloatArray, tets: IntArray, eps: FloatArray, fmap: IntArray, is_d: np.ndarray, g: FloatArray
-) -> tuple[sp.csr_matrix, FloatArray]:
-    """Reduced P1 stiffness matrix (n_free, n_free) and right-hand side (n_free,), edge by edge.
+#: tets per block of the P1 assembly and of the per-tet energy: the per-tet temporaries
+#: (gradients, masks, triplets: about 0.5 kB a tet) live for one block only, not for the mesh
+P1_BLOCK = 2**18
 
-    Each tet adds ``w (grad lam_i . grad lam_j)`` (``w = eps vol``) to each of its
-    6 edges and ``w |grad lam_i|^2`` to the diagonal.  Only the upper triangle (6
-    triplets per tet, not 16) goes through ``coo -> csr``; the summed triangle is
-    then mirrored, much cheaper than converting all 16 triplets per tet.
-    Dirichlet columns go to the right-hand side, ``b_i = -sum_j K_ij g_j``.
+
+def _blocks(m: int) -> range:
+    """Start indices of the blocks of `P1_BLOCK` tets (read at call time, so tests can lower it)."""
+    return range(0, m, max(1, int(P1_BLOCK)))
+
+
+def _p1_block(
+    points: FloatArray,
+    tets: IntArray,
+    eps: FloatArray,
+    fmap: IntArray,
+    is_d: np.ndarray,
+    gd: FloatArray,
+    diag: FloatArray,
+    b: FloatArray,
+) -> tuple[IntArray, IntArray, FloatArray] | None:
+    """Upper-triangle triplets of one block of tets, or None if a tet is not positively oriented.
+
+    Adds the block's diagonal to `diag` and its Dirichlet columns to `b`.
     """
     gr, vol = _gradients_cm(points, tets)
-    _check_orientation(vol)
+    if np.any(vol <= 0):
+        return None
     wt = eps * vol
-    n_free = int(fmap.max()) + 1 if len(fmap) else 0
+    del vol
+    n_free = len(diag)
     tt = tets.T
-    fl = fmap[tt]  # (4, m) free index or -1
+    fl = fmap[tt]  # (4, k) free index or -1
     dl = is_d[tt]
-    gd = np.where(is_d, g, 0.0)[tt]
-    diag = np.zeros(n_free)
-    b = np.zeros(n_free)
+    gl = gd[tt]
     for i in range(4):
         dii = (gr[0, i] * gr[0, i] + gr[1, i] * gr[1, i] + gr[2, i] * gr[2, i]) * wt
         f = fl[i] >= 0
@@ -322,23 +335,97 @@ def _assemble_p1(
         cols.append(np.maximum(fi[both], fj[both]))
         vals.append(kij[both])
         s = (fi >= 0) & dl[j]
-        b -= np.bincount(fi[s], weights=kij[s] * gd[j][s], minlength=n_free)
+        b -= np.bincount(fi[s], weights=kij[s] * gl[j][s], minlength=n_free)
         s = (fj >= 0) & dl[i]
-        b -= np.bincount(fj[s], weights=kij[s] * gd[i][s], minlength=n_free)
-    upper = (
-        sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_free, n_free))
-        .tocsr()
-        .tocoo()
-    )
+        b -= np.bincount(fj[s], weights=kij[s] * gl[i][s], minlength=n_free)
+    return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+
+
+def _summed(
+    rows: list[IntArray], cols: list[IntArray], vals: list[FloatArray], n: int
+) -> tuple[IntArray, IntArray, FloatArray]:
+    """The triplets of the lists (emptied) with duplicates summed (``coo -> csr``), row-major.
+
+    Each list is concatenated and emptied in turn, so the pieces and their
+    concatenation coexist for one array at a time.
+    """
+    r = np.concatenate(rows)
+    rows.clear()
+    c = np.concatenate(cols)
+    cols.clear()
+    v = np.concatenate(vals)
+    vals.clear()
+    m = sp.coo_matrix((v, (r, c)), shape=(n, n))
+    del r, c, v
+    m = m.tocsr()
+    # the summed triplets own their memory (tocsr's arrays may be views of the unsummed length)
+    c = m.indices.copy() if m.indices.base is not None else m.indices
+    v = m.data.copy() if m.data.base is not None else m.data
+    r = np.repeat(np.arange(n, dtype=c.dtype), np.diff(m.indptr))
+    return r, c, v
+
+
+def _assemble_p1(
+    points: FloatArray, tets: IntArray, eps: FloatArray, fmap: IntArray, is_d: np.ndarray, g: FloatArray
+) -> tuple[sp.csr_matrix, FloatArray]:
+    """Reduced P1 stiffness matrix (n_free, n_free) and right-hand side (n_free,), edge by edge.
+
+    Each tet adds ``w (grad lam_i . grad lam_j)`` (``w = eps vol``) to each of its
+    6 edges and ``w |grad lam_i|^2`` to the diagonal.  Only the upper triangle (6
+    triplets per tet, not 16) goes through ``coo -> csr``; the summed triangle is
+    then mirrored, much cheaper than converting all 16 triplets per tet.
+    Dirichlet columns go to the right-hand side, ``b_i = -sum_j K_ij g_j``.
+
+    The tets go in blocks of `P1_BLOCK`, so the per-tet temporaries exist for one
+    block at a time.  Each block's triplets are summed at once; the summed blocks
+    are summed together whenever they outnumber the triplets already summed
+    (a geometric schedule: few passes, and about one triplet per edge of the
+    mesh, not six per tet, lives until the end).  Indices keep the dtype of
+    `fmap` (int32 below 2^31 dofs).
+    """
+    m = len(tets)
+    n_free = int(fmap.max()) + 1 if len(fmap) else 0
+    gd = np.where(is_d, g, 0.0)
+    diag = np.zeros(n_free)
+    b = np.zeros(n_free)
+    starts = _blocks(m)
+    rows: list[IntArray] = []
+    cols: list[IntArray] = []
+    vals: list[FloatArray] = []
+    n_summed = n_pending = 0
+    for s0 in starts:
+        sl = slice(s0, s0 + starts.step)
+        got = _p1_block(points, tets[sl], eps[sl], fmap, is_d, gd, diag, b)
+        if got is None:  # the message counts the bad tets of the whole mesh
+            _check_orientation(_gradients_cm(points, tets)[1])
+        blk = _summed([got[0]], [got[1]], [got[2]], n_free) if len(starts) > 1 else got
+        del got
+        rows.append(blk[0])
+        cols.append(blk[1])
+        vals.append(blk[2])
+        n_pending += len(blk[0])
+        del blk
+        if n_pending >= n_summed and len(rows) > 1:
+            r, c, v = _summed(rows, cols, vals, n_free)
+            rows.append(r)
+            cols.append(c)
+            vals.append(v)
+            n_summed, n_pending = len(r), 0
+            del r, c, v
+    if len(rows) > 1:
+        r, c, v = _summed(rows, cols, vals, n_free)
+    else:  # one block: its triplets go unsummed to the csr below
+        r, c, v = rows.pop(), cols.pop(), vals.pop()
+    upper = sp.coo_matrix((v, (r, c)), shape=(n_free, n_free)).tocsr().tocoo()
+    del r, c, v
     ar = np.arange(n_free, dtype=upper.row.dtype)
-    a = sp.coo_matrix(
-        (
-            np.concatenate([upper.data, upper.data, diag]),
-            (np.concatenate([upper.row, upper.col, ar]), np.concatenate([upper.col, upper.row, ar])),
-        ),
-        shape=(n_free, n_free),
-    ).tocsr()
-    return a, b
+    data = np.concatenate([upper.data, upper.data, diag])
+    ri = np.concatenate([upper.row, upper.col, ar])
+    ci = np.concatenate([upper.col, upper.row, ar])
+    del upper, ar
+    a = sp.coo_matrix((data, (ri, ci)), shape=(n_free, n_free))
+    del data, ri, ci
+    return a.tocsr(), b
 
 
 def _assemble_general(

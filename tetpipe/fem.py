@@ -38,6 +38,7 @@ from ._assembly import (
     _assemble_p1,
     _barycentric_gradients,
     _basis_values,
+    _blocks,
     _dirichlet_values,
     _edges,
     _element_matrices,
@@ -389,10 +390,18 @@ class LaplaceSolution:
 
     def tet_energy(self) -> FloatArray:
         """(m,) float64 energy 1/2 int eps |grad V|^2 over each tet."""
-        grads, vol = _barycentric_gradients(self.mesh.points, self.mesh.tets)
-        ue = self.values[self.tet_dofs]
-        ke = _element_matrices(grads, self.permittivity * vol, _stiffness_table(self.order))
-        return 0.5 * np.einsum("mi,mij,mj->m", ue, ke, ue)
+        points, tets = self.mesh.points, self.mesh.tets
+        table = _stiffness_table(self.order)
+        out = np.zeros(len(tets))
+        starts = _blocks(len(tets))
+        # block by block: the (k, nb, nb) element matrices exist for one block at a time
+        for s0 in starts:
+            sl = slice(s0, s0 + starts.step)
+            grads, vol = _barycentric_gradients(points, tets[sl])
+            ue = self.values[self.tet_dofs[sl]]
+            ke = _element_matrices(grads, self.permittivity[sl] * vol, table)
+            out[sl] = 0.5 * np.einsum("mi,mij,mj->m", ue, ke, ue)
+        return out
 
     def energy(self) -> float:
         """Field energy 1/2 int eps |grad V|^2 dx over the mesh (exact for the discrete V)."""
