@@ -118,6 +118,9 @@ class TetMesh:
         Marker of each face (0 where none).
     info : dict
         Backend name and version, switches/options, seconds.
+    point_data : dict of str to (n,) or (n, k) float64
+        Fields at the points, e.g. ``"size"``: a target edge length, which makes
+        the mesh a background mesh for ``tp.tetrahedralize(..., size=mesh)``.
     """
 
     points: FloatArray  #: (n, 3)
@@ -126,6 +129,7 @@ class TetMesh:
     faces: IntArray | None = None  #: (k, 3)
     face_markers: Int32Array | None = None  #: (k,)
     info: dict[str, Any] = field(default_factory=dict)
+    point_data: dict[str, FloatArray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -144,6 +148,17 @@ class TetMesh:
         if len(self.face_markers) != k:
             raise MeshError(f"`face_markers` must have length {k} (one per face), got {len(self.face_markers)}")
         s(self, "info", dict(self.info))
+        n = len(self.points)
+        pdata = {}
+        for name, value in dict(self.point_data).items():
+            try:
+                a = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise MeshError(f"point_data[{name!r}] must be numbers, got {type(value).__name__}") from None
+            if a.ndim not in (1, 2) or len(a) != n:
+                raise MeshError(f"point_data[{name!r}] must have length {n} (one per point), got shape {a.shape}")
+            pdata[str(name)] = a
+        s(self, "point_data", pdata)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -274,6 +289,7 @@ class TetMesh:
         return meshio.Mesh(
             np.asarray(self.points),
             [(t, np.asarray(c)) for t, c in cells],
+            point_data={k: np.asarray(v) for k, v in self.point_data.items()},
             cell_data={"region": [np.asarray(r) for r in region], "marker": [np.asarray(x) for x in marker]},
         )
 
@@ -304,12 +320,18 @@ class TetMesh:
                 marks.append(val)
         if not tets:
             raise MeshError("the mesh has no tetra cells")
+        pdata = {
+            k: np.asarray(v, np.float64)
+            for k, v in m.point_data.items()
+            if ":" not in k and np.asarray(v).dtype.kind in "fiu" and len(v) == len(m.points)
+        }  # format-specific data ("gmsh:dim_tags") stays behind
         return cls(
             points=np.asarray(m.points, dtype=np.float64)[:, :3],
             tets=np.concatenate(tets),
             tet_regions=np.concatenate(regs),
             faces=np.concatenate(faces) if faces else None,
             face_markers=np.concatenate(marks) if marks else None,
+            point_data=pdata,
         ).oriented()
 
     def to_pyvista(self) -> pyvista.UnstructuredGrid:
@@ -319,6 +341,8 @@ class TetMesh:
         cells = np.hstack([np.full((self.n_tets, 1), 4, np.int64), self.tets]).reshape(-1)
         grid = pv.UnstructuredGrid(cells, np.full(self.n_tets, 10, np.uint8), np.asarray(self.points))
         grid.cell_data["region"] = np.asarray(self.tet_regions)
+        for k, v in self.point_data.items():
+            grid.point_data[k] = np.asarray(v)
         return grid
 
     @classmethod

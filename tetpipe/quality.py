@@ -41,6 +41,7 @@ from ._kernels.tets import TET_EDGES
 from ._typing import ArrayLike, FloatArray, Int32Array, IntArray
 from .errors import MeshError, OptionError
 from .mesh import TetMesh
+from .sizefield import evaluate
 
 __all__ = [
     "Quality",
@@ -51,6 +52,9 @@ __all__ = [
     "DIHEDRAL_BINS",
     "ASPECT_BINS",
     "EDGES",
+    "SizeConformity",
+    "size_conformity",
+    "SIZE_PERCENTILES",
 ]
 
 #: local vertex pairs of the six edges; the order of the columns of ``dihedral_angles``.
@@ -418,3 +422,71 @@ def measure(mesh: TetMesh, dihedrals: bool = False) -> Quality:
         raise MeshError("mesh has no tetrahedra")
     out = tet_metrics(mesh.points, mesh.tets, dihedrals=dihedrals)
     return Quality(mesh=mesh, **{k: _ro(v) for k, v in out.items()})
+
+
+#: the percentiles :func:`size_conformity` reports (0 and 100: min and max)
+SIZE_PERCENTILES = {"min": 0.0, "p5": 5.0, "p50": 50.0, "p95": 95.0, "max": 100.0}
+
+
+@dataclass(frozen=True)
+class SizeConformity:
+    """How closely a mesh follows a size field: one ratio per edge.
+
+    ``ratio[e] = length(e) / h(midpoint(e))`` over the mesh's unique edges: 1
+    where an edge has exactly the requested length, < 1 finer, > 1 coarser.
+
+    Attributes
+    ----------
+    ratios : (e,) float64
+    lengths, requested : (e,) float64
+        Edge lengths and the target ``h`` at their midpoints.
+    midpoints : (e, 3) float64
+    """
+
+    ratios: FloatArray
+    lengths: FloatArray
+    requested: FloatArray
+    midpoints: FloatArray
+
+    def percentiles(self) -> dict[str, float]:
+        """``min``, ``p5``, ``p50`` (the median), ``p95``, ``max`` of the ratios."""
+        v = np.percentile(self.ratios, list(SIZE_PERCENTILES.values()))
+        return {k: float(x) for k, x in zip(SIZE_PERCENTILES, v)}
+
+    def as_dict(self) -> dict[str, Any]:
+        """The percentiles and the edge count (what ``mesh.info["size_conformity"]`` holds)."""
+        return {**self.percentiles(), "n_edges": int(len(self.ratios))}
+
+
+def size_conformity(mesh: TetMesh, size: Any) -> SizeConformity:
+    """Achieved / requested edge length over the edges of `mesh`.
+
+    Parameters
+    ----------
+    mesh : TetMesh
+    size : float, callable or TetMesh
+        As ``tp.tetrahedralize(..., size=)``: a target edge length, a function
+        (n, 3) -> (n,) of it, or a background TetMesh with a point field ``"size"``.
+
+    Returns
+    -------
+    SizeConformity
+        Per edge ``length / h(midpoint)``; ``.percentiles()`` summarizes it.
+
+    Raises
+    ------
+    MeshError
+        `mesh` is not a TetMesh with tets.
+    OptionError
+        A bad `size` (see :func:`tetpipe.sizefield.resolve`).
+    """
+    if not isinstance(mesh, TetMesh):
+        raise MeshError(f"`mesh` must be a tetpipe.TetMesh, got {type(mesh).__name__}")
+    if mesh.n_tets == 0:
+        raise MeshError("mesh has no tetrahedra")
+    e = np.unique(np.sort(mesh.tets[:, TET_EDGES].reshape(-1, 2), axis=1), axis=0)
+    a, b = mesh.points[e[:, 0]], mesh.points[e[:, 1]]
+    mid = 0.5 * (a + b)
+    length = np.linalg.norm(b - a, axis=1)
+    h = evaluate(size, mid)
+    return SizeConformity(ratios=length / h, lengths=length, requested=h, midpoints=mid)

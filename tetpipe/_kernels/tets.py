@@ -13,3 +13,29 @@ TRI_EDGES = np.array([[0, 1], [1, 2], [0, 2]], dtype=np.int64)
 
 for _t in (TET_FACES, TET_EDGES, TRI_EDGES):
     _t.setflags(write=False)
+
+#: the 6 Kuhn tets of a cube: paths 0 -> a -> b -> 7 through its corners (corner bits x, y, z),
+#: each positively oriented
+KUHN = np.array([[0, 1, 3, 7], [0, 5, 1, 7], [0, 3, 2, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 6, 4, 7]], dtype=np.int64)
+KUHN.setflags(write=False)
+
+
+def kuhn_grid(lo: np.ndarray, hi: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A conforming tet mesh of the box [lo, hi]: cubes of side ``max(hi - lo) / n``, 6 Kuhn tets each.
+
+    The box is extended on its shorter sides to whole cubes.  Returns the
+    (b, 3) float64 grid points and the (6 c, 4) int64 tets (positively oriented
+    or not: callers needing an orientation fix it).
+    """
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    h = float((hi - lo).max()) / max(int(n), 1)
+    dims = np.maximum(np.ceil((hi - lo) / h - 1e-9).astype(np.int64), 1)
+    axes = [np.linspace(lo[k], lo[k] + dims[k] * h, dims[k] + 1) for k in range(3)]
+    gx, gy, gz = np.meshgrid(*axes, indexing="ij")
+    pts = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
+    ny, nz = dims[1] + 1, dims[2] + 1
+    ci, cj, ck = (a.ravel() for a in np.meshgrid(*(np.arange(d) for d in dims), indexing="ij"))
+    corner = np.stack(
+        [((ci + (b & 1)) * ny + cj + ((b >> 1) & 1)) * nz + ck + ((b >> 2) & 1) for b in range(8)], axis=1
+    )
+    return pts, corner[:, KUHN].reshape(-1, 4)

@@ -14,6 +14,7 @@ import time
 from types import ModuleType
 from typing import Any, Literal
 
+from .. import quality, sizefield
 from ..errors import BackendUnavailable, OptionError
 from ..mesh import TetMesh
 from ..poly import PLC
@@ -79,6 +80,7 @@ def tetrahedralize(
     min_dihedral: float | None = None,
     timeout: float | None = None,
     check: bool = True,
+    size: Any = None,
     **options: Any,
 ) -> TetMesh:
     """Tetrahedralize a PLC (or anything with a ``to_plc()``, e.g. an Assembly).
@@ -103,11 +105,21 @@ def tetrahedralize(
         (:func:`tetpipe.recommendations.ensure_valid`) raise a
         :class:`~tetpipe.errors.GeometryError` on invalid input; recommendation
         findings become :class:`~tetpipe.recommendations.GeometryWarning` warnings.
+    size : float, callable or TetMesh, optional
+        Target edge length (:mod:`tetpipe.sizefield`): a number, a function
+        ``(n, 3) -> (n,)`` of the points, or a background TetMesh with a point
+        field ``"size"``.  Every backend honours it (TetGen ``-m`` with a
+        background mesh, Gmsh a post-processing-view field, fTetWild its
+        background mesh), together with `max_volume` and the region bounds:
+        the tightest of them applies.  Checked before any backend runs.
 
     Returns
     -------
     TetMesh
-        With ``info`` holding the backend, its version, options and seconds.
+        With ``info`` holding the backend, its version, options and seconds;
+        with `size`, also ``info["size"]`` (the field's range) and
+        ``info["size_conformity"]`` (percentiles of achieved / requested edge
+        length, :func:`tetpipe.quality.size_conformity`).
 
     Raises
     ------
@@ -126,6 +138,11 @@ def tetrahedralize(
     _check_option("radius_edge", radius_edge)
     _check_option("min_dihedral", min_dihedral)
     _check_option("timeout", timeout)
+    field = None
+    if size is not None:
+        lo, hi = plc.bounding_box
+        field = sizefield.resolve(size, lo, hi)
+        options["size_field"] = field
     mod = get(backend)
     from .. import validate
 
@@ -148,6 +165,9 @@ def tetrahedralize(
     if backend in _CONFORMING:  # TetGen exits normally after losing a facet: say so
         validate.check_mesh(plc, mesh, backend)
     mesh.info["backend"] = backend
+    if field is not None:
+        mesh.info["size"] = field.describe()
+        mesh.info["size_conformity"] = quality.size_conformity(mesh, size).as_dict()
     mesh.info["seconds_total"] = time.perf_counter() - t0
     return mesh
 

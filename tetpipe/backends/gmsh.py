@@ -52,6 +52,7 @@ import numpy as np
 from .. import poly
 from ..errors import BackendError, BackendUnavailable, OptionError
 from ..mesh import Handover, TetMesh
+from ..sizefield import SizeField, evaluate
 from . import _isolate
 from ._common import drop_unused, edge_length_for_volume, package_available, package_version
 
@@ -350,16 +351,26 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         gmsh.option.setNumber("Mesh.SaveAll", 0)
         if options["size"] > 0:
             gmsh.option.setNumber("Mesh.MeshSizeMax", float(options["size"]))
-        sized = np.flatnonzero(cell_size > 0)
-        if len(sized):
-            fields = []
-            for c in sized.tolist():
-                f = gmsh.model.mesh.field.add("Constant")
-                gmsh.model.mesh.field.setNumbers(f, "VolumesList", [vols[c]])
-                gmsh.model.mesh.field.setNumber(f, "VIn", float(cell_size[c]))
-                gmsh.model.mesh.field.setNumber(f, "VOut", 1e22)
-                gmsh.model.mesh.field.setNumber(f, "IncludeBoundary", 1)
-                fields.append(f)
+        fields = []
+        for c in np.flatnonzero(cell_size > 0).tolist():
+            f = gmsh.model.mesh.field.add("Constant")
+            gmsh.model.mesh.field.setNumbers(f, "VolumesList", [vols[c]])
+            gmsh.model.mesh.field.setNumber(f, "VIn", float(cell_size[c]))
+            gmsh.model.mesh.field.setNumber(f, "VOut", 1e22)
+            gmsh.model.mesh.field.setNumber(f, "IncludeBoundary", 1)
+            fields.append(f)
+        view = None
+        if "bg_points" in arrays:  # a size field: a post-processing view of scalar tets ("SS")
+            bp, bt = np.asarray(arrays["bg_points"], np.float64), np.asarray(arrays["bg_tets"], np.int64)
+            data = np.concatenate([bp[bt].transpose(0, 2, 1).reshape(-1, 12), np.asarray(arrays["bg_values"])[bt]], 1)
+            view = gmsh.view.add("tetpipe size")
+            gmsh.view.addListData(view, "SS", len(bt), data.ravel().tolist())
+            f = gmsh.model.mesh.field.add("PostView")
+            gmsh.model.mesh.field.setNumber(f, "ViewTag", view)
+            fields.append(f)
+            # the field, not sizes spread from the boundary, governs the volume
+            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+        if fields:
             fmin = gmsh.model.mesh.field.add("Min")
             gmsh.model.mesh.field.setNumbers(fmin, "FieldsList", fields)
             gmsh.model.mesh.field.setAsBackgroundMesh(fmin)
@@ -375,6 +386,8 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         t2 = time.perf_counter()
         mesh_out = read_mesh(gmsh, list(enumerate(vols)), [(g, tag) for tag, g in ent_group.items()])
         gmsh.model.remove()
+        if view is not None:
+            gmsh.view.remove(view)
     finally:
         if own:
             gmsh.finalize()
@@ -417,6 +430,7 @@ def tetrahedralize(
     optimize_netgen: bool = False,
     gmsh_options: dict[str, float | str] | None = None,
     verbose: bool = False,
+    size_field: SizeField | None = None,
     **unknown: Any,
 ) -> TetMesh:
     """Mesh `plc` with Gmsh (HXT or Delaunay) from discrete entities.
@@ -454,6 +468,16 @@ def tetrahedralize(
         Further raw Gmsh options (``{"Mesh.OptimizeThreshold": 0.4}``), set last.
     verbose : bool
         Let Gmsh print its log (to the worker's log, ``info["output"]``).
+    size_field : SizeField, optional
+        From ``tp.tetrahedralize(size=...)``.  A constant caps the mesh size
+        (``Mesh.MeshSizeMax``, with `max_volume`'s: the smaller); a varying
+        field becomes a ``PostView`` field on a view of its background tets,
+        combined by ``Min`` with the region fields, and
+        ``Mesh.MeshSizeExtendFromBoundary`` is set to 0 so that the field
+        governs the volume (``gmsh_options`` may set it back).  With
+        ``surface="triangle"`` each planar group is meshed at the smallest
+        size the field asks for at its triangles' corners and centroids
+        (Triangle takes one size per group).
 
     Returns
     -------
@@ -525,6 +549,9 @@ def tetrahedralize(
                 n_loops += 1
     attr = cell_label[meshed]
     size = float(mesh_size) if mesh_size is not None else (edge_length_for_volume(max_volume) if max_volume else 0.0)
+    if size_field is not None and size_field.constant is not None:
+        size = min(size, size_field.constant) if size > 0 else size_field.constant
+    varying = size_field is not None and size_field.constant is None
     cell_size = np.zeros(len(meshed))
     for c_i, c in enumerate(meshed.tolist()):
         if seeded[c] >= 0 and plc.regions[seeded[c], 4] > 0:
@@ -535,13 +562,20 @@ def tetrahedralize(
         cand = np.c_[np.full(len(cand), size), cand]
         cand[cand <= 0] = np.inf
         surf_size = cand.min(axis=1)
+        if varying:  # one size per planar group: the smallest the field asks for on it
+            tri_pts = plc.points[tris_k]
+            at = evaluate(size_field, np.concatenate([tri_pts.reshape(-1, 3), tri_pts.mean(axis=1)]))
+            per_tri = np.minimum(at[: 3 * len(tris_k)].reshape(-1, 3).min(axis=1), at[3 * len(tris_k) :])
+            np.minimum.at(surf_size, tri_surf, per_tri)
         if not np.all(np.isfinite(surf_size)):
             raise OptionError(
-                "surface='triangle' needs a mesh size: give `max_volume` or `mesh_size` "
+                "surface='triangle' needs a mesh size: give `size`, `max_volume` or `mesh_size` "
                 "(or a volume bound on every region)"
             )
         arrays["surf_size"] = surf_size
         arrays["surf_key"] = np.c_[surf_marker, surf_cells, surf_shells]
+    if varying:
+        arrays.update(bg_points=size_field.points, bg_tets=size_field.tets, bg_values=size_field.values)
     arrays.update(
         surf_cells=surf_cells,
         surf_marker=surf_marker,
@@ -564,6 +598,8 @@ def tetrahedralize(
     t_prep = time.perf_counter() - t0
     if timeout is None and isolate:
         est_v = max_volume if max_volume else (size**3 / 8.5 if size else None)
+        if varying:
+            est_v = min(est_v or np.inf, size_field.smallest**3 / 8.5)
         timeout = 3 * default_timeout(plc, est_v)
     out, info = _isolate.call(f"{__name__}:_kernel", arrays, opts, backend=NAME, isolate=isolate, timeout=timeout)
     if len(out["tets"]) == 0:

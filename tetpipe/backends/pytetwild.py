@@ -49,8 +49,10 @@ import numpy as np
 from .. import poly
 from .._kernels.locate import TriangleLocator
 from .._kernels.shells import surface_shells, winding_signatures
+from .._kernels.tets import kuhn_grid
 from ..errors import BackendError, BackendUnavailable, OptionError
 from ..mesh import TET_FACES, TetMesh, boundary_faces
+from ..sizefield import GRID_CELLS, SizeField, evaluate
 from . import _isolate
 from ._common import edge_length_for_volume, package_available, package_version
 
@@ -100,22 +102,7 @@ def region_sizing_field(
     """
     lo, hi = plc.points[np.unique(tris)].min(axis=0), plc.points[np.unique(tris)].max(axis=0)
     pad = 0.1 * (hi - lo).max()
-    lo, hi = lo - pad, hi + pad
-    h = (hi - lo).max() / n
-    dims = np.maximum(np.ceil((hi - lo) / h).astype(int), 1)
-    axes = [np.linspace(lo[k], lo[k] + dims[k] * h, dims[k] + 1) for k in range(3)]
-    gx, gy, gz = np.meshgrid(*axes, indexing="ij")
-    pts = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
-    nx, ny, nz = dims + 1
-
-    def vid(i: np.ndarray, j: np.ndarray, k: np.ndarray) -> np.ndarray:
-        return (i * ny + j) * nz + k
-
-    ci, cj, ck = (a.ravel() for a in np.meshgrid(*(np.arange(d) for d in dims), indexing="ij"))
-    corner = np.stack([vid(ci + (b & 1), cj + ((b >> 1) & 1), ck + ((b >> 2) & 1)) for b in range(8)], axis=1)
-    # Kuhn: paths 0 -> a -> b -> 7 through the cube's corners (bits x, y, z)
-    kuhn = np.array([[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]])
-    tets = corner[:, kuhn].reshape(-1, 4)
+    pts, tets = kuhn_grid(lo - pad, hi + pad, n)
     side_shell, n_sh = surface_shells(plc.points, tris)
     sig_p = winding_signatures(pts, plc.points, tris, side_shell, n_sh)
     sig_r = winding_signatures(plc.regions[:, :3], plc.points, tris, side_shell, n_sh)
@@ -184,6 +171,7 @@ def tetrahedralize(
     loglevel: int = 6,
     quiet: bool = True,
     samples_per_component: int = 8,
+    size_field: SizeField | None = None,
     **unknown: Any,
 ) -> TetMesh:
     """Mesh `plc` with fTetWild, recovering regions, holes and facet markers.
@@ -212,6 +200,15 @@ def tetrahedralize(
         Background mesh with target edge lengths (fTetWild's ``--bg-mesh``).
     samples_per_component : int
         Tets classified per flood-fill component (all of them when they disagree).
+    size_field : SizeField, optional
+        From ``tp.tetrahedralize(size=...)``.  A constant (and no region
+        bounds) is fTetWild's ideal edge length (with `max_volume`'s: the
+        smaller); otherwise the field, capped by the region bounds and
+        `max_volume`, is sampled on the grid of :func:`region_sizing_field`
+        (:data:`tetpipe.sizefield.GRID_CELLS` cubes along the longest side)
+        and given as fTetWild's background mesh, the largest value as its
+        ideal edge length.  Not with `sizing_field`, `edge_length_abs` or
+        `edge_length_fac`.
 
     Returns
     -------
@@ -250,6 +247,21 @@ def tetrahedralize(
         raise BackendError("the PLC has zero extent", "", NAME)
     size_note = None
     reg_v = plc.regions[:, 4] if len(plc.regions) else np.zeros(0)
+    if size_field is not None:
+        if sizing_field is not None or edge_length_abs is not None or edge_length_fac is not None:
+            raise OptionError("`size` sets fTetWild's sizes: leave out `sizing_field`, `edge_length_abs` and `edge_length_fac`")
+        cap = edge_length_for_volume(max_volume) if max_volume is not None else math.inf
+        if size_field.constant is not None and not np.any(reg_v > 0):
+            edge_length_abs = min(size_field.constant, cap)
+        else:
+            if not optimize:
+                raise OptionError("a varying `size` needs optimize=True (fTetWild applies its background mesh while optimizing)")
+            edge_default = min(float(size_field.values.max()), cap)
+            bp, bt, bv = region_sizing_field(plc, tris, edge_default, max_volume, n=GRID_CELLS)
+            bv = np.minimum(bv, evaluate(size_field, bp))
+            sizing_field = (bp, bt, bv)
+            edge_length_abs = float(bv.max())
+            size_note = "`size` applied through fTetWild's background mesh (a grid, capped by the region bounds)"
     if edge_length_abs is None and edge_length_fac is None:
         if np.any(reg_v > 0) and sizing_field is None and optimize:
             # per-region volume bounds: fTetWild's only local control is a sizing field

@@ -42,11 +42,21 @@ import numpy as np
 from .. import poly
 from ..errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
 from ..mesh import TetMesh
+from ..sizefield import SizeField
 from ._common import drop_unused
 from ._follow import Follower
 from ._isolate import kill_group
 
-__all__ = ["tetrahedralize", "available", "version", "executable", "build_switches", "run", "run_on_mesh"]
+__all__ = [
+    "tetrahedralize",
+    "available",
+    "version",
+    "executable",
+    "build_switches",
+    "run",
+    "run_on_mesh",
+    "write_background",
+]
 
 NAME = "tetgen"
 #: TetGen reports intersecting facets itself (a BackendError)
@@ -110,13 +120,15 @@ def build_switches(
     refine: bool = False,
     switches: str = "",
     exact_boundary: bool = True,
+    metric: bool = False,
 ) -> str:
     """TetGen's command-line switches for the shared options.
 
     ``quality=True`` with no bound given uses TetGen's defaults (``-q``: radius-edge
     2.0, min dihedral 0).  `exact_boundary` (default) gives ``-p180``: no merging of
     nearly coplanar facets (see the module docstring).  Extra raw `switches` are
-    appended as given.
+    appended as given.  `metric` adds ``-m``: the sizing function of a background
+    mesh (``.b.node/.b.ele/.b.mtr``).
     """
     s = "r" if refine else ("p180" if exact_boundary else "p")
     if quality or radius_edge is not None or min_dihedral is not None:
@@ -132,6 +144,8 @@ def build_switches(
         s += "a"  # bare -a: per-region volume bounds from the region list
     if has_regions or refine:
         s += "A"
+    if metric:
+        s += "m"
     if optimize is not None:
         s += f"O{int(optimize)}"
     s += "z"  # 0-based output
@@ -140,13 +154,22 @@ def build_switches(
     return s + extra
 
 
-def default_timeout(plc: poly.PLC, max_volume: float | None) -> float:
+def write_background(base: Path, field: SizeField) -> None:
+    """Write `field` as TetGen's background mesh ``<base>.node/.ele/.mtr`` (0-based)."""
+    poly.write_node(f"{base}.node", field.points)
+    poly.write_ele(f"{base}.ele", field.tets)
+    poly.write_mtr(f"{base}.mtr", field.values)
+
+
+def default_timeout(plc: poly.PLC, max_volume: float | None, size_field: SizeField | None = None) -> float:
     """A generous timeout that grows with the requested mesh size (issue: bounded calls)."""
     lo, hi = plc.bounding_box
     box = float(np.prod(np.maximum(hi - lo, 0)))
     est = 0.0
     if max_volume:
         est = box / max_volume
+    if size_field is not None:  # at most the tets of the smallest size everywhere
+        est = max(est, 8.5 * box / size_field.smallest**3)
     if len(plc.regions) and np.any(plc.regions[:, 4] > 0):
         est = max(est, box / float(plc.regions[:, 4][plc.regions[:, 4] > 0].min()))
     est = max(est, 20.0 * plc.n_polygons)
@@ -249,6 +272,7 @@ def tetrahedralize(
     verbose: bool = False,
     keep_files: str | os.PathLike[str] | None = None,
     exact_boundary: bool = True,
+    size_field: SizeField | None = None,
     **unknown: Any,
 ) -> TetMesh:
     """Mesh `plc` with the TetGen program.
@@ -273,6 +297,11 @@ def tetrahedralize(
         keeps the input boundary (volume to round-off, every facet the union of
         boundary triangles).  ``False``: TetGen's own facet merging (179.9
         degrees), which may move the boundary of curved surfaces.
+    size_field : SizeField, optional
+        From ``tp.tetrahedralize(size=...)``: written as the background mesh
+        ``plc.b.node/.b.ele/.b.mtr`` and applied with ``-m`` (TetGen 1.5 manual,
+        section 4.2.2: the sizes are interpolated linearly from the background
+        mesh; ``-a`` bounds still apply, the tighter wins).
 
     Returns
     -------
@@ -295,13 +324,16 @@ def tetrahedralize(
         verbose=verbose,
         switches=switches,
         exact_boundary=exact_boundary,
+        metric=size_field is not None,
     )
     if timeout is None:
-        timeout = default_timeout(plc, max_volume)
+        timeout = default_timeout(plc, max_volume, size_field)
     with tempfile.TemporaryDirectory(prefix="tetpipe-tetgen-") as tmp:
         t0 = time.perf_counter()
         src = Path(tmp) / "plc.poly"
         poly.write_poly(plc, src, first_index=0, markers=True)
+        if size_field is not None:
+            write_background(Path(tmp) / "plc.b", size_field)
         t_write = time.perf_counter() - t0
         follower = Follower(Path(tmp) / "plc.1")  # parses the outputs while TetGen writes them
         try:

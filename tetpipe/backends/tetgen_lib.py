@@ -25,6 +25,7 @@ import numpy as np
 from .. import poly
 from ..errors import BackendError, BackendUnavailable, OptionError
 from ..mesh import TetMesh
+from ..sizefield import SizeField
 from . import _isolate
 from ._common import package_available, package_version
 
@@ -92,6 +93,7 @@ def tetrahedralize(
     switches: str = "",
     isolate: bool = True,
     exact_boundary: bool = True,
+    size_field: SizeField | None = None,
     **unknown: Any,
 ) -> TetMesh:
     """Mesh `plc` with TetGen 1.6 in process (isolated in a child process by default).
@@ -109,6 +111,12 @@ def tetrahedralize(
     isolate : bool
         Run TetGen in a child process (default), so an abort or segfault becomes
         a :class:`~tetpipe.errors.BackendError`; ``False`` runs it here.
+    size_field : SizeField, optional
+        Not supported: an :class:`~tetpipe.errors.OptionError`.  The package's
+        background mesh (``load_bgmesh_from_arrays`` with ``-m``) segfaults in
+        TetGen 1.6's size interpolation on some background meshes
+        (pyvista/tetgen#65, open; measured: 7 of 16 Kuhn grids of the cube,
+        the one-cube grid of a constant size among them); use ``backend="tetgen"``.
 
     Returns
     -------
@@ -122,6 +130,11 @@ def tetrahedralize(
         raise BackendUnavailable("the `tetgen` Python package is not installed: pip install tetgen", backend=NAME)
     if timeout is not None and not isolate:
         raise OptionError("`timeout` needs isolate=True (an in-process native call cannot be interrupted)")
+    if size_field is not None:
+        raise OptionError(
+            "`size` is not supported by the tetgen-lib backend: the tetgen package's background mesh (-m) "
+            "segfaults on some background meshes (pyvista/tetgen#65); use backend='tetgen' (the TetGen program)"
+        )
     from .._triangulate import triangulate_plc
     from .tetgen import build_switches, default_timeout
 

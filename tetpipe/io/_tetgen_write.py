@@ -14,7 +14,7 @@ from .._plc import PLC
 from .._typing import ArrayLike
 from ..errors import GeometryError
 
-__all__ = ["write_node", "write_ele", "write_face", "write_poly", "write_smesh"]
+__all__ = ["write_node", "write_ele", "write_mtr", "write_face", "write_poly", "write_smesh"]
 
 
 def _write_rows(fh: Any, first: int, cols: list[np.ndarray]) -> None:
@@ -66,6 +66,15 @@ def write_ele(
         fh.write(f"{len(t)} {t.shape[1] if t.ndim == 2 else 4} {0 if attr is None else attr.shape[1]}\n")
         cols = [t + first_index] + ([] if attr is None else [attr])
         _write_rows(fh, first_index, cols)
+    return Path(path)
+
+
+def write_mtr(path: str | os.PathLike[str], values: ArrayLike) -> Path:
+    """Write a TetGen ``.mtr`` file: ``<n> 1`` then one sizing value (target edge length) per node."""
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    with atomic_write(path) as fh:
+        fh.write(f"{len(v)} 1\n")
+        np.savetxt(fh, v, fmt="%.17g")
     return Path(path)
 
 

@@ -26,7 +26,7 @@ from .._typing import FloatArray, Int32Array, IntArray
 from ..errors import PolyFormatError
 from ..mesh import TetMesh
 from ._registry import register_format
-from ._tetgen_write import write_ele, write_face, write_node, write_poly, write_smesh
+from ._tetgen_write import write_ele, write_face, write_mtr, write_node, write_poly, write_smesh
 
 __all__ = [
     "read_poly",
@@ -37,6 +37,7 @@ __all__ = [
     "write_node",
     "read_ele",
     "write_ele",
+    "write_mtr",
     "read_face",
     "write_face",
     "read_edge",
