@@ -95,7 +95,7 @@ def _checked(values: Any, n: int, what: str, at: FloatArray | None) -> FloatArra
     if len(bad):
         where = "" if at is None else f" at point {at[bad[0]].tolist()}"
         raise OptionError(
-            f"{what} must be positive and finite, got {v[bad[0]]!r}{where} ({len(bad)} of {n} values bad)"
+            f"{what} must be positive and finite, got {float(v[bad[0]])!r}{where} ({len(bad)} of {n} values bad)"
         )
     return v
 
@@ -155,9 +155,10 @@ def locate(points: FloatArray, tets: IntArray, x: FloatArray, k: int = 16) -> tu
     """The tet of the mesh (`points`, `tets`) holding each point `x`, and its barycentric coordinates.
 
     Among the `k` tets with the nearest centroids, the one whose smallest
-    barycentric coordinate is largest (>= 0: inside); outside the mesh, or where
-    none of the `k` holds the point, that tet with the coordinates clipped to
-    >= 0 and renormalized (the nearest value, not an extrapolation).
+    barycentric coordinate is largest (>= 0: inside).  Outside the mesh (or where
+    none of the `k` holds the point): a tet at the nearest mesh point, with
+    coordinates 1 there and 0 elsewhere (the nearest node's value, not an
+    extrapolation).
     """
     from scipy.spatial import cKDTree
 
@@ -183,11 +184,18 @@ def locate(points: FloatArray, tets: IntArray, x: FloatArray, k: int = 16) -> tu
         mn = np.where(ok, b.min(axis=1), -np.inf)
         better = mn > best_m
         best_m[better], best_t[better], best_b[better] = mn[better], cand[better, j], b[better]
-    if np.any(best_m < 0):
-        out = best_m < 0
-        b = np.maximum(best_b[out], 0.0)
-        s = b.sum(axis=1, keepdims=True)
-        best_b[out] = np.where(s > 0, b / np.where(s > 0, s, 1.0), 0.25)
+    out = best_m < -1e-12
+    if np.any(out):
+        used = np.unique(t)
+        _, near = cKDTree(p[used]).query(x[out])
+        node = used[np.asarray(near)]
+        # a tet holding that node: the first one in the tet list
+        first = np.full(len(p), -1, np.int64)
+        flat = t.reshape(-1)
+        first[flat[::-1]] = np.repeat(np.arange(len(t)), 4)[::-1]
+        ti = first[node]
+        best_t[out] = ti
+        best_b[out] = (t[ti] == node[:, None]).astype(np.float64)
     return best_t, best_b
 
 

@@ -360,6 +360,9 @@ def tetrahedralize(
             dest.mkdir(parents=True, exist_ok=True)
             for f in Path(tmp).iterdir():
                 shutil.copy2(f, dest / f.name)
+    n_bound_pass = 0
+    if size_field is not None:
+        mesh, n_bound_pass = _meet_volume_bounds(plc, mesh, max_volume, radius_edge, min_dihedral, quality, timeout)
     mesh.info.update(
         backend=NAME,
         version=version(),
@@ -372,7 +375,46 @@ def tetrahedralize(
         n_steiner=max(mesh.n_points - plc.n_points, 0),
         output=out if verbose else out[-2000:],
     )
+    if size_field is not None:
+        mesh.info["volume_bound_passes"] = n_bound_pass
     return mesh
+
+
+def _meet_volume_bounds(
+    plc: poly.PLC,
+    mesh: TetMesh,
+    max_volume: float | None,
+    radius_edge: float | None,
+    min_dihedral: float | None,
+    quality: bool,
+    timeout: float,
+) -> tuple[TetMesh, int]:
+    """Refine a ``-m`` mesh (``-r`` with a ``.vol``) until `max_volume` and the region bounds hold.
+
+    TetGen 1.5 with ``-m`` does not apply ``-a`` (measured on the cube: tets 5.7 x
+    `max_volume`, 2.4 x a region bound), so the tightest of size field and
+    volume bounds takes a second run: refine mode, per-tet bounds, the same
+    quality switches, ``-O0`` (the optimizer ignores volume bounds).  Returns
+    the mesh and the number of refine runs (0 when every bound already held).
+    """
+    bound = np.full(mesh.n_tets, np.inf if max_volume is None else float(max_volume))
+    for attr, vol in zip(plc.regions[:, 3], plc.regions[:, 4]) if len(plc.regions) else ():
+        if vol > 0:
+            sel = mesh.tet_regions == int(attr)
+            bound[sel] = np.minimum(bound[sel], vol)
+    if not np.any(mesh.signed_volumes() > bound):
+        return mesh, 0
+    sw = "r"
+    if quality or radius_edge is not None or min_dihedral is not None:
+        sw += "q" + ("" if radius_edge is None else switch_number(radius_edge))
+        if min_dihedral is not None:
+            sw += "/" + switch_number(min_dihedral)
+    sw += "aAO0zQ"
+    vol = np.where(np.isfinite(bound), bound, -1.0)
+    out = run_on_mesh(mesh, sw, timeout, volumes=vol, what="TetGen's volume-bound pass after -m")
+    info = dict(mesh.info)
+    info["switches_volume_pass"] = out.info["switches"]
+    return out.replace(info=info), 1
 
 
 def raise_for_failure(rc: int, out: str, folder: Path) -> None:
