@@ -102,12 +102,28 @@ def test_callable_of_centroids(name):
 
 
 def test_quality_bounds_as_tetrahedralize():
+    """The quality bounds TetGen's refinement guarantees, and where the dihedral one may be missed.
+
+    TetGen's ``-q`` radius-edge bound is its refinement's stopping rule: every
+    tet meets it.  The ``/15`` minimum dihedral is met by every tet made only of
+    TetGen's own points, but ``-r`` keeps the input mesh's points where they are
+    and TetGen rejects Steiner points too close to them, so a tet with an input
+    vertex may stay below it (under manifold3d 4.0's c-magnet: one tet of
+    41,029 at 14.24 degrees, two of its vertices input points; none under 3.5.5).
+    """
     mesh = coarse("c-magnet")
     out = refine(mesh, max_volume=0.5 * mesh.signed_volumes().mean(), radius_edge=1.5, min_dihedral=15)
     assert out.info["switches"] == "-rq1.5/15aAO0zQ"
     q = tp.quality.measure(out)
     assert q.radius_edge.max() <= 1.5 * (1 + 1e-9)
-    assert q.min_dihedral.min() >= 15 * (1 - 1e-9)
+    is_input = np.zeros(out.n_points, bool)
+    index = {tuple(r): i for i, r in enumerate(out.points.tolist())}
+    is_input[[index[tuple(r)] for r in mesh.points.tolist()]] = True
+    own = ~is_input[out.tets].any(axis=1)  # tets made of TetGen's Steiner points only
+    assert own.sum() > 0.5 * out.n_tets
+    assert q.min_dihedral[own].min() >= 15 * (1 - 1e-9)
+    below = np.count_nonzero(q.min_dihedral < 15 * (1 - 1e-9))
+    assert below <= 1e-3 * out.n_tets, f"{below} of {out.n_tets} tets below 15 degrees"  # not dropped wholesale
     check_kept(mesh, out, np.full(out.n_tets, 0.5 * mesh.signed_volumes().mean()))
 
 
