@@ -206,7 +206,9 @@ def test_gmsh_float_size_is_tightest_with_max_volume():
     a = tp.tetrahedralize(cube(), backend="gmsh", size=0.4)
     b = tp.tetrahedralize(cube(), backend="gmsh", size=0.4, max_volume=0.001)  # edge 0.2
     assert 0.6 <= a.info["size_conformity"]["p50"] <= 1.6
-    assert b.n_tets > 4 * a.n_tets
+    edge = (6 * np.sqrt(2) * 0.001) ** (1 / 3)  # max_volume's edge, the tighter
+    assert 0.6 <= np.median(size_conformity(b, edge).ratios) <= 1.6
+    assert b.info["size_conformity"]["p50"] < 0.8  # against size=0.4: finer
 
 
 @pytest.mark.skipif("pytetwild" not in BACKENDS, reason="pytetwild is not installed")
