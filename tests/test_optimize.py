@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import warnings
 
 import numpy as np
 import pytest
@@ -396,7 +397,9 @@ def test_widened_pass_stays_near_the_stuck_tets(monkeypatch):
     q = _flips_quality(plain, target)
     near = optimization._near(plain.tets, plain.n_points, q < 1.0, optimization.WIDEN_RINGS)
     st = dict.fromkeys(("rounds", "flips", "inserted", "moves", "removed_points", "widened"), 0)
-    got = optimization._widened(arrs, q, target, (29.0, 123.0), optimization.WIDEN_RINGS, 8, 30, True, True, 100, st)
+    got = optimization._widened(
+        arrs, q, q < 1.0, target, (29.0, 123.0), optimization.WIDEN_RINGS, 8, 30, True, True, 100, st
+    )
     if got is None:
         pytest.skip("the raised pass found nothing better here")
     new, _ = got
@@ -409,3 +412,79 @@ def _flips_quality(mesh, target):
     from tetpipe import _flips
 
     return _flips.quality_of(mesh.points, mesh.tets, target)
+
+
+# ----------------------------------------------------------------------------- what improve gives up on
+def _wedge(deg: float) -> tp.TetMesh:
+    """A prism whose cross-section has a `deg`-degree corner: its edge on the z axis is a boundary wedge of `deg`."""
+    a = np.radians(deg)
+    tri = np.array([[0.0, 0.0], [1.0, 0.0], [np.cos(a), np.sin(a)]])
+    pts = np.array([[x, y, z] for z in (0.0, 0.5) for x, y in tri])
+    tris = [[0, 2, 1], [3, 4, 5]]  # bottom, top; the three sides as two triangles each
+    marks = [1, 2]
+    for k, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
+        tris += [[i, j, j + 3], [i, j + 3, i + 3]]
+        marks += [3 + k, 3 + k]
+    plc = tp.PLC.from_triangles(pts, np.array(tris), np.array(marks))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", tp.recommendations.GeometryWarning)  # the 9-degree corner is the point
+        return tp.tetrahedralize(plc, backend="tetgen", max_volume=1e-3)
+
+
+@requires_tetgen
+def test_tets_in_a_narrow_boundary_wedge_are_reported_as_forced(kernels):
+    if kernels == "numpy":  # the wedge test is numpy either way; the kernels' equality is tested above
+        pytest.skip("one run is enough: forced() does not use the compiled kernels")
+    m = _wedge(9.0)
+    o = optimize(m, "improve")
+    step = o.info["optimize"][-1]
+    _same_geometry(m, o)
+    # every tet on the 9-degree edge has its dihedral there at most 9 degrees: no interior change mends it
+    assert step["forced"] >= 1 and step["left"] >= step["forced"]
+    assert step["forced_narrowest_wedge"] == pytest.approx(9.0, abs=1e-6)
+    assert step["forced_worst"][0] <= 9.0 + 1e-9
+    assert step["left"] < step["outside_before"]
+    assert step["left_worst"][0] == pytest.approx(_angles(o)[0])
+
+
+def test_forced_is_the_wedge_sum_around_a_boundary_edge():
+    from tetpipe import _optstuck
+
+    # one tet alone: every edge is a boundary edge and its wedge is the tet's own dihedral angle there
+    pts = np.array([[0.0, 0, 0], [1, 0, 0], [0.5, 0.1, 0], [0.5, 0.05, 0.3]])
+    tets = np.array([[0, 1, 2, 3]])
+    ang = _optstuck.edge_dihedrals(pts[tets])
+    fz, w = _optstuck.forced(pts, tets, np.zeros(1, np.int32), np.ones(4, bool), np.array([0]), 15.0)
+    assert w[0] == pytest.approx(ang.min()) and bool(fz[0]) == (ang.min() < 15.0)
+    # the same tet with an interior point over each face: no edge of it is on the boundary any more
+    fz, w = _optstuck.forced(pts, tets, np.zeros(1, np.int32), np.zeros(4, bool), np.array([0]), 15.0)
+    assert not fz[0] and w[0] == 360.0
+    # an interior edge (both ends fixed) is surrounded by 360 degrees: never forced
+    m = raw("two")
+    fixed = np.zeros(m.n_points, bool)
+    fixed[m.faces.reshape(-1)] = True
+    cand = np.arange(m.n_tets)
+    fz, w = _optstuck.forced(m.points, m.tets, m.tet_regions, fixed, cand, 15.0)
+    ang = _optstuck.edge_dihedrals(m.points[m.tets])
+    assert np.all(w[fz] < 15.0) and np.all(ang.min(axis=1)[fz] <= w[fz] + 1e-9)
+
+
+def test_a_failed_target_is_tried_again_only_when_its_neighbourhood_changed():
+    from tetpipe import _optstuck
+
+    m = raw("two")
+    memo = _optstuck.InsertMemo(m.n_points)
+    tg = np.array([0, 1])
+    assert not memo.unchanged(tg, m.tets, m.tets, m.n_points).any()  # nothing failed yet
+    memo.fail(m.tets[tg])
+    assert memo.unchanged(tg, m.tets, m.tets, m.n_points).all()
+    # a vertex of a tet sharing a vertex with target 0 (not with target 1) changes
+    star0 = np.flatnonzero(np.isin(m.tets, m.tets[0]).any(axis=1))
+    star1 = np.flatnonzero(np.isin(m.tets, m.tets[1]).any(axis=1))
+    ring0 = np.setdiff1d(np.unique(m.tets[star0]), np.unique(m.tets[star1]))
+    if len(ring0) == 0:
+        pytest.skip("targets 0 and 1 share their whole neighbourhood")
+    memo.touch(ring0[:1])
+    assert memo.unchanged(tg, m.tets, m.tets, m.n_points).tolist() == [False, True]
+    memo.fail(m.tets[tg[:1]])  # failed again, after the change: skipped again
+    assert memo.unchanged(tg, m.tets, m.tets, m.n_points).all()

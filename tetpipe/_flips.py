@@ -34,7 +34,7 @@ import time
 
 import numpy as np
 
-from . import _optkernels
+from . import _optkernels, _optstuck
 from .mesh import TET_FACES
 
 log = logging.getLogger(__name__)
@@ -422,12 +422,18 @@ def improve_topology_q(
     insert: bool = True,
     seed: int = 0,
     keep_points: bool = False,
+    memo: _optstuck.InsertMemo | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, int], np.ndarray]:
     """:func:`improve_topology` that takes the tets' quality `q` (if known) and returns that of its output last.
 
     The qualities of the tets it does not change are carried over, so a caller
     running rounds pays for the whole mesh once.  With `keep_points`, points no
     tet uses any more stay (the caller drops them), so point ids stay valid.
+    With a `memo` (:class:`tetpipe._optstuck.InsertMemo`, point ids those of
+    `points`, so with `keep_points`): the vertices of every new tet are stamped,
+    targets that failed with the same neighbourhood before and tets forced by a
+    boundary wedge (:func:`tetpipe._optstuck.forced`) are not insertion targets,
+    and the targets that fail are remembered; ``stats["forced"]`` counts the latter tets.
     """
     rng = np.random.default_rng(seed)
     if q is None:
@@ -456,6 +462,7 @@ def improve_topology_q(
     fixed[lf.reshape(-1)] = True
 
     lq = q[sub]
+    n_old = len(gids)
 
     def local() -> tuple[_Local, np.ndarray]:
         """The tets sharing a vertex with a bad one (their outer faces protected), and their indices in `lt`."""
@@ -471,6 +478,13 @@ def improve_topology_q(
         lt = np.concatenate([lt[keep], add])
         lreg = np.concatenate([lreg[keep], reg_of])
         lq = np.concatenate([lq[keep], quality_of(lpts, add, target)])
+        if memo is not None:
+            memo.touch(glob_of(add))
+
+    def glob_of(local_ids: np.ndarray) -> np.ndarray:
+        """Point ids of `points` (the inserted points numbered after them, as in the splice below)."""
+        ids = np.asarray(local_ids, np.int64)
+        return np.where(ids < n_old, gids[np.minimum(ids, n_old - 1)], len(points) + ids - n_old)
 
     def flips() -> int:
         done = 0
@@ -496,9 +510,17 @@ def improve_topology_q(
         # slivers with all corners on the boundary first (no smoothing can move them), then the other bad tets
         tg = np.flatnonzero(L.q < 1.0)
         tg = tg[np.lexsort((L.q[tg], ~fixed[L.tets[tg]].all(axis=1)))]
+        if memo is not None and len(tg):
+            fz, _ = _optstuck.forced(lpts, L.tets, L.reg, fixed, tg, target[0])
+            stats["forced"] = int(fz.sum())
+            tg = tg[~fz & ~memo.unchanged(tg, L.tets, glob_of(L.tets), len(lpts))]
         t0 = time.perf_counter()
         rem, add, reg_new, newp = insert_pass(L, tg, max_new=n_cap - len(lpts), seed=seed, fixed=fixed)
         log.debug("insertion: %d targets, %d points, %.2f s", len(tg), len(newp), time.perf_counter() - t0)
+        if memo is not None and len(tg):
+            hit = np.zeros(len(L.tets), bool)
+            hit[rem] = True
+            memo.fail(glob_of(L.tets[tg[~hit[tg]]]))
         if len(newp):
             lpts = np.concatenate([lpts, newp])
             fixed = np.r_[fixed, np.zeros(len(newp), bool)]
@@ -508,7 +530,6 @@ def improve_topology_q(
     if stats["flips"] == 0 and stats["inserted"] == 0:  # nothing changed: no whole-mesh copies
         return points, tets, regions, faces, stats, q
     # splice back: the submesh's tets replace those taken out, the inserted points go at the end
-    n_old = len(gids)
     gids = np.r_[gids, len(points) + np.arange(len(lpts) - n_old)]
     pts = np.concatenate([points, lpts[n_old:]])
     keep = ~insub

@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _flips
+from . import _flips, _optstuck
 from .errors import BackendError, BackendUnavailable, OptionError
 from .mesh import Handover, TetMesh
 
@@ -469,15 +469,19 @@ def improve(
     Each round runs :func:`tetpipe._flips.improve_topology` (2-3 flips and edge
     removal until none improves, insertion of an interior point in each bad tet
     whose corners are all on the boundary, flips again) and then :func:`smooth`;
-    rounds stop when one makes no flip and no insertion.  The tets' quality is
+    rounds stop when one leaves no fewer tets below `target` and no better a
+    worst one.  Insertion does not try a target again that failed while
+    nothing next to it has changed since (:class:`tetpipe._optstuck.InsertMemo`),
+    nor tets a boundary wedge forces below the minimum target.  The tets' quality is
     computed once and carried along (only changed tets are evaluated again), and
     every step works on the bad tets' neighbourhood only.  When tets are still
     below `target`, up to :data:`WIDEN` more passes aim at a raised target (1 to 4
     degrees higher, 2 to 8 lower), so that the neighbours of a stuck tet can
     change too; each works on the tets within :data:`WIDEN_RINGS` vertex rings of
-    the stuck ones (then, if tets are still left, up to :data:`WIDEN` more on twice
+    the stuck ones that are not forced (then up to :data:`WIDEN` more on twice
     as many rings), and is kept only when fewer tets are left below `target`
-    and the worst is no worse.  Every change raises
+    and the worst is no worse; the first pass not kept ends the passes on that
+    many rings.  Every change raises
     the worst quality of the tets it replaces, never removes a face of
     ``mesh.faces`` or a face between two regions: the boundary triangles, their
     markers and the region volumes stay the same.
@@ -487,11 +491,29 @@ def improve(
     TetMesh
     dict
         ``rounds``, ``flips``, ``inserted``, ``removed_points`` (interior points
-        swallowed by an insertion cavity), ``widened`` (raised-target passes kept).
+        swallowed by an insertion cavity), ``widened`` (raised-target passes kept),
+        ``widen_rejected``, ``skipped`` (insertion targets not tried again: they
+        failed before and their neighbourhood had not changed), ``outside_before``
+        and ``left`` (tets outside `target` before and after),
+        ``left_all_corners_on_boundary`` (of those left: no interior vertex to
+        move), ``left_worst`` ([min, max] dihedral of those left), ``forced``
+        (of those left: in a boundary wedge narrower than the minimum target, so
+        no interior change can mend them, :func:`tetpipe._optstuck.forced`),
+        ``forced_worst``, ``forced_narrowest_wedge`` (degrees).
     """
-    total = {"rounds": 0, "flips": 0, "inserted": 0, "removed_points": 0, "moves": 0, "widened": 0}
+    total = {
+        "rounds": 0,
+        "flips": 0,
+        "inserted": 0,
+        "removed_points": 0,
+        "moves": 0,
+        "widened": 0,
+        "widen_rejected": 0,
+        "skipped": 0,
+    }
     arrs = _Arrays(mesh.points, mesh.tets, mesh.tet_regions, mesh.faces)
     q = _flips.quality_of(arrs.points, arrs.tets, target)
+    total["outside_before"] = int(np.count_nonzero(q < 1.0))
     arrs, q = _rounds(arrs, q, target, rounds, sweeps, insert, search, seed, total)
     lo, hi = target
     # stuck: aim higher, so that the bad tets' neighbours join the working set and the flips
@@ -499,21 +521,27 @@ def improve(
     # rings of the stuck ones take part (the rest of the mesh is within `target` and stays
     # as it is), first WIDEN_RINGS, then twice as many if tets are still left outside; a pass
     # is kept only when it leaves fewer tets outside `target` and no worse a worst one
+    # tets forced by a boundary wedge (:func:`tetpipe._optstuck.forced`) are left out: when only they are
+    # left, there is nothing to widen for
     for rings in (WIDEN_RINGS, 2 * WIDEN_RINGS):
         for k in range(1, WIDEN + 1):
-            if q.min() >= 1.0:
+            free = _unforced_bad(arrs, q, lo)
+            if not np.any(free):
                 break
             st = dict.fromkeys(total, 0)
             raised = (lo + k, hi - 2 * k)
             sd = seed + 100 * k + 1000 * rings
-            cand = _widened(arrs, q, target, raised, rings, rounds, sweeps, insert, search, sd, st)
-            if cand is not None:
-                arrs, q = cand
-                for key in st:
-                    total[key] += st[key]
-                total["widened"] += 1
+            cand = _widened(arrs, q, free, target, raised, rings, rounds, sweeps, insert, search, sd, st)
+            if cand is None:  # a raised target that does not help: a higher one will not either, try more rings
+                total["widen_rejected"] += 1
+                break
+            arrs, q = cand
+            for key in st:
+                total[key] += st[key]
+            total["widened"] += 1
     arrs = arrs.drop_unused()
     total["removed_points"] = mesh.n_points + total["inserted"] - len(arrs.points)
+    total.update(_left(arrs, q, lo))
     # the arrays are this function's own (or the input's, read-only): no defensive copies
     out = mesh.replace(
         points=Handover(arrs.points),
@@ -527,6 +555,9 @@ def improve(
 
 #: passes of :func:`improve` with a raised target when tets are left below it
 WIDEN = 4
+#: a smoothing move longer than this fraction of the longest edge of the vertex's star counts as a change of
+#: the neighbourhood of the insertion targets next to it (:class:`tetpipe._optstuck.InsertMemo`)
+MOVED = 0.05
 #: vertex rings around the stuck tets that a raised-target pass works on (then twice as many)
 WIDEN_RINGS = 3
 
@@ -564,8 +595,10 @@ def _rounds(
     tets a round changes are evaluated again) and returned with the arrays.
     Points no tet uses any more are kept (dropped at the end of :func:`improve`).
     """
+    memo = _optstuck.InsertMemo(len(arrs.points))
     for r in range(int(rounds)):
         t0 = time.perf_counter()
+        before = (int(np.count_nonzero(q < 1.0)), float(q.min()) if len(q) else 1.0)
         pts, tets, reg, faces, st, q = _flips.improve_topology_q(
             arrs.points,
             arrs.tets,
@@ -576,18 +609,27 @@ def _rounds(
             insert=insert,
             seed=seed + r,
             keep_points=True,
+            memo=memo,
         )
         arrs = _Arrays(pts, tets, reg, faces)
         t1 = time.perf_counter()
-        arrs, q, mv = _smooth_near_bad(arrs, q, target, sweeps, seed + r + 1, search)
+        arrs, q, mv, moved = _smooth_near_bad(arrs, q, target, sweeps, seed + r + 1, search)
+        memo.touch(moved)
         log.debug(
-            "round %d: %s, topology %.2f s, smoothing %.2f s, %d moves", r, st, t1 - t0, time.perf_counter() - t1, mv
-        )
+            "round %d: %s, topology %.2f s, smoothing %.2f s, %d moves, %d targets skipped",
+            r, st, t1 - t0, time.perf_counter() - t1, mv, memo.skipped,
+        )  # fmt: skip
         total["rounds"] += 1
         total["moves"] += mv
         for k in ("flips", "inserted"):
             total[k] += st[k]
+        total["skipped"] = total.get("skipped", 0) + memo.skipped
+        memo.skipped = 0
         if st["flips"] == 0 and st["inserted"] == 0 and mv == 0:
+            break
+        # no progress: no fewer tets outside `target` and no better a worst one
+        after = (int(np.count_nonzero(q < 1.0)), float(q.min()) if len(q) else 1.0)
+        if after[0] >= before[0] and after[1] <= before[1] + _flips._EPS:
             break
     return arrs, q
 
@@ -602,9 +644,45 @@ def _near(tets: np.ndarray, n: int, seed_tets: np.ndarray, rings: int) -> np.nda
     return sel
 
 
+def _fixed_points(arrs: _Arrays) -> np.ndarray:
+    fixed = np.zeros(len(arrs.points), bool)
+    fixed[arrs.faces.reshape(-1)] = True
+    return fixed
+
+
+def _unforced_bad(arrs: _Arrays, q: np.ndarray, lo: float) -> np.ndarray:
+    """(m,) bool: tets below target (``q < 1``) that no boundary wedge forces there."""
+    bad = np.flatnonzero(q < 1.0)
+    fz, _ = _optstuck.forced(arrs.points, arrs.tets, arrs.regions, _fixed_points(arrs), bad, lo)
+    out = np.zeros(len(q), bool)
+    out[bad[~fz]] = True
+    return out
+
+
+def _left(arrs: _Arrays, q: np.ndarray, lo: float) -> dict[str, Any]:
+    """What :func:`improve` reports of the tets left below target: how many, how many forced, their worst angles."""
+    bad = np.flatnonzero(q < 1.0)
+    fz, wedge = _optstuck.forced(arrs.points, arrs.tets, arrs.regions, _fixed_points(arrs), bad, lo)
+    ang = _optstuck.edge_dihedrals(arrs.points[arrs.tets[bad]])
+    corners = _fixed_points(arrs)[arrs.tets[bad]].all(axis=1)
+
+    def worst(sel: np.ndarray) -> list[float]:
+        return [float(ang[sel].min()), float(ang[sel].max())] if np.any(sel) else []
+
+    return {
+        "left": len(bad),
+        "left_all_corners_on_boundary": int(corners.sum()),
+        "left_worst": worst(np.ones(len(bad), bool)),
+        "forced": int(fz.sum()),
+        "forced_worst": worst(fz),
+        "forced_narrowest_wedge": float(wedge[fz].min()) if np.any(fz) else None,
+    }
+
+
 def _widened(
     arrs: _Arrays,
     q: np.ndarray,
+    free: np.ndarray,
     target: tuple[float, float],
     raised: tuple[float, float],
     rings: int,
@@ -615,7 +693,7 @@ def _widened(
     seed: int,
     total: dict[str, int],
 ) -> tuple[_Arrays, np.ndarray] | None:
-    """A raised-target pass on the tets within `rings` vertex rings of those below `target`.
+    """A raised-target pass on the tets within `rings` vertex rings of the `free` ones (below `target`, not forced).
 
     Returns the new arrays and quality, or None when the pass leaves no fewer tets
     below `target` or a worse worst one.
@@ -625,7 +703,7 @@ def _widened(
     is untouched and the part's new tets fill exactly the old ones.
     """
     bad = q < 1.0
-    part = _near(arrs.tets, len(arrs.points), bad, rings)
+    part = _near(arrs.tets, len(arrs.points), free, rings)
     sub = np.flatnonzero(part)
     gids, lt = np.unique(arrs.tets[sub], return_inverse=True)
     loc = np.full(len(arrs.points), -1, np.int64)
@@ -651,17 +729,17 @@ def _widened(
 
 def _smooth_near_bad(
     arrs: _Arrays, q: np.ndarray, target: tuple[float, float], sweeps: int, seed: int, search: bool
-) -> tuple[_Arrays, np.ndarray, int]:
+) -> tuple[_Arrays, np.ndarray, int, np.ndarray]:
     """:func:`smooth` (then :func:`tetpipe._flips.search_smooth`) on the tets sharing a vertex with a bad tet.
 
     The submesh's outer vertices stay fixed, so every vertex that moves has its
     whole star in it: the same as smoothing the whole mesh, at the cost of the
     bad tets' neighbourhood only.  `q` (the tets' quality) is updated on that
-    submesh and returned.
+    submesh and returned, with the number of moves and the ids of the points that moved.
     """
     bad = q < 1.0
     if not np.any(bad):
-        return arrs, q, 0
+        return arrs, q, 0, np.zeros(0, np.int64)
     tets = arrs.tets
     sub = np.flatnonzero(_near(tets, len(arrs.points), bad, 1))
     gids, lt = np.unique(tets[sub], return_inverse=True)
@@ -675,11 +753,19 @@ def _smooth_near_bad(
     pts = part.points
     if search:
         pts, moves = _flips.search_smooth(pts, part.tets, _fixed(part), target, sweeps=sweeps, seed=seed)
+    # moved for insertion's memo: by more than MOVED of the longest edge of the vertex's star (smaller moves
+    # hardly change what an insertion next to it finds)
+    d = np.linalg.norm(pts - arrs.points[gids], axis=1)
+    p4 = pts[part.tets]
+    el = np.linalg.norm(p4[:, [0, 0, 0, 1, 1, 2]] - p4[:, [1, 2, 3, 2, 3, 3]], axis=2).max(axis=1)
+    h = np.zeros(len(gids))
+    np.maximum.at(h, part.tets.reshape(-1), np.repeat(el, 4))
+    moved = gids[d > MOVED * h]
     out = arrs.points.copy()
     out[gids] = pts
     q = q.copy()
     q[sub] = _flips.quality_of(out, tets[sub], target)
-    return _Arrays(out, tets, arrs.regions, arrs.faces), q, moves
+    return _Arrays(out, tets, arrs.regions, arrs.faces), q, moves, moved
 
 
 def _fixed(mesh: TetMesh) -> np.ndarray:
