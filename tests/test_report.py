@@ -81,6 +81,12 @@ def test_demo_writes_everything(report: Path) -> None:
             assert (report / "figures" / f"{name}-{kind}.png").read_bytes()[:4] == b"\x89PNG"
     for fig in ("meshing-time", "capacitor-sections"):
         assert f"figures/{fig}.png" in md
+    # each finest mesh optimized: the table, and no angle worse than before
+    assert "## Optimization of the finest meshes" in md
+    for m in summary["models"]:
+        o = m["check"]["optimize"]
+        assert o["same_triangles"] and o["outside_after"] <= o["outside_before"]
+        assert o["dihedral_after"][0] >= o["dihedral_before"][0] and o["dihedral_after"][1] <= o["dihedral_before"][1]
     # the paper's figures beside ours
     assert "1,788,145" in md and "5.9 – 166.7" in md and "(3,251)" in md
     # ONE self-contained page: every image inline, nothing fetched from anywhere

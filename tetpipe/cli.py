@@ -227,6 +227,12 @@ def cmd_mesh(args: argparse.Namespace, out: _Out) -> int:
             f"{before['min_dihedral']:.2f} .. {before['max_dihedral']:.2f} -> {after['min_dihedral']:.2f} .. "
             f"{after['max_dihedral']:.2f} degrees, boundary triangles kept: {mesh.info['boundary']['same_triangles']}"
         )
+        step = mesh.info["optimize"][-1]
+        if step.get("left"):
+            opt_line += (
+                f"; {step['left']:,} tets left outside 15 .. 150 degrees ({step['forced']:,} in a boundary wedge "
+                f"narrower than 15 degrees, {step['left_all_corners_on_boundary']:,} with all corners on the boundary)"
+            )
     q = quality.measure(mesh).summary()
     out.result(f"{name}: {mesh.n_points:,} points, {mesh.n_tets:,} tets, {len(mesh.faces):,} boundary/interface faces, "
                f"regions {mesh.regions.tolist()}")

@@ -88,14 +88,15 @@ class DemoSize:
     hausdorff_samples: int = 200_000
     crosscheck_max_tets: int = 10**9
     crosscheck_backends: tuple[str, ...] | None = None  #: None: every available backend
+    optimize_max_tets: int = 10**9  #: ``tp.optimize`` the finest mesh of a model up to this size
 
 
 SIZES: dict[str, DemoSize] = {
     "full": DemoSize(6, 2_000_000, 200_000, True, (148, 3_251, 122_842, 400_000), 60_000, 300_000),
     "quick": DemoSize(3, 60_000, 20_000, False, (148, 3_251, 122_842), 250_000, 10**9, timeout=60.0,
-                      hausdorff_samples=5_000, crosscheck_max_tets=7_000),
+                      hausdorff_samples=5_000, crosscheck_max_tets=7_000, optimize_max_tets=300_000),
     "tiny": DemoSize(2, 12_000, 4_000, False, (148, 3_251), 100_000, 10**9, (520, 400), timeout=20.0, hausdorff_samples=2_000,
-                    crosscheck_max_tets=7_000, crosscheck_backends=("tetgen", "tetgen-lib")),
+                    crosscheck_max_tets=7_000, crosscheck_backends=("tetgen", "tetgen-lib"), optimize_max_tets=150_000),
 }
 
 
@@ -244,6 +245,7 @@ def run_demo(
     _models_section(doc, results, out)
     if studies:
         _time_section(doc, studies, out, say)
+    _optimize_section(doc, results)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")  # the models' findings again: already in the report
         if crosscheck:
@@ -358,8 +360,69 @@ def _run_model(
                              fig / f"{name}-dihedral.png", title=f"{name}: dihedral angles", reference=PAPER_DIHEDRAL)
     res.check["quality_raw"] = raw_q.summary()
     res.check["quality_fine"] = fine_q.summary()
+    res.check["optimize"] = _optimize_finest(fine_mesh, cfg, say)
     study.fine_quality = study.raw_quality = None  # the meshes go; the numbers stay
     return study
+
+
+def _optimize_finest(mesh: Any, cfg: DemoSize, say: Callable[[str], None]) -> dict[str, Any]:
+    """``tp.optimize`` (the default, 15 / 150 degrees) on a model's finest mesh: quality before and after."""
+    from .optimization import optimize
+    from .quality import measure
+
+    row: dict[str, Any] = {"tets_before": mesh.n_tets}
+    if mesh.n_tets > cfg.optimize_max_tets:
+        row["skipped"] = f"above {cfg.optimize_max_tets:,} tets"
+        return row
+    before = measure(mesh).summary()
+    t0 = time.perf_counter()
+    opt = optimize(mesh)
+    row["seconds"] = time.perf_counter() - t0
+    after = measure(opt).summary()
+    step = opt.info["optimize"][-1]
+    row.update(
+        tets_after=opt.n_tets,
+        dihedral_before=[before["min_dihedral"], before["max_dihedral"]],
+        dihedral_after=[after["min_dihedral"], after["max_dihedral"]],
+        outside_before=step.get("outside_before"),
+        outside_after=step.get("left"),
+        forced=step.get("forced"),
+        all_corners_on_boundary=step.get("left_all_corners_on_boundary"),
+        same_triangles=opt.info["boundary"]["same_triangles"],
+    )
+    say(f"  optimize: {row['dihedral_before'][0]:.2f}/{row['dihedral_before'][1]:.2f} -> "
+        f"{row['dihedral_after'][0]:.2f}/{row['dihedral_after'][1]:.2f} degrees in {row['seconds']:.2f} s")
+    return row
+
+
+def _optimize_section(doc: Any, results: list[ModelResult]) -> None:
+    rows = []
+    total = 0.0
+    for r in results:
+        o = r.check.get("optimize") if r.error is None else None
+        if not o:
+            continue
+        if "skipped" in o:
+            rows.append([r.name, f"{o['tets_before']:,}", "–", "–", "–", "–", f"not run ({o['skipped']})"])
+            continue
+        total += o["seconds"]
+        b, a = o["dihedral_before"], o["dihedral_after"]
+        note = "same boundary triangles" if o["same_triangles"] else "same boundary surface"
+        if o["outside_after"]:
+            note += (f"; of those left, {o['all_corners_on_boundary']:,} have all four corners on the boundary, "
+                     f"{o['forced']:,} lie in a boundary wedge below 15°")
+        rows.append([r.name, f"{o['tets_before']:,} → {o['tets_after']:,}", f"{b[0]:.2f} / {b[1]:.2f}",
+                     f"{a[0]:.2f} / {a[1]:.2f}", f"{o['outside_before']:,} → {o['outside_after']:,}",
+                     f"{o['seconds']:.2f}", note])
+    if not rows:
+        return
+    doc.heading("Optimization of the finest meshes")
+    doc.paragraph(
+        "`tp.optimize(mesh)` (flips, edge removal, vertex insertion and smoothing toward 15° / 150°, the "
+        "boundary and interface triangles kept as they are) on each model's finest mesh; "
+        f"{total:.1f} s in all on this machine."
+    )
+    doc.table(["model", "tets", "min / max dihedral before", "after", "tets outside 15°–150°", "seconds", "note"], rows)
 
 
 def _calibrated_bounds(plc: Any, levels: int, target: int, backend: str, timeout: float) -> list[float]:
