@@ -477,6 +477,10 @@ def test_a_failed_target_is_tried_again_only_when_its_neighbourhood_changed():
     tg = np.array([0, 1])
     assert not memo.unchanged(tg, m.tets, m.tets, m.n_points).any()  # nothing failed yet
     memo.fail(m.tets[tg])
+    if _optstuck.PATIENCE > 1:  # tried again while it failed fewer than PATIENCE times
+        assert not memo.unchanged(tg, m.tets, m.tets, m.n_points).any()
+        for _ in range(_optstuck.PATIENCE - 1):
+            memo.fail(m.tets[tg])
     assert memo.unchanged(tg, m.tets, m.tets, m.n_points).all()
     # a vertex of a tet sharing a vertex with target 0 (not with target 1) changes
     star0 = np.flatnonzero(np.isin(m.tets, m.tets[0]).any(axis=1))

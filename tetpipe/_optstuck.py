@@ -4,7 +4,8 @@ Two things keep ``improve`` from spending minutes on tets it cannot mend:
 
 - :class:`InsertMemo` remembers the insertion targets that failed (by their four
   vertex ids) and the last time each vertex changed (moved, or one of its tets
-  replaced).  A failed target is tried again only when a vertex of a tet sharing
+  replaced).  A target that failed :data:`PATIENCE` times (its tries differ by
+  their random trial points) is tried again only when a vertex of a tet sharing
   a vertex with it changed since: vertex insertion only looks at that
   neighbourhood (its face-neighbour cavities lie in it; a Bowyer-Watson cavity
   may reach further, which is the approximation made here), so with it unchanged
@@ -27,6 +28,10 @@ __all__ = ["InsertMemo", "forced", "edge_dihedrals"]
 _E = np.array([[0, 1, 2, 3], [0, 2, 1, 3], [0, 3, 1, 2], [1, 2, 0, 3], [1, 3, 0, 2], [2, 3, 0, 1]])
 
 
+#: failures of a target (its tries use different random trial points) before an unchanged neighbourhood skips it
+PATIENCE = 2
+
+
 class InsertMemo:
     """Failed insertion targets and per-vertex change stamps, in the point ids of one :func:`_rounds` call.
 
@@ -39,7 +44,7 @@ class InsertMemo:
     def __init__(self, n: int) -> None:
         self.stamp = np.zeros(n, np.int64)  # when each vertex last changed
         self.clock = 1
-        self.failed: dict[bytes, int] = {}  # sorted vertex ids of a target -> clock when it failed
+        self.failed: dict[bytes, tuple[int, int]] = {}  # sorted vertex ids of a target -> (clock, failures)
         self.skipped = 0
 
     def touch(self, verts: np.ndarray) -> None:
@@ -74,14 +79,14 @@ class InsertMemo:
         near = vmax[tets[targets]].max(axis=1)  # last change among the tets sharing a vertex with the target
         for i, (k, c) in enumerate(zip(self._keys(g[targets]), near.tolist())):
             f = self.failed.get(k)
-            out[i] = f is not None and c <= f
+            out[i] = f is not None and f[1] >= PATIENCE and c <= f[0]
         self.skipped += int(out.sum())
         return out
 
     def fail(self, tets_global: np.ndarray) -> None:
         """These targets (rows of global vertex ids) were tried and nothing was inserted."""
         for k in self._keys(tets_global):
-            self.failed[k] = self.clock
+            self.failed[k] = (self.clock, self.failed.get(k, (0, 0))[1] + 1)
 
 
 def edge_dihedrals(p: np.ndarray) -> np.ndarray:

@@ -469,8 +469,8 @@ def improve(
     Each round runs :func:`tetpipe._flips.improve_topology` (2-3 flips and edge
     removal until none improves, insertion of an interior point in each bad tet
     whose corners are all on the boundary, flips again) and then :func:`smooth`;
-    rounds stop when one leaves no fewer tets below `target` and no better a
-    worst one.  Insertion does not try a target again that failed while
+    rounds stop after :data:`ROUND_PATIENCE` in a row leave no fewer tets below
+    `target` and no better a worst one.  Insertion does not try a target again that failed while
     nothing next to it has changed since (:class:`tetpipe._optstuck.InsertMemo`),
     nor tets a boundary wedge forces below the minimum target.  The tets' quality is
     computed once and carried along (only changed tets are evaluated again), and
@@ -480,8 +480,8 @@ def improve(
     change too; each works on the tets within :data:`WIDEN_RINGS` vertex rings of
     the stuck ones that are not forced (then up to :data:`WIDEN` more on twice
     as many rings), and is kept only when fewer tets are left below `target`
-    and the worst is no worse; the first pass not kept ends the passes on that
-    many rings.  Every change raises
+    and the worst is no worse; :data:`WIDEN_PATIENCE` passes in a row not kept
+    end the passes on that many rings.  Every change raises
     the worst quality of the tets it replaces, never removes a face of
     ``mesh.faces`` or a face between two regions: the boundary triangles, their
     markers and the region volumes stay the same.
@@ -524,6 +524,7 @@ def improve(
     # tets forced by a boundary wedge (:func:`tetpipe._optstuck.forced`) are left out: when only they are
     # left, there is nothing to widen for
     for rings in (WIDEN_RINGS, 2 * WIDEN_RINGS):
+        rejected = 0
         for k in range(1, WIDEN + 1):
             free = _unforced_bad(arrs, q, lo)
             if not np.any(free):
@@ -532,9 +533,13 @@ def improve(
             raised = (lo + k, hi - 2 * k)
             sd = seed + 100 * k + 1000 * rings
             cand = _widened(arrs, q, free, target, raised, rings, rounds, sweeps, insert, search, sd, st)
-            if cand is None:  # a raised target that does not help: a higher one will not either, try more rings
+            if cand is None:
                 total["widen_rejected"] += 1
-                break
+                rejected += 1
+                if WIDEN_PATIENCE and rejected >= WIDEN_PATIENCE:  # raised targets that do not help: try more rings
+                    break
+                continue
+            rejected = 0
             arrs, q = cand
             for key in st:
                 total[key] += st[key]
@@ -555,6 +560,10 @@ def improve(
 
 #: passes of :func:`improve` with a raised target when tets are left below it
 WIDEN = 4
+#: raised-target passes not kept, in a row, that end the passes on that many rings (0: never)
+WIDEN_PATIENCE = 2
+#: rounds in a row that leave no fewer tets outside the target and no better a worst one: the rounds stop (0: never)
+ROUND_PATIENCE = 2
 #: a smoothing move longer than this fraction of the longest edge of the vertex's star counts as a change of
 #: the neighbourhood of the insertion targets next to it (:class:`tetpipe._optstuck.InsertMemo`)
 MOVED = 0.05
@@ -596,6 +605,7 @@ def _rounds(
     Points no tet uses any more are kept (dropped at the end of :func:`improve`).
     """
     memo = _optstuck.InsertMemo(len(arrs.points))
+    idle = 0  # rounds in a row without progress
     for r in range(int(rounds)):
         t0 = time.perf_counter()
         before = (int(np.count_nonzero(q < 1.0)), float(q.min()) if len(q) else 1.0)
@@ -629,7 +639,8 @@ def _rounds(
             break
         # no progress: no fewer tets outside `target` and no better a worst one
         after = (int(np.count_nonzero(q < 1.0)), float(q.min()) if len(q) else 1.0)
-        if after[0] >= before[0] and after[1] <= before[1] + _flips._EPS:
+        idle = idle + 1 if after[0] >= before[0] and after[1] <= before[1] + _flips._EPS else 0
+        if ROUND_PATIENCE and idle >= ROUND_PATIENCE:
             break
     return arrs, q
 
