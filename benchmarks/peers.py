@@ -497,6 +497,14 @@ def _order(r: dict[str, Any]) -> tuple[int, int, int]:
     return at(SIZES, r["size"]), at(MODELS, r["model"]), at(MESHERS, r["mesher"])
 
 
+def _optimizers() -> str:
+    """The optimizers side by side (``benchmarks/optimize_peers.py --write``), when that file exists."""
+    f = ROOT / "benchmarks" / "results" / "optimize-peers.md"
+    if not f.exists():
+        return ""
+    return "\n## Optimizers on the same mesh (issue 22)\n\n" + f.read_text()
+
+
 def _legend() -> str:
     """The module docstring's ``Rows`` section as a Markdown list."""
     body = (__doc__ or "").split("Rows\n----\n", 1)[-1].split("\nWrites ", 1)[0]
@@ -554,7 +562,7 @@ The three goals of issue 10, measured as repeated alternating pairs on a quiet m
 ## Rows not measured
 
 {coverage(rows)}
-"""
+{_optimizers()}"""
     (ROOT / "BENCHMARKS.md").write_text(text)
     RESULTS.write_text(json.dumps(rows, indent=1, default=str))
 
