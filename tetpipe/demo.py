@@ -94,9 +94,9 @@ class DemoSize:
 SIZES: dict[str, DemoSize] = {
     "full": DemoSize(6, 2_000_000, 200_000, True, (148, 3_251, 122_842, 400_000), 60_000, 300_000),
     "quick": DemoSize(3, 60_000, 20_000, False, (148, 3_251, 122_842), 250_000, 10**9, timeout=60.0,
-                      hausdorff_samples=5_000, crosscheck_max_tets=7_000, optimize_max_tets=300_000),
+                      hausdorff_samples=5_000, crosscheck_max_tets=7_000, optimize_max_tets=100_000),
     "tiny": DemoSize(2, 12_000, 4_000, False, (148, 3_251), 100_000, 10**9, (520, 400), timeout=20.0, hausdorff_samples=2_000,
-                    crosscheck_max_tets=7_000, crosscheck_backends=("tetgen", "tetgen-lib"), optimize_max_tets=150_000),
+                    crosscheck_max_tets=7_000, crosscheck_backends=("tetgen", "tetgen-lib"), optimize_max_tets=50_000),
 }
 
 
