@@ -459,6 +459,19 @@ def test_forced_is_the_wedge_sum_around_a_boundary_edge():
     # the same tet with an interior point over each face: no edge of it is on the boundary any more
     fz, w = _optstuck.forced(pts, tets, np.zeros(1, np.int32), np.zeros(4, bool), np.array([0]), 15.0)
     assert not fz[0] and w[0] == 360.0
+    # a kept boundary triangle with collinear corners: every tet on it is flat, forced whatever its wedges
+    flat = np.array([[0.0, 0, 0], [1, 0, 0], [0.5, 0, 0], [0.5, 0.3, 0.3]])
+    tets2 = np.array([[0, 1, 3, 2]])
+    fz, w = _optstuck.forced(flat, tets2, np.zeros(1, np.int32), np.zeros(4, bool), np.array([0]), 15.0)
+    assert not fz[0]  # no fixed edge, no faces given
+    fz, w = _optstuck.forced(
+        flat, tets2, np.zeros(1, np.int32), np.zeros(4, bool), np.array([0]), 15.0, np.array([[0, 2, 1]])
+    )
+    assert fz[0] and w[0] == 0.0
+    fz, _ = _optstuck.forced(
+        pts, tets, np.zeros(1, np.int32), np.zeros(4, bool), np.array([0]), 15.0, np.array([[0, 1, 2]])
+    )
+    assert not fz[0]  # a proper triangle is not flat
     # an interior edge (both ends fixed) is surrounded by 360 degrees: never forced
     m = raw("two")
     fixed = np.zeros(m.n_points, bool)

@@ -511,7 +511,7 @@ def improve_topology_q(
         tg = np.flatnonzero(L.q < 1.0)
         tg = tg[np.lexsort((L.q[tg], ~fixed[L.tets[tg]].all(axis=1)))]
         if memo is not None and len(tg):
-            fz, _ = _optstuck.forced(lpts, L.tets, L.reg, fixed, tg, target[0])
+            fz, _ = _optstuck.forced(lpts, L.tets, L.reg, fixed, tg, target[0], lf)
             stats["forced"] = int(fz.sum())
             tg = tg[~fz & ~memo.unchanged(tg, L.tets, glob_of(L.tets), len(lpts))]
         t0 = time.perf_counter()

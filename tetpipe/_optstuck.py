@@ -14,13 +14,16 @@ Two things keep ``improve`` from spending minutes on tets it cannot mend:
   at an edge on the boundary (or on a region interface) where the region's tets
   around it fill a wedge narrower than the minimum dihedral target, every tet
   holding that edge has its dihedral angle there at most the wedge's, and the
-  edge stays (the boundary triangles are kept).  Such tets are no insertion
+  edge stays (the boundary triangles are kept); and tets on a kept boundary
+  triangle whose corners are collinear are flat whatever else moves.  Such tets are no insertion
   targets, and ``improve`` stops when only they are left.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from .mesh import TET_FACES
 
 __all__ = ["InsertMemo", "forced", "edge_dihedrals"]
 
@@ -110,8 +113,13 @@ def forced(
     fixed: np.ndarray,
     cand: np.ndarray,
     lo: float,
+    faces: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Which of the tets `cand` have an edge in a boundary wedge narrower than `lo` degrees.
+    """Which of the tets `cand` have an edge in a boundary wedge narrower than `lo` degrees, or a flat boundary face.
+
+    A tet with a face among `faces` (the kept boundary and interface triangles)
+    whose three corners are collinear (area below 1e-12 of its longest edge
+    squared) is flat whatever its fourth corner: wedge 0.
 
     An edge whose ends are both `fixed` (on the boundary or an interface) is
     summed over: the dihedral angles at it of the tets of one region holding it
@@ -135,8 +143,18 @@ def forced(
     ct = tets[cand]
     ea, eb = ct[:, _E[:, 0]], ct[:, _E[:, 1]]
     both = fixed[ea] & fixed[eb]  # (c, 6)
-    if not both.any():
-        return np.zeros(len(cand), bool), wedge
+    if both.any():
+        wedge = _wedges(points, tets, regions, ct, regions[cand], both)
+    if faces is not None and len(faces):
+        wedge[_on_flat_face(points, ct, faces)] = 0.0
+    return wedge < lo * (1.0 - 1e-9), wedge
+
+
+def _wedges(
+    points: np.ndarray, tets: np.ndarray, regions: np.ndarray, ct: np.ndarray, cregions: np.ndarray, both: np.ndarray
+) -> np.ndarray:
+    """(c,) narrowest region wedge at the edges `both` (c, 6) of the tets `ct` (360 where none)."""
+    ea, eb = ct[:, _E[:, 0]], ct[:, _E[:, 1]]
     # the tets that may hold those edges: the ones sharing a vertex with a candidate
     vb = np.zeros(len(points), bool)
     vb[ct[both.any(axis=1)].reshape(-1)] = True
@@ -151,9 +169,23 @@ def forced(
     uk, inv = np.unique(key.reshape(-1), return_inverse=True)
     tot = np.bincount(inv.reshape(-1), weights=ang.reshape(-1), minlength=len(uk))
     ca, cb = np.minimum(ea, eb).astype(np.int64), np.maximum(ea, eb).astype(np.int64)
-    creg = np.searchsorted(rk, regions[cand].astype(np.int64))
+    creg = np.searchsorted(rk, cregions.astype(np.int64))
     ckey = (ca * n + cb) * len(rk) + creg[:, None]
     pos = np.clip(np.searchsorted(uk, ckey), 0, len(uk) - 1)
     w = np.where(both & (uk[pos] == ckey), tot[pos], 360.0)
-    wedge = w.min(axis=1)
-    return wedge < lo * (1.0 - 1e-9), wedge
+    return w.min(axis=1)
+
+
+def _on_flat_face(points: np.ndarray, ct: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(c,) bool: tets `ct` with a face that is a collinear triangle of `faces`."""
+    p = points[faces]
+    area = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    el = np.linalg.norm(p - p[:, [1, 2, 0]], axis=2).max(axis=1)
+    flat = np.sort(faces[area <= 1e-12 * el * el], axis=1).astype(np.int64)
+    if len(flat) == 0:
+        return np.zeros(len(ct), bool)
+    n = np.int64(len(points))
+    fk = np.unique((flat[:, 0] * n + flat[:, 1]) * n + flat[:, 2])
+    tf = np.sort(ct[:, TET_FACES], axis=2).astype(np.int64)
+    tk = (tf[..., 0] * n + tf[..., 1]) * n + tf[..., 2]
+    return np.isin(tk, fk).any(axis=1)

@@ -664,7 +664,7 @@ def _fixed_points(arrs: _Arrays) -> np.ndarray:
 def _unforced_bad(arrs: _Arrays, q: np.ndarray, lo: float) -> np.ndarray:
     """(m,) bool: tets below target (``q < 1``) that no boundary wedge forces there."""
     bad = np.flatnonzero(q < 1.0)
-    fz, _ = _optstuck.forced(arrs.points, arrs.tets, arrs.regions, _fixed_points(arrs), bad, lo)
+    fz, _ = _optstuck.forced(arrs.points, arrs.tets, arrs.regions, _fixed_points(arrs), bad, lo, arrs.faces)
     out = np.zeros(len(q), bool)
     out[bad[~fz]] = True
     return out
@@ -673,7 +673,7 @@ def _unforced_bad(arrs: _Arrays, q: np.ndarray, lo: float) -> np.ndarray:
 def _left(arrs: _Arrays, q: np.ndarray, lo: float) -> dict[str, Any]:
     """What :func:`improve` reports of the tets left below target: how many, how many forced, their worst angles."""
     bad = np.flatnonzero(q < 1.0)
-    fz, wedge = _optstuck.forced(arrs.points, arrs.tets, arrs.regions, _fixed_points(arrs), bad, lo)
+    fz, wedge = _optstuck.forced(arrs.points, arrs.tets, arrs.regions, _fixed_points(arrs), bad, lo, arrs.faces)
     ang = _optstuck.edge_dihedrals(arrs.points[arrs.tets[bad]])
     corners = _fixed_points(arrs)[arrs.tets[bad]].all(axis=1)
 
