@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._kernels.polygons import plane_basis, point_in_polygon, polygon_normals, signed_area_2d
+from ._kernels.polygons import ear_clip, plane_basis, point_in_polygon, polygon_normals, signed_area_2d
 from ._typing import FloatArray, IntArray
 from .poly import PLC
 
@@ -42,7 +42,18 @@ def _triangulate_2d(loops: list[FloatArray]) -> np.ndarray:
     return np.asarray(manifold3d.triangulate([np.ascontiguousarray(lp) for lp in loops]), dtype=np.int64).reshape(-1, 3)
 
 
-def _triangulate_facet(plc: PLC, f: int, normals: FloatArray) -> tuple[list[np.ndarray], list[int]]:
+def _has_flat(xy: FloatArray, t: IntArray, tol: float) -> bool:
+    """True when a triangle of `t` (rows into the 2-D loop `xy`) has area <= tol x its longest edge squared."""
+    p = xy[t]
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    area2 = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    l2 = np.max([np.sum((p[:, i] - p[:, (i + 1) % 3]) ** 2, axis=1) for i in range(3)], axis=0)
+    return bool(np.any(area2 <= tol * l2))
+
+
+def _triangulate_facet(
+    plc: PLC, f: int, normals: FloatArray, straight_tol: float = 1e-9
+) -> tuple[list[np.ndarray], list[int]]:
     """Triangles (global ids) and their polygon ids for one multi-polygon or non-convex facet."""
     p0, p1 = int(plc.facet_offsets[f]), int(plc.facet_offsets[f + 1])
     polys = [p for p in range(p0, p1) if plc.polygon_offsets[p + 1] - plc.polygon_offsets[p] >= 3]
@@ -108,6 +119,13 @@ def _triangulate_facet(plc: PLC, f: int, normals: FloatArray) -> tuple[list[np.n
         t = _triangulate_2d(loops)
         if len(t) == 0:
             continue
+        if len(loops) == 1 and _has_flat(loops[0], t, straight_tol):
+            # manifold3d may cut a near-flat triangle off a polygon with a near-straight vertex (two
+            # near-coplanar triangles merged into one facet: TetGen 1.6 then reports an intersection);
+            # ear clipping never makes a straight vertex an ear tip
+            t2 = ear_clip(loops[0], rel_tol=straight_tol, fallback=_triangulate_2d)
+            if len(t2) == len(t) and not _has_flat(loops[0], t2, straight_tol):
+                t = t2
         # every triangle of the facet is wound like its largest polygon (normal `n`)
         g = np.concatenate(gids)[t]
         tris.append(g)
@@ -172,7 +190,7 @@ def triangulate_plc(
         out_p.append(np.repeat(ids[ok], k - 2))
         slow_facets.append(poly_facet[ids[~ok]])
     for f in np.unique(np.concatenate(slow_facets)).tolist():
-        t, tp_ = _triangulate_facet(plc, f, normals)
+        t, tp_ = _triangulate_facet(plc, f, normals, straight_tol)
         if t:
             out_t.append(np.concatenate(t))
             out_p.append(np.asarray(tp_, dtype=np.int64))
