@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .._typing import FloatArray
+from .._typing import FloatArray, IntArray
 from .arrays import cross
 from .shells import winding_number
 
@@ -306,3 +306,16 @@ def inside(q: FloatArray, tri: FloatArray) -> np.ndarray:
             hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (w > 0)
             votes[s : s + chunk] += hit.sum(axis=1) % 2
     return votes >= 2
+
+
+def hausdorff(points_a: FloatArray, faces_a: IntArray, points_b: FloatArray, faces_b: IntArray) -> tuple[float, float]:
+    """One-sided vertex Hausdorff distances: (max over A's vertices of the distance to surface B, and B -> A).
+
+    Exact point-triangle distances through :class:`TriangleLocator`; the
+    vertices of each surface are its samples (as ``mesh.info`` and repair report them).
+    """
+    fa, fb = np.asarray(faces_a, np.int64), np.asarray(faces_b, np.int64)
+    va, vb = np.asarray(points_a, np.float64)[np.unique(fa)], np.asarray(points_b, np.float64)[np.unique(fb)]
+    d_ab = float(TriangleLocator(points_b, fb).query(va)[0].max())
+    d_ba = float(TriangleLocator(points_a, fa).query(vb)[0].max())
+    return d_ab, d_ba

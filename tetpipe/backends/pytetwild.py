@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from .. import poly
-from .._kernels.locate import TriangleLocator
+from .._kernels.locate import TriangleLocator, hausdorff
 from .._kernels.shells import surface_shells, winding_signatures
 from ..errors import BackendError, BackendUnavailable, OptionError
 from ..mesh import TET_FACES, TetMesh, boundary_faces
@@ -219,7 +219,11 @@ def tetrahedralize(
         ``info``: backend, version, the fTetWild options, ``edge_length``,
         ``envelope`` (absolute), ``seconds_backend`` (fTetWild alone),
         ``seconds_isolation``, ``seconds_classify``, ``n_components``,
-        ``n_shells``, ``n_tets_background``.
+        ``n_shells``, ``n_tets_background``; the achieved boundary distance
+        ``hausdorff_in_to_out`` (largest distance from an input vertex to the
+        mesh's boundary and interface faces), ``hausdorff_out_to_in`` (mesh face
+        vertices to the input), ``hausdorff`` (the larger) and
+        ``hausdorff_relative`` (over the bounding-box diagonal).
     """
     if unknown:
         raise OptionError(f"unknown option(s) for the pytetwild backend: {', '.join(sorted(unknown))}")
@@ -308,6 +312,14 @@ def tetrahedralize(
         seconds_triangulate=t_tri,
         seconds_classify=time.perf_counter() - t1,
         **cinfo,
+    )
+    # the envelope moves the boundary: how far, both ways (input vertices -> mesh surface, mesh -> input)
+    d_in, d_out = hausdorff(plc.points, tris, mesh.points, mesh.faces)
+    mesh.info.update(
+        hausdorff_in_to_out=d_in,
+        hausdorff_out_to_in=d_out,
+        hausdorff=max(d_in, d_out),
+        hausdorff_relative=max(d_in, d_out) / diag,
     )
     if size_note:
         mesh.info["note"] = size_note
