@@ -76,8 +76,12 @@ def _models() -> dict[str, Any]:
     return geometry.MODELS
 
 
-def load_source(source: str, *, allow_mesh: bool = False) -> tuple[str, Any]:
-    """(name, PLC or TetMesh) from a model name or a file (.poly/.smesh, .stl/.obj/.ply/.off, mesh files)."""
+def load_source(source: str, *, allow_mesh: bool = False, repair: bool = False, out: Any = None) -> tuple[str, Any]:
+    """(name, PLC or TetMesh) from a model name or a file (.poly/.smesh, .stl/.obj/.ply/.off, mesh files).
+
+    `repair` makes a surface file a closed manifold first (``from_surface(..., repair=True)``);
+    its report goes to ``out.result`` when `out` is given.
+    """
     from . import poly
 
     models = _models()
@@ -99,8 +103,12 @@ def load_source(source: str, *, allow_mesh: bool = False) -> tuple[str, Any]:
     if suffix in SURFACE_SUFFIXES:
         from .geometry import Assembly, from_surface
 
-        part = from_surface(path)
-        return path.stem, Assembly([part], name=path.stem).to_plc()
+        part = from_surface(path, repair=repair)
+        asm = part if isinstance(part, Assembly) else Assembly([part], name=path.stem)
+        report = asm.parts[0].info.get("repair")
+        if report is not None and out is not None:
+            out.result(f"{path.stem}: {report}")
+        return path.stem, asm.to_plc()
     if suffix in MESH_SUFFIXES:
         if not allow_mesh:
             raise UsageError(
@@ -204,7 +212,7 @@ def cmd_mesh(args: argparse.Namespace, out: _Out) -> int:
     from . import poly, quality
     from .backends import tetrahedralize
 
-    name, plc = load_source(args.source)
+    name, plc = load_source(args.source, repair=args.repair, out=out)
     if args.poly:
         poly.write_poly(plc, args.poly)
         out.note(f"wrote {args.poly}")
@@ -246,7 +254,7 @@ def cmd_check(args: argparse.Namespace, out: _Out) -> int:
     """``tetpipe check``: check a model, PLC or mesh against the recommendations."""
     from . import quality, recommendations
 
-    name, obj = load_source(args.source, allow_mesh=True)
+    name, obj = load_source(args.source, allow_mesh=True, repair=args.repair, out=out)
     from .mesh import TetMesh
 
     if isinstance(obj, TetMesh):
@@ -373,6 +381,10 @@ def _positive(kind: type) -> Any:
     return conv
 
 
+REPAIR_HELP = ("surface files: close an open, holed, multi-body or self-intersecting surface first (holes filled, "
+               "fTetWild's winding-number filter where needed) and print what changed")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser of the ``tetpipe`` command."""
     from . import __version__
@@ -418,6 +430,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--poly", metavar="OUT.poly", help="also write the PLC that was meshed")
     s.add_argument("--optimize", action="store_true",
                    help="improve the dihedral angles afterwards (tp.optimize: flips, insertion, smoothing; same boundary)")
+    s.add_argument("--repair", action="store_true", help=REPAIR_HELP)
     s.set_defaults(func=cmd_mesh)
 
     s = sub.add_parser("check", parents=[common], help="check a PLC against the paper's recommendations",
@@ -426,6 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("source", metavar="FILE|MODEL")
     s.add_argument("--min-angle", type=float, default=30.0, help="smallest facet-polygon angle recommended (degrees), default 30")
     s.add_argument("--max-angle", type=float, default=160.0, help="largest facet-polygon angle recommended (degrees), default 160")
+    s.add_argument("--repair", action="store_true", help=REPAIR_HELP)
     s.set_defaults(func=cmd_check)
 
     s = sub.add_parser("study", parents=[common], help="successive refinement study (the paper's Figs. 23-28)",

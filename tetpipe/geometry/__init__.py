@@ -27,6 +27,18 @@ from __future__ import annotations
 
 from .model import REL_TOL, Air, Assembly, Part
 from .models import MODELS, register_model
+from .repair import RepairReport, repair_surface
 from .surface import check_surface, from_surface
 
-__all__ = ["Part", "Assembly", "Air", "MODELS", "from_surface", "check_surface", "register_model", "REL_TOL"]
+__all__ = [
+    "Part",
+    "Assembly",
+    "Air",
+    "MODELS",
+    "from_surface",
+    "check_surface",
+    "repair_surface",
+    "RepairReport",
+    "register_model",
+    "REL_TOL",
+]

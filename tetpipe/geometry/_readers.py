@@ -470,7 +470,8 @@ def check_closed(surface: Surface, label: str) -> None:
     lines = [_ADVICE[k].format(n=n, w=w) for k, n, w in found]
     raise OpenSurfaceError(
         f"{label}: " + "; ".join(lines) + ". Vertices were merged by exact position; close the surface "
-        "(fill its holes, remove extra sheets) in a mesh editor, or pass repair=True when it is available"
+        "(fill its holes, remove extra sheets) in a mesh editor, or pass repair=True to from_surface "
+        "(tetpipe mesh|check --repair)"
     )
 
 
@@ -488,7 +489,8 @@ def check_intersections(surface: Surface, label: str) -> None:
     raise IntersectionError(
         f"{label}: the surface intersects itself: {len(hits)} triangle pairs meet away from shared edges and "
         f"vertices (exact test), e.g. {where}. Separate or unite the touching parts in a mesh editor, mesh it "
-        "with backend='pytetwild' (meshes the union), or pass repair=True when it is available",
+        "with backend='pytetwild' (meshes the union), or pass repair=True to from_surface "
+        "(tetpipe mesh|check --repair)",
         facets=np.unique(hits),
     )
 
