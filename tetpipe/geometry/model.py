@@ -23,6 +23,28 @@ REL_TOL = 1e-9
 
 
 # ---------------------------------------------------------------------------- parts
+def _face_markers(part: Part, n: int) -> IntArray:
+    """(n,) int32 marker per triangle of ``part.surface()``: its ``info["face_markers"]`` by manifold3d face id.
+
+    ``info["face_markers"]`` (one per triangle of the mesh the solid was built from, with
+    ``face_id = arange``) and ``info["face_marker_mesh"]`` (that mesh's original id) travel
+    through manifold3d's booleans as face ids; triangles of another mesh get ``part.marker``.
+    """
+    fm = part.info.get("face_markers")
+    out = np.full(n, part.marker, np.int32)
+    if fm is None:
+        return out
+    m = part.solid.to_mesh64()
+    fid = np.asarray(m.face_id, np.int64)
+    runs = np.asarray(m.run_index, np.int64) // 3
+    orig = np.repeat(np.asarray(m.run_original_id, np.int64), np.diff(runs))
+    if len(fid) != n or len(orig) != n:
+        return out
+    mine = (orig == int(part.info.get("face_marker_mesh", -1))) & (fid >= 0) & (fid < len(fm))
+    out[mine] = np.asarray(fm, np.int32)[fid[mine]]
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class Part:
     """A named closed solid.
@@ -42,6 +64,9 @@ class Part:
     hole : bool
         If True the part is a volume hole: its inside is not meshed, only its
         surface is kept (with `marker`), e.g. the capacitor plates.
+    info : dict
+        Where it came from, e.g. ``info["repair"]``, the
+        :class:`~tetpipe.geometry.repair.RepairReport` of ``from_surface(..., repair=True)``.
     """
 
     name: str
@@ -50,6 +75,7 @@ class Part:
     region_attribute: int = 1
     max_volume: float | None = None
     hole: bool = False
+    info: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.solid, Manifold):
@@ -84,7 +110,9 @@ class Part:
 
     def replace(self, **changes: Any) -> Part:
         """A copy with some fields changed."""
-        fields = {k: getattr(self, k) for k in ("name", "solid", "marker", "region_attribute", "max_volume", "hole")}
+        fields = {
+            k: getattr(self, k) for k in ("name", "solid", "marker", "region_attribute", "max_volume", "hole", "info")
+        }
         fields.update(changes)
         return Part(**fields)
 
@@ -325,29 +353,38 @@ class Assembly:
         pts = np.concatenate([s[0] for s in surfs])
         tris = np.concatenate([s[1] + o for s, o in zip(surfs, offs[:-1])])
         tri_part = np.concatenate([np.full(len(s[1]), i, np.int64) for i, s in enumerate(surfs)])
+        # per-triangle markers (a surface file's groups) where a part carries them, else the part's
+        tri_marker = np.concatenate([_face_markers(p, len(s[1])) for p, s in zip(self.parts, surfs)])
         upts, vmap = _pb.merge_vertices(pts, tol)
         tris = vmap[tris]
         nondeg = (tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 2] != tris[:, 0])
-        tris, tri_part = tris[nondeg], tri_part[nondeg]
+        tris, tri_part, tri_marker = tris[nondeg], tri_part[nondeg], tri_marker[nondeg]
 
-        group, normals, origins = _pb.coplanar_groups(upts, tris, tri_part, 1e-3 * tol)
+        # coplanar triangles merge within one part and one marker
+        _, tri_key = np.unique(np.c_[tri_part, tri_marker], axis=0, return_inverse=True)
+        group, normals, origins = _pb.coplanar_groups(upts, tris, tri_key.reshape(-1), 1e-3 * tol)
         ng = len(normals)
         group_part = np.zeros(ng, np.int64)
         group_part[group] = tri_part
+        group_marker = np.zeros(ng, np.int32)
+        group_marker[group] = tri_marker
         loops = _pb.group_loops(upts, tris, group, normals)
 
         names = [p.name for p in self.parts]
         newv = _pb._NewVertices(len(upts), tol)
         facets: list[_pb.Facet] = []
         facet_normal: list[FloatArray] = []
+        facet_group: list[int] = []  # the coplanar group of a single-part facet, -1 for overlaid ones
         in_bucket = np.zeros(ng, bool)
         for members in _pb.plane_buckets(upts, loops, normals, origins, group_part, diag, 10 * tol):
             in_bucket[members] = True
             got = _pb.overlay_bucket(upts, members, loops, normals, origins, group_part, names, tol, diag, newv)
             facets.extend(got)
+            facet_group.extend([-1] * len(got))
             facet_normal.extend([normals[members[0]]] * len(got))
         for g in np.flatnonzero(~in_bucket):
             facets.append(_pb.Facet(loops[g], [], (int(group_part[g]),)))
+            facet_group.append(int(g))
             facet_normal.append(normals[g])
         allpts = np.concatenate([upts, np.array(newv.pts).reshape(-1, 3)])
         for f, nrm in zip(facets, facet_normal):
@@ -375,23 +412,26 @@ class Assembly:
         )
         if any(t is not None for t in tris_of):
             new_facets: list[_pb.Facet] = []
+            new_group: list[int] = []
             new_loops: list[IntArray] = []
             for i, (f, t) in enumerate(zip(facets, tris_of)):
                 if t is None:
                     new_facets.append(f)
+                    new_group.append(facet_group[i])
                     new_loops.extend(flat_loops[fo[i] : fo[i + 1]])
                 else:  # the triangles cover the facet: its hole points are not needed
                     new_facets.extend(_pb.Facet([lp], [], f.owners) for lp in t)
+                    new_group.extend([facet_group[i]] * len(t))
                     new_loops.extend(t)
-            facets, flat_loops = new_facets, new_loops + flat_loops[fo[-1] :]
+            facets, flat_loops, facet_group = new_facets, new_loops + flat_loops[fo[-1] :], new_group
 
         part_marker = np.array([p.marker for p in self.parts], np.int32)
         markers = np.array(
             [
-                part_marker[f.owners[0]]
+                (group_marker[g] if g >= 0 else part_marker[f.owners[0]])
                 if len(f.owners) == 1
                 else self.interface_marker(names[f.owners[0]], names[f.owners[1]])
-                for f in facets
+                for f, g in zip(facets, facet_group)
             ]
             + [self.air.marker if self.air is not None else 0] * len(air_loops),
             np.int32,

@@ -15,6 +15,8 @@ from .model import Assembly, Part
 
 __all__ = ["from_surface", "check_surface"]
 
+_REPAIR_ADVICE = "pass repair=True to from_surface (tetpipe mesh|check --repair) to close it"
+
 
 # ---------------------------------------------------------------------------- surface import
 def from_surface(
@@ -25,6 +27,7 @@ def from_surface(
     region_attribute: int = 1,
     max_volume: float | None = None,
     hole: bool = False,
+    repair: bool = False,
 ) -> Part:
     """A Part from a closed triangle surface: a file (STL, OBJ, PLY, OFF) or ``(points, faces)``.
 
@@ -39,6 +42,19 @@ def from_surface(
         another is a hole when oriented inwards, a region of its own otherwise).
     name : str, optional
         Default: the file stem, or ``"surface"``.
+    marker : int
+        Facet marker of the surface.  A file with several groups (OBJ ``o``/``g``,
+        ascii STL ``solid`` names) gives group ``k`` (in file order) the marker
+        ``marker + k``: kept per triangle in ``part.info["face_markers"]``, named in
+        ``part.info["groups"]``, and written into the PLC's facets by
+        :meth:`Assembly.to_plc` (coplanar triangles merge only within a group).
+    repair : bool
+        Make an open, holed, multi-body or self-intersecting surface a closed
+        manifold first (:func:`tetpipe.geometry.repair.repair_surface`: holes
+        filled, fTetWild's winding-number filter where that is not enough); what
+        changed is in ``part.info["repair"]`` (a
+        :class:`~tetpipe.geometry.repair.RepairReport`, on every part of an
+        Assembly).  Every input vertex stays within 1 % of the diagonal.
 
     Raises
     ------
@@ -48,16 +64,23 @@ def from_surface(
         direction (inconsistent orientation), an inward orientation, or a
         degenerate face.
     """
+    info: dict = {}
     if isinstance(source, (str, Path)):
         path = Path(source)
         surf = _readers.read_surface(path)
         label = name or path.stem
-        _readers.check_closed(surf, label)
-        _readers.check_intersections(surf, label)
-        bodies = _readers.split_bodies(surf)
-        if len(bodies) > 1:  # several closed bodies: an Assembly (nested ones: holes or regions)
-            return assembly_of_bodies(bodies, label, marker, region_attribute, max_volume)  # type: ignore[return-value]
-        points, faces = surf.points, surf.faces
+        if repair:
+            points, faces = surf.points, surf.faces
+        else:
+            _readers.check_closed(surf, label)
+            _readers.check_intersections(surf, label)
+            bodies = _readers.split_bodies(surf)
+            if len(bodies) > 1:  # several closed bodies: an Assembly (nested ones: holes or regions)
+                return assembly_of_bodies(bodies, label, marker, region_attribute, max_volume)  # type: ignore[return-value]
+            points, faces = surf.points, surf.faces
+            if len(surf.group_names) > 1:  # OBJ o/g groups, STL solids: one marker each, marker + group index
+                info["face_markers"] = (int(marker) + surf.groups).astype(np.int32)
+                info["groups"] = {n: int(marker) + k for k, n in enumerate(surf.group_names)}
     else:
         try:
             points_in, faces_in = source
@@ -66,16 +89,31 @@ def from_surface(
         points = np.asarray(points_in, np.float64)
         faces = np.asarray(faces_in, np.int64)
         label = name or "surface"
+    if repair:
+        from .repair import repair_surface, split_surface
+
+        points, faces, report = repair_surface(points, faces, label=label)
+        info["repair"] = report
+        bodies = split_surface(points, faces)
+        if len(bodies) > 1:
+            asm = assembly_of_bodies(bodies, label, marker, region_attribute, max_volume)
+            for p in asm.parts:
+                p.info["repair"] = report
+            return asm  # type: ignore[return-value]
     check_surface(points, faces, label)
     # fresh, writable, contiguous copies: manifold3d refuses read-only buffers
     mesh = Mesh64(
-        vert_properties=np.array(points, np.float64, order="C"), tri_verts=np.array(faces, np.uint64, order="C")
+        vert_properties=np.array(points, np.float64, order="C"),
+        tri_verts=np.array(faces, np.uint64, order="C"),
+        face_id=np.arange(len(faces), dtype=np.uint64),
     )
     solid = Manifold(mesh)
     st = solid.status()
     if st != Error.NoError:
         raise GeometryError(f"{label}: manifold3d rejects the surface ({st.name})")
-    return Part(label, solid, marker, region_attribute, max_volume, hole)
+    if "face_markers" in info:  # the face ids name the file's triangles through every boolean
+        info["face_marker_mesh"] = int(np.asarray(solid.to_mesh64().run_original_id)[0])
+    return Part(label, solid, marker, region_attribute, max_volume, hole, info)
 
 
 def check_surface(points: FloatArray, faces: IntArray, label: str = "surface") -> None:
@@ -114,13 +152,13 @@ def check_surface(points: FloatArray, faces: IntArray, label: str = "surface") -
         f = fid[np.flatnonzero(cnt[inv] == 1)[0]]
         raise GeometryError(
             f"{label}: the surface is not closed: {len(e)} boundary edges "
-            f"(first: edge ({e[0, 0]}, {e[0, 1]}) of face {f})"
+            f"(first: edge ({e[0, 0]}, {e[0, 1]}) of face {f}); {_REPAIR_ADVICE}"
         )
     if np.any(cnt > 2):
         e = uk[np.flatnonzero(cnt > 2)]
         raise GeometryError(
             f"{label}: the surface is not manifold: {len(e)} edges shared by more than two faces "
-            f"(first: edge ({e[0, 0]}, {e[0, 1]}))"
+            f"(first: edge ({e[0, 0]}, {e[0, 1]})); {_REPAIR_ADVICE}"
         )
     dk = np.stack([u, v], 1)
     ud, dinv, dcnt = np.unique(dk, axis=0, return_inverse=True, return_counts=True)
@@ -130,7 +168,7 @@ def check_surface(points: FloatArray, faces: IntArray, label: str = "surface") -
         e = ud[dinv.reshape(-1)[bad[0]]]
         raise GeometryError(
             f"{label}: inconsistent orientation: faces {fa} and {fb} traverse edge ({e[0]}, {e[1]}) "
-            "in the same direction"
+            f"in the same direction; {_REPAIR_ADVICE}"
         )
     p = points[faces]
     vol = float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
