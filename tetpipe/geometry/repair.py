@@ -42,6 +42,7 @@ from .._kernels.predicates import self_intersections
 from .._kernels.shells import winding_number
 from .._typing import FloatArray, IntArray
 from ..errors import GeometryError
+from . import _readers  # the one defect predicate (open, non-manifold, orientation)
 
 __all__ = [
     "RepairReport",
@@ -153,19 +154,8 @@ class RepairReport:
 
 # ---------------------------------------------------------------------------- measures
 def _defects(points: FloatArray, faces: IntArray) -> list[tuple[str, int]]:
-    u = faces.reshape(-1)
-    v = faces[:, [1, 2, 0]].reshape(-1)
-    key = np.stack([np.minimum(u, v), np.maximum(u, v)], 1)
-    _, cnt = np.unique(key, axis=0, return_counts=True)
-    out = []
-    if np.any(cnt == 1):
-        out.append(("open", int(np.sum(cnt == 1))))
-    if np.any(cnt > 2):
-        out.append(("non-manifold", int(np.sum(cnt > 2))))
-    _, dc = np.unique(np.stack([u, v], 1), axis=0, return_counts=True)
-    if np.any(dc > 1):
-        out.append(("orientation", int(np.sum(dc > 1))))
-    return out
+    """(kind, count) of what keeps the surface from being a closed oriented manifold (the readers' predicate)."""
+    return [(k, n) for k, n, _ in _readers.defects(points, faces)]
 
 
 def _signed_volume(points: FloatArray, faces: IntArray) -> float:
