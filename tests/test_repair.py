@@ -285,3 +285,15 @@ def test_obj_groups_become_facet_markers(tmp_path):
     asm = tp.Assembly((other, part), resolve="csg")
     mk = tp.tetrahedralize(asm.to_plc(), backend="tetgen").marker_areas()
     assert mk[6] == pytest.approx(2.0 - 0.25, rel=1e-12) and mk[5] == pytest.approx(4.0, rel=1e-12)
+
+
+def test_long_loops_are_fanned_around_their_centroid(monkeypatch):
+    from tetpipe.geometry import repair
+
+    monkeypatch.setattr(repair, "MAX_DP_LOOP", 6)
+    p0, f0 = _sphere(24)
+    p, f = _drop(p0, f0, p0[f0].mean(axis=1)[:, 2] > 0.9)
+    assert max(len(lp) for lp in boundary_loops(f)) > 6
+    q, g, rep = repair_surface(p, f)
+    assert rep.method == "fill" and len(np.unique(g)) == len(np.unique(f)) + 1  # one centroid
+    _assert_valid_and_near(p, f, q, g)

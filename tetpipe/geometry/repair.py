@@ -54,8 +54,8 @@ __all__ = [
     "split_surface",
 ]
 
-#: loops longer than this are filled by a fan around their centroid (the dynamic program is cubic)
-MAX_DP_LOOP = 300
+#: loops longer than this are filled by a fan around their centroid (the dynamic program is cubic in time)
+MAX_DP_LOOP = 200
 
 
 @dataclass
@@ -209,21 +209,19 @@ def _fill_loop(points: FloatArray, loop: IntArray) -> tuple[IntArray, FloatArray
         tri = np.stack([loop, np.roll(loop, -1), np.full(n, cid)], 1)
         return tri, c[None, :]
     P = points[loop]
-    # area of every triangle (i, k, j), i < k < j
-    i, k, j = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing="ij")
-    area = 0.5 * np.linalg.norm(np.cross(P[k] - P[i], P[j] - P[i]), axis=-1)
     d2 = np.sum((P[:, None] - P[None, :]) ** 2, axis=-1)
-    l2 = d2[i, k] + d2[k, j] + d2[j, i]
-    # area first (no folds on curved holes); among equal areas (a planar hole) compact triangles;
-    # flat triangles (collinear loop vertices) only when nothing else is left
-    area = area + 0.01 * l2 + np.where(area <= 1e-9 * np.maximum(l2, 1e-300), 1e6 * (l2 + 1.0), 0.0)
     cost = np.zeros((n, n))
     arg = np.zeros((n, n), np.int64)
     for span in range(2, n):
         for a in range(0, n - span):
             c = a + span
             ks = np.arange(a + 1, c)
-            tot = cost[a, ks] + cost[ks, c] + area[a, ks, c]
+            # triangle (a, k, c): area first (no folds on curved holes); among equal areas (a planar
+            # hole) compact triangles; flat ones (collinear loop vertices) only when nothing else is left
+            area = 0.5 * np.linalg.norm(np.cross(P[ks] - P[a], P[c] - P[a]), axis=-1)
+            l2 = d2[a, ks] + d2[ks, c] + d2[c, a]
+            w = area + 0.01 * l2 + np.where(area <= 1e-9 * np.maximum(l2, 1e-300), 1e6 * (l2 + 1.0), 0.0)
+            tot = cost[a, ks] + cost[ks, c] + w
             best = int(np.argmin(tot))
             cost[a, c] = tot[best]
             arg[a, c] = ks[best]
@@ -452,7 +450,9 @@ def repair_surface(
     epsilon : float
         fTetWild's envelope, relative to the diagonal.
     tolerance : float
-        Every input vertex must lie within ``tolerance x diagonal`` of the result.
+        Every input vertex must lie within ``tolerance x diagonal`` of the result,
+        except vertices strictly inside it (pieces that overlap: their union has no
+        surface there), which are counted in ``report.n_swallowed``.
     timeout : float, optional
         Seconds for the fTetWild child.
 
