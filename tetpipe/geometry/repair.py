@@ -80,9 +80,9 @@ class RepairReport:
         Largest distance from an input vertex to the result, and from a result
         vertex to the input surface (absolute).
     n_swallowed : int
-        Input vertices that lie inside the result, farther than the tolerance
-        from its surface: parts of the input inside the union of overlapping or
-        self-intersecting pieces (interior surface the union removes).
+        Input vertices that lie inside the result, more than twice fTetWild's
+        envelope from its surface: parts of the input inside the union of
+        overlapping or self-intersecting pieces (interior surface the union removes).
     hausdorff_kept : float
         Largest distance from the other input vertices to the result (what the
         tolerance bounds).
@@ -404,7 +404,8 @@ def _tidy_bodies(points: FloatArray, faces: IntArray, diag: float, rep: RepairRe
 
 
 def _swallowed(p0: FloatArray, f0: IntArray, p: FloatArray, fc: IntArray, tol: float, rep: RepairReport) -> None:
-    """Input vertices farther than `tol` from the result that lie inside it (a union swallowed them)."""
+    """Count input vertices farther than `tol` from the result and inside it (a union swallowed them);
+    ``rep.hausdorff_kept``: the largest distance of the others."""
     from .._kernels.locate import TriangleLocator
 
     ids = np.unique(f0)
@@ -522,7 +523,8 @@ def repair_surface(
                 "repair the surface in a mesh editor"
             )
         rep.hausdorff_in_to_out, rep.hausdorff_out_to_in = hausdorff(p0, f0[good], p, fc)
-        _swallowed(p0, f0[good], p, fc, tolerance * diag, rep)
+        # inside the result and beyond fTetWild's envelope: on a sheet the union removed
+        _swallowed(p0, f0[good], p, fc, min(2 * epsilon, tolerance) * diag, rep)
     rep.bodies_after = len(split_surface(p, fc))
     rep.n_points_after, rep.n_faces_after = len(np.unique(fc)), len(fc)
     rep.seconds = time.perf_counter() - t0
