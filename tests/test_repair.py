@@ -262,17 +262,30 @@ def test_tetgen_lib_meshes_the_corpus_files_it_refused(name):
 
 
 # ---------------------------------------------------------------------------- OBJ groups as facet markers
-def test_obj_groups_become_facet_markers(tmp_path):
+def _write_groups(path: Path, p: np.ndarray, f: np.ndarray, groups: dict[str, np.ndarray]) -> None:
+    with open(path, "w") as fh:
+        if path.suffix == ".obj":
+            fh.writelines(f"v {x!r} {y!r} {w!r}\n" for x, y, w in p.tolist())
+            for k, (name, sel) in enumerate(groups.items()):
+                fh.write(f"{'go'[k % 2]} {name}\n")
+                fh.writelines(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in f[sel].tolist())
+            return
+        for name, sel in groups.items():  # ascii STL, one solid per group
+            fh.write(f"solid {name}\n")
+            for t in f[sel]:
+                fh.write("facet normal 0 0 0\nouter loop\n")
+                fh.writelines(f"vertex {x!r} {y!r} {w!r}\n" for x, y, w in p[t].tolist())
+                fh.write("endloop\nendfacet\n")
+            fh.write(f"endsolid {name}\n")
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".stl"])
+def test_groups_become_facet_markers(tmp_path, suffix):
     p, f = _mesh(Manifold.cube([1, 1, 1]))
     z = p[f][:, :, 2]
     caps = np.all(z == z[:, :1], axis=1)  # the bottom and top triangles
-    path = tmp_path / "groups.obj"
-    with open(path, "w") as fh:
-        fh.writelines(f"v {x!r} {y!r} {w!r}\n" for x, y, w in p.tolist())
-        fh.write("g sides\n")
-        fh.writelines(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in f[~caps].tolist())
-        fh.write("o caps\n")
-        fh.writelines(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in f[caps].tolist())
+    path = tmp_path / f"groups{suffix}"
+    _write_groups(path, p, f, {"sides": ~caps, "caps": caps})
     part = tp.geometry.from_surface(path, marker=5)
     assert part.info["groups"] == {"sides": 5, "caps": 6}
     plc = tp.Assembly((part,)).to_plc()
