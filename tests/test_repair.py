@@ -49,9 +49,13 @@ def _assert_valid_and_near(p0, f0, p, f, tol=0.01):
 
 
 def _mesh_exact(surface_or_part, vol):
-    """TetGen (exact boundary) meshes it to its enclosed volume."""
-    asm = surface_or_part if isinstance(surface_or_part, tp.Assembly) else tp.Assembly((surface_or_part,))
-    m = tp.tetrahedralize(asm.to_plc(), backend="tetgen")
+    """TetGen (exact boundary) meshes it (a Part, Assembly or PLC) to its enclosed volume."""
+    if isinstance(surface_or_part, tp.PLC):
+        plc = surface_or_part
+    else:
+        asm = surface_or_part if isinstance(surface_or_part, tp.Assembly) else tp.Assembly((surface_or_part,))
+        plc = asm.to_plc()
+    m = tp.tetrahedralize(plc, backend="tetgen")
     assert abs(float(tp.quality.measure(m).volume.sum()) - vol) <= 1e-12 * abs(vol)
     return m
 
@@ -197,10 +201,9 @@ def test_open_corpus_files_get_a_named_error_and_repair_to_a_valid_mesh(name):
     rep = part.info["repair"]
     assert rep.method == "fill" and rep.holes_filled
     assert rep.hausdorff_in_to_out <= 0.01 * rep.diagonal
-    plc = tp.Assembly((part,)).to_plc()
-    assert not tp.recommendations.check(plc).errors
+    plc = tp.Assembly((part,)).to_plc(check=False)
     q, g = part.surface()
-    _mesh_exact(part, _enclosed(q, g))
+    _mesh_exact(plc, _enclosed(q, g))  # tetrahedralize runs the recommendations' validity checks: no errors
 
 
 # ---------------------------------------------------------------------------- the CLI
