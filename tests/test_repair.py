@@ -313,3 +313,20 @@ def test_long_loops_are_fanned_around_their_centroid(monkeypatch):
     q, g, rep = repair_surface(p, f)
     assert rep.method == "fill" and len(np.unique(g)) == len(np.unique(f)) + 1  # one centroid
     _assert_valid_and_near(p, f, q, g)
+
+
+@needs_pytetwild
+def test_a_patch_crossing_the_surface_falls_back_to_the_winding_filter():
+    # an open-topped box with a small closed box inside that pokes out through the opening:
+    # the input does not intersect itself, the flat lid patch would cut the small box
+    a, fa = _mesh(Manifold.cube([2, 2, 2]))
+    fa = fa[~np.all(a[fa][:, :, 2] == 2.0, axis=1)]
+    b, fb = _mesh(Manifold.cube([0.5, 0.5, 0.6]).translate([0.75, 0.75, 1.7]))
+    p, f = np.vstack([a, b]), np.vstack([fa, fb + len(a)])
+    assert len(self_intersections(p, f)) == 0
+    q, g, rep = repair_surface(p, f)
+    assert rep.method == "fill+winding" and any("patch crosses" in n for n in rep.notes)
+    tp.geometry.check_surface(q, g)
+    assert len(self_intersections(q, g)) == 0
+    assert rep.bodies_before == 2 and rep.bodies_after == 1
+    assert rep.hausdorff_kept <= 0.01 * rep.diagonal

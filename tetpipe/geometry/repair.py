@@ -403,6 +403,23 @@ def _tidy_bodies(points: FloatArray, faces: IntArray, diag: float, rep: RepairRe
     return np.vstack(out_p), np.vstack(out_f)
 
 
+def _crossings_near(points: FloatArray, faces: IntArray, boxes: Any, slack: float) -> IntArray:
+    """Self-intersecting pairs among the triangles whose boxes meet one of `boxes` (the patches' own boxes).
+
+    The input had none, so a crossing must involve a patch: only the triangles near a patch are tested.
+    """
+    if boxes is None or len(boxes[0]) == 0:
+        return self_intersections(points, faces)
+    V = points[faces]
+    lo, hi = V.min(axis=1) - slack, V.max(axis=1) + slack
+    near = np.zeros(len(faces), bool)
+    blo, bhi = boxes
+    for s in range(0, len(blo), 256):
+        bl, bh = blo[s : s + 256], bhi[s : s + 256]
+        near |= np.any(np.all(lo[:, None] <= bh[None], axis=2) & np.all(hi[:, None] >= bl[None], axis=2), axis=1)
+    return self_intersections(points, faces[near])
+
+
 def _swallowed(p0: FloatArray, f0: IntArray, p: FloatArray, fc: IntArray, tol: float, rep: RepairReport) -> None:
     """Count input vertices farther than `tol` from the result and inside it (a union swallowed them);
     ``rep.hausdorff_kept``: the largest distance of the others."""
@@ -495,14 +512,18 @@ def repair_surface(
     kinds = {k for k, _ in found}
     p, fc = p0, f
     steps = []
+    patch_boxes = None
     if "open" in kinds and "non-manifold" not in kinds:
+        n_in = len(fc)
         p, fc, sizes = fill_holes(p, fc)
         rep.holes_filled = sizes
         steps.append("fill")
+        pp = p[fc[n_in:]]
+        patch_boxes = (pp.min(axis=1), pp.max(axis=1))
         p, fc = _tidy_bodies(p, fc, diag, rep)
     need_wn = method == "winding" or bool(kinds & {"non-manifold", "orientation", "self-intersection"})
     if not need_wn and steps:
-        if _defects(p, fc) or len(self_intersections(p, fc)):
+        if _defects(p, fc) or len(_crossings_near(p, fc, patch_boxes, 1e-9 * diag)):
             need_wn = True
             rep.notes.append("a filled patch crosses the surface or leaves it non-manifold")
     if need_wn:
