@@ -441,6 +441,50 @@ def test_p1_blocked_assembly_equals_one_block(monkeypatch):
         fem.solve_laplace(mesh.replace(tets=tets), dirichlet)
 
 
+def test_p2_blocked_assembly_equals_full_element_matrices(monkeypatch):
+    """P2 in blocks of tets (upper triplets, diagonal and Dirichlet columns per block) gives the
+    matrix and right-hand side of all (m, 10, 10) element matrices at once, and the same solution."""
+    import scipy.sparse as sp
+
+    from tetpipe import _assembly
+
+    rng = np.random.default_rng(11)
+    mesh = box_mesh(6)  # 1296 tets
+    mesh = mesh.replace(tets=mesh.tets[rng.permutation(mesh.n_tets)])
+    eps = rng.uniform(1.0, 4.0, mesh.n_tets)
+    dirichlet = {1: 0.0, 2: lambda p: 1.0 + p[:, 1] ** 2}
+    one = fem.solve_laplace(mesh, dirichlet, permittivity=eps, order=2, solver="direct")
+    monkeypatch.setattr(_assembly, "P2_BLOCK", 100)
+    assert len(_assembly._blocks(mesh.n_tets, order=2)) == 13
+    blk = fem.solve_laplace(mesh, dirichlet, permittivity=eps, order=2, solver="direct")
+    assert blk.info["nnz"] == one.info["nnz"]
+    np.testing.assert_allclose(blk.potential, one.potential, rtol=1e-12, atol=1e-12)
+    assert blk.capacitance() == pytest.approx(one.capacitance(), rel=1e-12)
+    # entry by entry against the full element matrices, summed here without blocks
+    is_d, g, tet_dofs = one.dirichlet_mask, one.values, one.tet_dofs
+    fmap = np.full(len(is_d), -1, np.int32)
+    fmap[~is_d] = np.arange(int((~is_d).sum()))
+    n_free = int((~is_d).sum())
+    grads, vol = _assembly._barycentric_gradients(mesh.points, mesh.tets)
+    ke = _assembly._element_matrices(grads, eps * vol, _assembly._stiffness_table(2))
+    fl = fmap[tet_dofs]
+    r, c = np.repeat(fl, 10, axis=1).reshape(-1), np.tile(fl, (1, 10)).reshape(-1)
+    keep = (r >= 0) & (c >= 0)
+    a_ref = sp.coo_matrix((ke.reshape(-1)[keep], (r[keep], c[keep])), shape=(n_free, n_free)).tocsr()
+    contrib = -np.einsum("mij,mj->mi", ke, np.where(is_d, g, 0.0)[tet_dofs])
+    b_ref = np.bincount(fl[fl >= 0], weights=contrib[fl >= 0], minlength=n_free)
+    a_blk, b_blk = _assembly._assemble_general(mesh.points, mesh.tets, tet_dofs, 2, eps, fmap, is_d, g)
+    assert a_blk.indices.dtype == np.int32
+    assert abs(a_blk - a_blk.T).max() == 0.0  # the upper triangle mirrored: exactly symmetric
+    assert abs(a_blk - a_ref).max() <= 1e-13 * abs(a_ref).max()
+    np.testing.assert_allclose(b_blk, b_ref, rtol=1e-12, atol=1e-13 * np.abs(b_ref).max())
+    # a flipped tet in a later block is reported with its index in the mesh
+    tets = mesh.tets.copy()
+    tets[[700, 1200]] = tets[[700, 1200]][:, [1, 0, 2, 3]]
+    with pytest.raises(SolverError, match=r"^2 tets are not positively oriented \(first: tet 700,"):
+        fem.solve_laplace(mesh.replace(tets=tets), dirichlet, order=2)
+
+
 def test_floating_region_is_an_error():
     a = box_mesh(2)
     b = box_mesh(2, lo=(2.0, 0, 0), hi=(3.0, 1, 1), marker_offset=10)

@@ -291,11 +291,14 @@ def _floating_message(
 #: tets per block of the P1 assembly and of the per-tet energy: the per-tet temporaries
 #: (gradients, masks, triplets: about 0.5 kB a tet) live for one block only, not for the mesh
 P1_BLOCK = 2**18
+#: tets per block for P2 (and higher): a tet's (10, 10) element matrix, its 45 upper
+#: triplets and their masks are about 3 kB, so blocks are 8x smaller than P1's
+P2_BLOCK = 2**15
 
 
-def _blocks(m: int) -> range:
-    """Start indices of the blocks of `P1_BLOCK` tets (read at call time, so tests can lower it)."""
-    return range(0, m, max(1, int(P1_BLOCK)))
+def _blocks(m: int, order: int = 1) -> range:
+    """Start indices of the blocks of `P1_BLOCK` (or `P2_BLOCK`) tets (read at call time, so tests can lower them)."""
+    return range(0, m, max(1, int(P1_BLOCK if order == 1 else P2_BLOCK)))
 
 
 def _p1_block(
@@ -341,6 +344,42 @@ def _p1_block(
     return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
 
 
+def _general_block(
+    points: FloatArray,
+    tets: IntArray,
+    tet_dofs: IntArray,
+    table: FloatArray,
+    eps: FloatArray,
+    fmap: IntArray,
+    gd: FloatArray,
+    diag: FloatArray,
+    b: FloatArray,
+) -> tuple[IntArray, IntArray, FloatArray] | None:
+    """Upper-triangle triplets of one block of tets (any order), or None if a tet is not positively oriented.
+
+    Adds the block's diagonal to `diag` and its Dirichlet columns (``-K_ij g_j``) to `b`.
+    """
+    grads, vol = _barycentric_gradients(points, tets)
+    if np.any(vol <= 0):
+        return None
+    ke = _element_matrices(grads, eps * vol, table)  # (k, nb, nb)
+    del grads, vol
+    n_free = len(diag)
+    nb = tet_dofs.shape[1]
+    fl = fmap[tet_dofs]  # (k, nb) free index or -1
+    f = fl >= 0
+    contrib = np.einsum("mij,mj->mi", ke, gd[tet_dofs])
+    b -= np.bincount(fl[f], weights=contrib[f], minlength=n_free)
+    del contrib
+    ii = np.arange(nb)
+    diag += np.bincount(fl[f], weights=ke[:, ii, ii][f], minlength=n_free)
+    iu, ju = np.triu_indices(nb, 1)
+    fi, fj = fl[:, iu], fl[:, ju]
+    both = (fi >= 0) & (fj >= 0)
+    fi, fj = fi[both], fj[both]
+    return np.minimum(fi, fj), np.maximum(fi, fj), ke[:, iu, ju][both]
+
+
 def _summed(
     rows: list[IntArray], cols: list[IntArray], vals: list[FloatArray], n: int
 ) -> tuple[IntArray, IntArray, FloatArray]:
@@ -375,27 +414,42 @@ def _assemble_p1(
     triplets per tet, not 16) goes through ``coo -> csr``; the summed triangle is
     then mirrored, much cheaper than converting all 16 triplets per tet.
     Dirichlet columns go to the right-hand side, ``b_i = -sum_j K_ij g_j``.
-
-    The tets go in blocks of `P1_BLOCK`, so the per-tet temporaries exist for one
-    block at a time.  Each block's triplets are summed at once; the summed blocks
-    are summed together whenever they outnumber the triplets already summed
-    (a geometric schedule: few passes, and about one triplet per edge of the
-    mesh, not six per tet, lives until the end).  Indices keep the dtype of
-    `fmap` (int32 below 2^31 dofs).
+    The tets go in blocks of `P1_BLOCK` (see :func:`_assemble_blocks`).
     """
-    m = len(tets)
     n_free = int(fmap.max()) + 1 if len(fmap) else 0
     gd = np.where(is_d, g, 0.0)
+
+    def block(sl: slice, diag: FloatArray, b: FloatArray) -> tuple[IntArray, IntArray, FloatArray] | None:
+        return _p1_block(points, tets[sl], eps[sl], fmap, is_d, gd, diag, b)
+
+    return _assemble_blocks(block, _blocks(len(tets)), n_free, points, tets)
+
+
+_Triplets = tuple[IntArray, IntArray, FloatArray]
+
+
+def _assemble_blocks(
+    block: Callable[[slice, FloatArray, FloatArray], _Triplets | None],
+    starts: range, n_free: int, points: FloatArray, tets: IntArray
+) -> tuple[sp.csr_matrix, FloatArray]:
+    """Sum the upper-triangle triplets of ``block(slice, diag, b)`` over the blocks of `starts`, mirror, csr.
+
+    The per-tet temporaries exist for one block at a time.  Each block's triplets
+    are summed at once; the summed blocks are summed together whenever they
+    outnumber the triplets already summed (a geometric schedule: few passes, and
+    about one triplet per matrix entry of the mesh lives until the end).
+    Indices keep the dtype of the free-dof map (int32 below 2^31 dofs).  A
+    block with a tet that is not positively oriented gets the whole mesh's
+    message (count, first index).
+    """
     diag = np.zeros(n_free)
     b = np.zeros(n_free)
-    starts = _blocks(m)
     rows: list[IntArray] = []
     cols: list[IntArray] = []
     vals: list[FloatArray] = []
     n_summed = n_pending = 0
     for s0 in starts:
-        sl = slice(s0, s0 + starts.step)
-        got = _p1_block(points, tets[sl], eps[sl], fmap, is_d, gd, diag, b)
+        got = block(slice(s0, s0 + starts.step), diag, b)
         if got is None:  # the message counts the bad tets of the whole mesh
             _check_orientation(_gradients_cm(points, tets)[1])
         blk = _summed([got[0]], [got[1]], [got[2]], n_free) if len(starts) > 1 else got
@@ -414,8 +468,11 @@ def _assemble_p1(
             del r, c, v
     if len(rows) > 1:
         r, c, v = _summed(rows, cols, vals, n_free)
-    else:  # one block: its triplets go unsummed to the csr below
+    elif rows:  # one block: its triplets go unsummed to the csr below
         r, c, v = rows.pop(), cols.pop(), vals.pop()
+    else:
+        r = c = np.zeros(0, np.int64)
+        v = np.zeros(0)
     upper = sp.coo_matrix((v, (r, c)), shape=(n_free, n_free)).tocsr().tocoo()
     del r, c, v
     ar = np.arange(n_free, dtype=upper.row.dtype)
@@ -438,21 +495,18 @@ def _assemble_general(
     is_d: np.ndarray,
     g: FloatArray,
 ) -> tuple[sp.csr_matrix, FloatArray]:
-    """Reduced stiffness matrix and right-hand side from full (m, nb, nb) element matrices (any order)."""
-    grads, vol = _barycentric_gradients(points, tets)
-    _check_orientation(vol)
+    """Reduced stiffness matrix and right-hand side of any order, in blocks of `P2_BLOCK` tets.
+
+    Each block's (k, nb, nb) element matrices give the diagonal (``bincount``),
+    the Dirichlet columns of the right-hand side and the upper-triangle triplets
+    (nb (nb - 1) / 2 per tet, 45 for P2, not nb^2); :func:`_assemble_blocks` sums
+    and mirrors them, so the element matrices of one block exist at a time.
+    """
     n_free = int(fmap.max()) + 1 if len(fmap) else 0
-    ke = _element_matrices(grads, eps * vol, _stiffness_table(order))
-    nb = tet_dofs.shape[1]
-    fl = fmap[tet_dofs]  # (m, nb) free index or -1
-    r = np.repeat(fl, nb, axis=1).reshape(-1)
-    c = np.tile(fl, (1, nb)).reshape(-1)
-    keep = (r >= 0) & (c >= 0)
-    a = sp.coo_matrix((ke.reshape(-1)[keep], (r[keep], c[keep])), shape=(n_free, n_free)).tocsr()
-    gl = np.where(is_d, g, 0.0)[tet_dofs]
-    contrib = -np.einsum("mij,mj->mi", ke, gl)
-    rows_f = fl >= 0
-    b = np.bincount(fl[rows_f], weights=contrib[rows_f], minlength=n_free)
-    return a, b
+    gd = np.where(is_d, g, 0.0)
+    table = _stiffness_table(order)
 
+    def block(sl: slice, diag: FloatArray, b: FloatArray) -> tuple[IntArray, IntArray, FloatArray] | None:
+        return _general_block(points, tets[sl], tet_dofs[sl], table, eps[sl], fmap, gd, diag, b)
 
+    return _assemble_blocks(block, _blocks(len(tets), order), n_free, points, tets)

@@ -393,7 +393,7 @@ class LaplaceSolution:
         points, tets = self.mesh.points, self.mesh.tets
         table = _stiffness_table(self.order)
         out = np.zeros(len(tets))
-        starts = _blocks(len(tets))
+        starts = _blocks(len(tets), self.order)
         # block by block: the (k, nb, nb) element matrices exist for one block at a time
         for s0 in starts:
             sl = slice(s0, s0 + starts.step)
