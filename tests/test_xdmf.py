@@ -170,6 +170,49 @@ def test_wrong_names_say_what_is_missing(written):
         load_mesh(written)
 
 
+def test_tag_grids_under_other_names_are_named_not_dropped(written):
+    """A tag Grid renamed (as another tool may write "boundaries") is a MeshError naming the Grid that
+    holds the tags and the option that reads it; with the option the markers come back."""
+    kept = load_mesh(written)
+    xml = written.read_text()
+    written.write_text(xml.replace('Grid Name="facet_tags"', 'Grid Name="boundaries"'))
+    with pytest.raises(MeshError, match=r"w\.xdmf: no Grid named 'facet_tags'.*Grid 'boundaries' holds triangle "
+                       r"tags; load_mesh\(path, facet_tags='boundaries'\)"):
+        load_mesh(written)
+    same(load_mesh(written, facet_tags="boundaries"), kept)
+    written.write_text(xml.replace('Grid Name="cell_tags"', 'Grid Name="subdomains"'))
+    with pytest.raises(MeshError, match=r"no Grid named 'cell_tags'.*Grid 'subdomains' holds tetrahedron tags"):
+        load_mesh(written)
+    same(load_mesh(written, cell_tags="subdomains"), kept)
+    written.write_text(xml.replace('Grid Name="mesh"', 'Grid Name="volume"'))
+    same(load_mesh(written, mesh="volume"), kept)
+    with pytest.raises(MeshError, match=r"no Grid named 'none'.*Grid 'facet_tags' holds triangle tags"):
+        load_mesh(written, mesh="volume", facet_tags="none")
+    written.write_text(xml)
+    with pytest.raises(MeshError, match=r"no Grid named 'volume'"):
+        load_mesh(written, mesh="volume")
+    # a file with only the mesh (no tags at all) is fine: no tags, not an error
+    written.write_text(re.sub(r'<Grid Name="(cell|facet)_tags".*?</Grid>', "", xml, flags=re.S))
+    only = load_mesh(written)
+    assert np.array_equal(only.tets, kept.tets) and len(only.faces) == 0
+
+
+def test_load_mesh_dispatches_on_suffix_before_importing_meshio(written, tmp_path):
+    """.xdmf and TetGen files are read without importing meshio (1-3 s on a loaded machine)."""
+    import subprocess
+    import sys
+
+    load_mesh(written).save(tmp_path / "t.node")
+    code = (
+        "import sys; from tetpipe.formats import load_mesh; "
+        f"load_mesh({str(written)!r}); load_mesh({str(tmp_path / 't.node')!r}); "
+        "print('meshio' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
+
+
 def test_missing_xdmf_is_a_mesh_error(tmp_path):
     with pytest.raises(MeshError, match="no such file"):
         load_mesh(tmp_path / "none.xdmf")

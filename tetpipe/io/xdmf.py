@@ -213,63 +213,84 @@ def grids(path: Path) -> dict[str, ET.Element]:
     return {g.get("Name", ""): g for g in root.find("Domain").findall("Grid")}
 
 
-def read(path: str | os.PathLike[str]) -> TetMesh:
-    """Read a tetpipe/dolfinx XDMF file (Grid ``"mesh"``, optional ``"cell_tags"``, ``"facet_tags"``)."""
+def read(
+    path: str | os.PathLike[str], mesh: str = MESH, cell_tags: str = CELL_TAGS, facet_tags: str = FACET_TAGS
+) -> TetMesh:
+    """Read a tetpipe/dolfinx XDMF file: the tets of Grid `mesh`, the tags of Grids `cell_tags`, `facet_tags`.
+
+    The names are those of ``XDMFFile.read_mesh(name=...)`` / ``read_meshtags(mesh,
+    name=...)``; a tag Grid may be absent, but a Grid of other tags (a Grid with
+    an Attribute on triangles or tets) where the named one is missing is a
+    :class:`MeshError` naming it, not markers dropped in silence.
+    """
     path = Path(path)
     if not path.exists():
         raise MeshError(f"{path}: no such file")
     gs = grids(path)
-    if MESH not in gs:
+    if mesh not in gs:
         raise MeshError(
-            f"{path.name}: no Grid named {MESH!r} under /Xdmf/Domain (Grids: {sorted(gs) or 'none'}); "
-            "tetpipe and dolfinx write the mesh as Grid 'mesh'"
+            f"{path.name}: no Grid named {mesh!r} under /Xdmf/Domain (Grids: {sorted(gs) or 'none'}); "
+            "tetpipe and dolfinx write the mesh as Grid 'mesh' (load_mesh(path, mesh=...) reads another name)"
         )
+    for name, want, option in ((facet_tags, "triangle", "facet_tags"), (cell_tags, "tetrahedron", "cell_tags")):
+        others = [k for k, g in gs.items() if k not in (mesh, cell_tags, facet_tags) and _is_tags(g, want)]
+        if name not in gs and others:
+            raise MeshError(
+                f"{path.name}: no Grid named {name!r} under /Xdmf/Domain, but Grid {others[0]!r} holds "
+                f"{want} tags; load_mesh(path, {option}={others[0]!r}) reads them"
+            )
     r = _Reader(path)
     try:
-        g = gs[MESH]
+        g = gs[mesh]
         topo, geo = _child(g, "Topology"), _child(g, "Geometry")
         if topo is None or geo is None:
-            raise MeshError(f"{path.name}: Grid 'mesh' needs a Topology and a Geometry")
+            raise MeshError(f"{path.name}: Grid {mesh!r} needs a Topology and a Geometry")
         if _cell_type(topo).lower() != "tetrahedron":
-            raise MeshError(f"{path.name}: Grid 'mesh' has TopologyType {_cell_type(topo)!r}, not 'Tetrahedron'")
+            raise MeshError(f"{path.name}: Grid {mesh!r} has TopologyType {_cell_type(topo)!r}, not 'Tetrahedron'")
         gtype = geo.get("GeometryType", geo.get("Type", "XYZ"))
         if gtype != "XYZ":
-            raise MeshError(f"{path.name}: Grid 'mesh' has GeometryType {gtype!r}, not 'XYZ'")
-        tets = r.array(topo.find("DataItem"), "Grid 'mesh' Topology")
-        points = r.array(geo.find("DataItem"), "Grid 'mesh' Geometry")
+            raise MeshError(f"{path.name}: Grid {mesh!r} has GeometryType {gtype!r}, not 'XYZ'")
+        tets = r.array(topo.find("DataItem"), f"Grid {mesh!r} Topology")
+        points = r.array(geo.find("DataItem"), f"Grid {mesh!r} Geometry")
         if tets.ndim != 2 or tets.shape[1] != 4:
-            raise MeshError(f"{path.name}: Grid 'mesh' Topology must be (m, 4), got {tets.shape}")
+            raise MeshError(f"{path.name}: Grid {mesh!r} Topology must be (m, 4), got {tets.shape}")
         if points.ndim != 2 or points.shape[1] != 3:
-            raise MeshError(f"{path.name}: Grid 'mesh' Geometry must be (n, 3), got {points.shape}")
+            raise MeshError(f"{path.name}: Grid {mesh!r} Geometry must be (n, 3), got {points.shape}")
         tets = tets.astype(np.int64, copy=False)
         if len(tets) and (tets.min() < 0 or tets.max() >= len(points)):
-            raise MeshError(f"{path.name}: Grid 'mesh' Topology has vertex indices outside [0, {len(points)})")
+            raise MeshError(f"{path.name}: Grid {mesh!r} Topology has vertex indices outside [0, {len(points)})")
         regions = faces = markers = None
-        if CELL_TAGS in gs:
-            ent, val = _tags(r, gs[CELL_TAGS], CELL_TAGS, 4)
-            same = (ct := _child(gs[CELL_TAGS], "Topology")) is not None and _same_item(ct, topo)
+        if cell_tags in gs:
+            ent, val = _tags(r, gs[cell_tags], cell_tags, 4)
+            same = (ct := _child(gs[cell_tags], "Topology")) is not None and _same_item(ct, topo)
             regions = np.zeros(len(tets), np.int32)
             if same or (ent.shape == tets.shape and np.array_equal(ent, tets)):
                 regions[:] = val
             else:  # tags written by another tool: cells in any order, any vertex order
                 pos = _find_rows(np.sort(ent, axis=1), np.sort(tets, axis=1))
                 if np.any(pos < 0):
-                    raise MeshError(f"{path.name}: {int((pos < 0).sum())} cells of Grid 'cell_tags' are not tets of Grid 'mesh'")
+                    raise MeshError(f"{path.name}: {int((pos < 0).sum())} cells of Grid {cell_tags!r} are not tets of Grid {mesh!r}")
                 regions[pos] = val
-        if FACET_TAGS in gs:
-            faces, markers = _tags(r, gs[FACET_TAGS], FACET_TAGS, 3)
+        if facet_tags in gs:
+            faces, markers = _tags(r, gs[facet_tags], facet_tags, 3)
             if len(faces) and (faces.min() < 0 or faces.max() >= len(points)):
-                raise MeshError(f"{path.name}: Grid 'facet_tags' has vertex indices outside [0, {len(points)})")
+                raise MeshError(f"{path.name}: Grid {facet_tags!r} has vertex indices outside [0, {len(points)})")
     finally:
         r.close()
-    mesh = TetMesh(
+    out = TetMesh(
         Handover(points.astype(np.float64, copy=False)),
         Handover(tets),
         None if regions is None else Handover(regions),
         None if faces is None else Handover(faces),
         None if markers is None else Handover(markers),
     )
-    return mesh.oriented()
+    return out.oriented()
+
+
+def _is_tags(grid: ET.Element, cell: str) -> bool:
+    """Whether `grid` is a meshtags Grid on `cell` ("triangle" or "tetrahedron"): that Topology and an Attribute."""
+    topo = _child(grid, "Topology")
+    return topo is not None and _cell_type(topo).lower() == cell and grid.find("Attribute") is not None
 
 
 def _same_item(a: ET.Element, b: ET.Element) -> bool:
@@ -329,14 +350,21 @@ def save(mesh: TetMesh, path: str | os.PathLike[str], layout: str = "dolfinx", *
 
 
 def load(path: str | os.PathLike[str], **kwargs: Any) -> TetMesh:
-    """The dolfinx layout (or several Grids) through :func:`read`; a one-grid meshio file through meshio."""
+    """The dolfinx layout (or several Grids) through :func:`read`; a one-grid meshio file through meshio.
+
+    ``mesh=``, ``cell_tags=``, ``facet_tags=`` name the Grids (see :func:`read`);
+    other options go to meshio.
+    """
     path = Path(path)
     if not path.exists():
         raise MeshError(f"{path}: no such file")
+    names = {k: kwargs.pop(k) for k in ("mesh", "cell_tags", "facet_tags") if k in kwargs}
+    if names and kwargs:
+        raise MeshError(f"cannot read {path.name}: Grid names {sorted(names)} and meshio options {sorted(kwargs)} together")
     if not kwargs:
         gs = grids(path)
-        if MESH in gs or len(gs) != 1:
-            return read(path)
+        if names or MESH in gs or len(gs) != 1:
+            return read(path, **names)
     return generic.read(path, **kwargs)
 
 
