@@ -11,6 +11,15 @@ its input; ``peak_bytes_per_tet`` the whole process's peak (interpreter and
 imports included).
 
     python benchmarks/bench_memory.py --tets 2500000
+
+``--model cube --mesh-size H``: the issue's scale case instead, the cube
+(side 2, one marker) meshed by Gmsh with element size H (H = 0.01327 gives
+~14.5M tets), solved with V = x on its whole boundary (the exact solution is
+V = x, which P1 reproduces; the stage reports the largest error).  Stages run
+alternating ``--rounds`` times (I/O stages only); cache name
+``cube-h<H>.xdmf``.
+
+    python benchmarks/bench_memory.py --model cube --mesh-size 0.01327 --rounds 2
 """
 
 from __future__ import annotations
@@ -41,15 +50,35 @@ def reset_peak() -> None:
         fh.write("5")
 
 
-def stage(name: str, target: int, cache: Path) -> dict:
+def source(target: int, cache: Path, model: str, mesh_size: float) -> Path:
+    """The cached input mesh of a run."""
+    return cache / (f"capacitor-{target}.xdmf" if model == "capacitor" else f"cube-h{mesh_size:g}.xdmf")
+
+
+def cube_mesh(mesh_size: float, path: Path):
+    """The issue's scale case: Gmsh on the side-2 cube, cached at `path`."""
+    import tetpipe as tp
+
+    if path.exists():
+        return tp.TetMesh.load(path)
+    plc = tp.geometry.MODELS["cube"]().to_plc()
+    mesh = tp.tetrahedralize(plc, backend="gmsh", mesh_size=mesh_size)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    mesh.save(path)
+    return mesh
+
+
+def stage(name: str, target: int, cache: Path, model: str = "capacitor", mesh_size: float = 0.0) -> dict:
+    import numpy as np
+
     import tetpipe as tp
     from tetpipe.formats import load_mesh
 
     sys.path.insert(0, str(HERE))
     from bench_ngsolve import EPS0, capacitor_mesh
 
-    src = cache / f"capacitor-{target}.xdmf"
-    out = cache / "out"
+    src = source(target, cache, model, mesh_size)
+    out = cache / "out" / src.stem
     out.mkdir(parents=True, exist_ok=True)
     mesh = None if name in ("mesh", "read-xdmf", "read-vtu") else load_mesh(src)
     if name == "read-vtu" and not (out / "m.vtu").exists():
@@ -60,12 +89,18 @@ def stage(name: str, target: int, cache: Path) -> dict:
     reset_peak()
     before = _status_mb("VmRSS")
     t0 = time.perf_counter()
+    extra: dict = {}
     if name == "mesh":
-        mesh = capacitor_mesh(target, cache)
+        mesh = capacitor_mesh(target, cache) if model == "capacitor" else cube_mesh(mesh_size, src)
     elif name == "measure":
         tp.quality.measure(mesh).summary()
+    elif name == "solve" and model == "cube":
+        sol = tp.fem.solve_laplace(mesh, {1: lambda p: p[:, 0]}, rtol=1e-8)
+        extra = {"max_error": float(np.abs(sol.potential - mesh.points[:, 0]).max()),
+                 "iterations": sol.info["iterations"], "phases": {k: round(v, 2) for k, v in sol.info["seconds"].items()}}
     elif name == "solve":
-        tp.fem.solve_laplace(mesh, {1: 3500.0, 2: 0.0}, permittivity=EPS0, rtol=1e-8)
+        sol = tp.fem.solve_laplace(mesh, {1: 3500.0, 2: 0.0}, permittivity=EPS0, rtol=1e-8)
+        extra = {"capacitance": sol.capacitance(), "phases": {k: round(v, 2) for k, v in sol.info["seconds"].items()}}
     elif name == "write-xdmf":
         mesh.save(out / "m.xdmf")
     elif name == "read-xdmf":
@@ -81,6 +116,7 @@ def stage(name: str, target: int, cache: Path) -> dict:
     res = {"stage": name, "n_tets": n, "seconds": round(dt, 2), "rss_before_mb": round(before),
            "peak_mb": round(peak), "added_bytes_per_tet": round((peak - before) * 2**20 / n, 1),
            "peak_bytes_per_tet": round(peak * 2**20 / n, 1)}
+    res.update(extra)
     if name == "mesh":
         res["child_peak_mb"] = round(child)
         res["child_bytes_per_tet"] = round(child * 2**20 / n, 1)
@@ -96,16 +132,23 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=Path("/tmp/tetpipe-bench-meshes"))
     ap.add_argument("--stage", choices=STAGES, help="run one stage in this process (used by the driver)")
     ap.add_argument("--stages", default=",".join(STAGES))
+    ap.add_argument("--model", choices=("capacitor", "cube"), default="capacitor")
+    ap.add_argument("--mesh-size", type=float, default=0.01327, help="Gmsh element size for --model cube")
+    ap.add_argument("--rounds", type=int, default=1, help="runs of the I/O stages, alternating")
     args = ap.parse_args()
     if args.stage:
-        print(json.dumps(stage(args.stage, args.tets, args.cache)))
+        print(json.dumps(stage(args.stage, args.tets, args.cache, args.model, args.mesh_size)))
         return
-    for name in args.stages.split(","):
-        if name == "mesh" and (args.cache / f"capacitor-{args.tets}.xdmf").exists():
+    names = args.stages.split(",")
+    io = [n for n in names if n.startswith(("write", "read"))]
+    order = [n for n in names if n not in io] + io * args.rounds
+    for name in order:
+        if name == "mesh" and source(args.tets, args.cache, args.model, args.mesh_size).exists():
             print(json.dumps({"stage": "mesh", "note": "cached; delete the .xdmf to measure meshing"}), flush=True)
             continue
         r = subprocess.run([sys.executable, __file__, "--tets", str(args.tets), "--cache", str(args.cache),
-                            "--stage", name], capture_output=True, text=True)
+                            "--model", args.model, "--mesh-size", str(args.mesh_size), "--stage", name],
+                           capture_output=True, text=True)
         print(r.stdout.strip() or r.stderr[-2000:], flush=True)
 
 
