@@ -8,7 +8,8 @@ cached as .xdmf), resets the resident high-water mark (``/proc/self/clear_refs``
 and records its resident size, then runs the stage; ``added_bytes_per_tet`` is
 (high-water mark - resident size before) / n_tets, what the stage adds beyond
 its input; ``peak_bytes_per_tet`` the whole process's peak (interpreter and
-imports included).
+imports included).  ``cpu_seconds`` (user + system of the stage, this process)
+beside the wall seconds: on a shared machine it is the steadier figure.
 
     python benchmarks/bench_memory.py --tets 2500000
 
@@ -88,6 +89,7 @@ def stage(name: str, target: int, cache: Path, model: str = "capacitor", mesh_si
 
     reset_peak()
     before = _status_mb("VmRSS")
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
     extra: dict = {}
     if name == "mesh":
@@ -110,10 +112,12 @@ def stage(name: str, target: int, cache: Path, model: str = "capacitor", mesh_si
     elif name == "read-vtu":
         mesh = load_mesh(out / "m.vtu")
     dt = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     peak = _status_mb("VmHWM")
     child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     n = mesh.n_tets
-    res = {"stage": name, "n_tets": n, "seconds": round(dt, 2), "rss_before_mb": round(before),
+    res = {"stage": name, "n_tets": n, "seconds": round(dt, 2), "cpu_seconds": round(cpu, 2), "rss_before_mb": round(before),
            "peak_mb": round(peak), "added_bytes_per_tet": round((peak - before) * 2**20 / n, 1),
            "peak_bytes_per_tet": round(peak * 2**20 / n, 1)}
     res.update(extra)
