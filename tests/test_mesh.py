@@ -115,3 +115,17 @@ def test_written_files_have_ordinary_permissions(tmp_path):
     finally:
         os.umask(old)
     assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
+
+
+def test_signed_volumes_in_blocks_match_the_determinant(monkeypatch):
+    """Blocks of VOLUME_BLOCK tets (here 7 blocks, the last one short) give each tet's det / 6."""
+    from tetpipe import mesh as mesh_mod
+
+    rng = np.random.default_rng(3)
+    pts = rng.normal(size=(50, 3))
+    tets = rng.integers(0, 50, size=(1000, 4))
+    ref = np.linalg.det(pts[tets[:, 1:]] - pts[tets[:, :1]]) / 6.0
+    monkeypatch.setattr(mesh_mod, "VOLUME_BLOCK", 150)
+    got = mesh_mod.signed_volumes(pts, tets)
+    np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-12)
+    assert np.any(got < 0) and np.any(got > 0)

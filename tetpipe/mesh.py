@@ -53,19 +53,29 @@ def _arr(name: str, value: Any, dtype: Any, cols: int | None) -> np.ndarray:
     return a
 
 
+#: tets per block of :func:`signed_volumes`: its dozen per-tet temporaries (~130 bytes a tet)
+#: live for one block, so reading or orienting a 14.5M-tet mesh does not double its memory
+VOLUME_BLOCK = 2**18
+
+
 def signed_volumes(points: FloatArray, tets: IntArray) -> FloatArray:
     """(m,) float64 signed volume of each tet: det[p1-p0, p2-p0, p3-p0] / 6."""
     # per-coordinate gathers on 1D arrays: ~10x faster than points[tets] -> (m,4,3)
     xyz = [np.ascontiguousarray(points[:, k]) for k in range(3)]
-    t0, t1, t2, t3 = (np.ascontiguousarray(tets[:, i]) for i in range(4))
-    a = [c[t1] - c[t0] for c in xyz]
-    b = [c[t2] - c[t0] for c in xyz]
-    c_ = [c[t3] - c[t0] for c in xyz]
-    det = a[0] * (b[1] * c_[2] - b[2] * c_[1])
-    det -= a[1] * (b[0] * c_[2] - b[2] * c_[0])
-    det += a[2] * (b[0] * c_[1] - b[1] * c_[0])
-    det /= 6.0
-    return det
+    out = np.empty(len(tets))
+    step = max(1, int(VOLUME_BLOCK))
+    for s0 in range(0, len(tets), step):
+        blk = tets[s0 : s0 + step]
+        t0, t1, t2, t3 = (np.ascontiguousarray(blk[:, i]) for i in range(4))
+        a = [c[t1] - c[t0] for c in xyz]
+        b = [c[t2] - c[t0] for c in xyz]
+        c_ = [c[t3] - c[t0] for c in xyz]
+        det = a[0] * (b[1] * c_[2] - b[2] * c_[1])
+        det -= a[1] * (b[0] * c_[2] - b[2] * c_[0])
+        det += a[2] * (b[0] * c_[1] - b[1] * c_[0])
+        det /= 6.0
+        out[s0 : s0 + step] = det
+    return out
 
 
 def boundary_faces(tets: IntArray, tet_regions: Int32Array | None = None) -> tuple[IntArray, IntArray]:
