@@ -69,7 +69,7 @@ def cube_mesh(mesh_size: float, path: Path):
     return mesh
 
 
-def stage(name: str, target: int, cache: Path, model: str = "capacitor", mesh_size: float = 0.0) -> dict:
+def stage(name: str, target: int, cache: Path, model: str = "capacitor", mesh_size: float = 0.0, order: int = 1) -> dict:
     import numpy as np
 
     import tetpipe as tp
@@ -97,12 +97,12 @@ def stage(name: str, target: int, cache: Path, model: str = "capacitor", mesh_si
     elif name == "measure":
         tp.quality.measure(mesh).summary()
     elif name == "solve" and model == "cube":
-        sol = tp.fem.solve_laplace(mesh, {1: lambda p: p[:, 0]}, rtol=1e-8)
+        sol = tp.fem.solve_laplace(mesh, {1: lambda p: p[:, 0]}, order=order, rtol=1e-8)
         extra = {"max_error": float(np.abs(sol.potential - mesh.points[:, 0]).max()),
                  "iterations": sol.info["iterations"], "phases": {k: round(v, 2) for k, v in sol.info["seconds"].items()}}
     elif name == "solve":
-        sol = tp.fem.solve_laplace(mesh, {1: 3500.0, 2: 0.0}, permittivity=EPS0, rtol=1e-8)
-        extra = {"capacitance": sol.capacitance(), "phases": {k: round(v, 2) for k, v in sol.info["seconds"].items()}}
+        sol = tp.fem.solve_laplace(mesh, {1: 3500.0, 2: 0.0}, permittivity=EPS0, order=order, rtol=1e-8)
+        extra = {"order": order, "capacitance": sol.capacitance(), "phases": {k: round(v, 2) for k, v in sol.info["seconds"].items()}}
     elif name == "write-xdmf":
         mesh.save(out / "m.xdmf")
     elif name == "read-xdmf":
@@ -139,9 +139,10 @@ def main() -> None:
     ap.add_argument("--model", choices=("capacitor", "cube"), default="capacitor")
     ap.add_argument("--mesh-size", type=float, default=0.01327, help="Gmsh element size for --model cube")
     ap.add_argument("--rounds", type=int, default=1, help="runs of the I/O stages, alternating")
+    ap.add_argument("--order", type=int, default=1, choices=(1, 2), help="Lagrange degree of the solve stage")
     args = ap.parse_args()
     if args.stage:
-        print(json.dumps(stage(args.stage, args.tets, args.cache, args.model, args.mesh_size)))
+        print(json.dumps(stage(args.stage, args.tets, args.cache, args.model, args.mesh_size, args.order)))
         return
     names = args.stages.split(",")
     io = [n for n in names if n.startswith(("write", "read"))]
@@ -151,7 +152,7 @@ def main() -> None:
             print(json.dumps({"stage": "mesh", "note": "cached; delete the .xdmf to measure meshing"}), flush=True)
             continue
         r = subprocess.run([sys.executable, __file__, "--tets", str(args.tets), "--cache", str(args.cache),
-                            "--model", args.model, "--mesh-size", str(args.mesh_size), "--stage", name],
+                            "--model", args.model, "--mesh-size", str(args.mesh_size), "--order", str(args.order), "--stage", name],
                            capture_output=True, text=True)
         print(r.stdout.strip() or r.stderr[-2000:], flush=True)
 
