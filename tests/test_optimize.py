@@ -356,6 +356,25 @@ def test_compiled_quality_matches_numpy():
     np.testing.assert_allclose(_flips._star_quality(p[:7, :3], p[:9, 3], _T), star_ref, atol=1e-12)
 
 
+def test_threaded_and_serial_kernels_are_cached_apart():
+    """One body per kernel, compiled threaded and serial under different cache names.
+
+    numba's ``cache=True`` files are named by qualified name and line, not by
+    ``parallel``: one function object compiled both ways would load one
+    variant's machine code for the other from the cache.
+    """
+    from tetpipe import _optkernels
+
+    if not _optkernels.ENABLED:
+        pytest.skip("compiled kernels off (numpy run, or numba not installed)")
+    for kernel in ("_quality_points", "_quality_indexed"):
+        par = getattr(_optkernels, kernel + "_parallel")
+        ser = getattr(_optkernels, kernel + "_serial")
+        assert par.targetoptions.get("parallel") and not ser.targetoptions.get("parallel")
+        assert par.py_func.__code__ is ser.py_func.__code__  # the body is written once
+        assert par.py_func.__qualname__ != ser.py_func.__qualname__  # ... and cached under two names
+
+
 def test_improve_is_deterministic():
     """The same input gives the very same output, run after run (threads or not: numba's loops are per tet)."""
     m = raw("two")

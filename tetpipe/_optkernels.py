@@ -17,6 +17,7 @@ callers use their numpy code; both paths are tested.
 from __future__ import annotations
 
 import os
+import types
 
 import numpy as np
 
@@ -37,6 +38,19 @@ if _nb is not None:
     _jit = _nb.njit(cache=True, fastmath=False, nogil=True)
     _pjit = _nb.njit(cache=True, fastmath=False, nogil=True, parallel=True)
     _prange = _nb.prange
+
+    def _renamed(f, suffix):
+        """A copy of the plain function `f` under another qualified name.
+
+        numba's on-disk cache (``cache=True``) names its files by the function's
+        qualified name and line and does not key them on ``parallel``: compiling
+        one function object both ways makes the second load the first's machine
+        code from the cache (a threaded kernel that runs on one thread, or
+        worse).  The copy shares the code object, so the body is written once.
+        """
+        g = types.FunctionType(f.__code__, f.__globals__, f.__name__ + suffix, f.__defaults__, f.__closure__)
+        g.__qualname__ = f.__qualname__ + suffix
+        return g
 
     @_jit
     def _ang(ax, ay, az, bx, by, bz):  # pragma: no cover - compiled
@@ -105,7 +119,6 @@ if _nb is not None:
             hi,
         )
 
-    @_pjit
     def _quality_points(P, lo, hi):  # pragma: no cover - compiled
         m = P.shape[0]
         out = np.empty(m)
@@ -113,7 +126,6 @@ if _nb is not None:
             out[t] = _q1(P[t], lo, hi)
         return out
 
-    @_pjit
     def _quality_indexed(points, tets, lo, hi):  # pragma: no cover - compiled
         m = tets.shape[0]
         out = np.empty(m)
@@ -137,37 +149,11 @@ if _nb is not None:
             )
         return out
 
-    @_jit
-    def _quality_points_serial(P, lo, hi):  # pragma: no cover - compiled
-        m = P.shape[0]
-        out = np.empty(m)
-        for t in range(m):
-            out[t] = _q1(P[t], lo, hi)
-        return out
-
-    @_jit
-    def _quality_indexed_serial(points, tets, lo, hi):  # pragma: no cover - compiled
-        m = tets.shape[0]
-        out = np.empty(m)
-        for t in range(m):
-            a, b, c, d = tets[t, 0], tets[t, 1], tets[t, 2], tets[t, 3]
-            out[t] = _q12(
-                points[a, 0],
-                points[a, 1],
-                points[a, 2],
-                points[b, 0],
-                points[b, 1],
-                points[b, 2],
-                points[c, 0],
-                points[c, 1],
-                points[c, 2],
-                points[d, 0],
-                points[d, 1],
-                points[d, 2],
-                lo,
-                hi,
-            )
-        return out
+    # one body, two compilations: threaded (prange) and one-thread (prange runs as range)
+    _quality_points_parallel = _pjit(_renamed(_quality_points, "_parallel"))
+    _quality_points_serial = _jit(_quality_points)
+    _quality_indexed_parallel = _pjit(_renamed(_quality_indexed, "_parallel"))
+    _quality_indexed_serial = _jit(_quality_indexed)
 
     @_jit
     def _star_quality(fp, xs, lo, hi):  # pragma: no cover - compiled
@@ -208,7 +194,7 @@ PARALLEL_MIN = 50_000
 def quality_points(P: np.ndarray, target: tuple[float, float]) -> np.ndarray:
     """(m,) :func:`tetpipe._flips.tet_quality` of tets with corners `P` (m, 4, 3)."""
     P = np.ascontiguousarray(P, dtype=np.float64).reshape(-1, 4, 3)
-    f = _quality_points if len(P) >= PARALLEL_MIN else _quality_points_serial
+    f = _quality_points_parallel if len(P) >= PARALLEL_MIN else _quality_points_serial
     return f(P, float(target[0]), float(target[1]))
 
 
@@ -216,7 +202,7 @@ def quality_indexed(points: np.ndarray, tets: np.ndarray, target: tuple[float, f
     """(m,) quality of ``points[tets]`` without building the (m, 4, 3) corner array."""
     pts = np.ascontiguousarray(points, dtype=np.float64)
     tt = np.ascontiguousarray(tets, dtype=np.int64).reshape(-1, 4)
-    f = _quality_indexed if len(tt) >= PARALLEL_MIN else _quality_indexed_serial
+    f = _quality_indexed_parallel if len(tt) >= PARALLEL_MIN else _quality_indexed_serial
     return f(pts, tt, float(target[0]), float(target[1]))
 
 
