@@ -10,7 +10,7 @@
    (thickness along the principal axes ``< MIN_THICKNESS_RATIO x`` largest
    extent: TetGen ``-pq`` runs for minutes on a 1 x 1 x 1e-6 box, pytetwild
    returns nothing), and sizes outside what the backend survives
-   (:data:`MIN_EXTENT`);
+   (:data:`MIN_EXTENT`, or the larger ``MIN_EXTENT`` a backend module states);
 3. **facets** (:class:`~tetpipe.errors.FacetError`): degenerate facets (zero area:
    collinear or repeated vertices) and the same facet given twice (same vertex
    set, in any order or orientation);
@@ -65,6 +65,7 @@ from ._kernels.arrays import cross, ids_text
 from ._kernels.polygons import polygon_cycle, polygon_normals
 from ._typing import FloatArray
 from .errors import BackendError, FacetError, InputError, NestedShellError, OpenSurfaceError, ScaleError
+from .backends._registry import fact
 from .poly import PLC
 
 if TYPE_CHECKING:
@@ -83,8 +84,9 @@ __all__ = [
 MAX_OFFSET_RATIO = 1e9
 #: smallest extent (along the principal axes) / largest extent below this is "flat"
 MIN_THICKNESS_RATIO = 1e-5
-#: smallest largest-extent each backend survives (pytetwild segfaults on a 3e-7 cube)
-MIN_EXTENT: dict[str, float] = {"default": 1e-30, "pytetwild": 1e-5}
+#: smallest largest-extent floating point handles; a backend module may state a larger
+#: ``MIN_EXTENT`` of its own (:func:`tetpipe.backends.fact`), which then applies
+MIN_EXTENT = 1e-30
 #: largest coordinate extent (volumes and quality measures use up to 6th powers)
 MAX_EXTENT = 1e30
 
@@ -203,9 +205,10 @@ def _check_scale(plc: PLC, backend: str | None) -> None:
             f"for meshing; translate the geometry to the origin (points - {centre.tolist()}), mesh, and shift the "
             "mesh points back"
         )
-    floor = MIN_EXTENT.get(backend or "default", MIN_EXTENT["default"])
+    own = fact(backend, "MIN_EXTENT")
+    floor = MIN_EXTENT if own is None else max(float(own), MIN_EXTENT)
     if big < floor or big > MAX_EXTENT:
-        which = f"backend {backend!r}" if backend in MIN_EXTENT else "floating point"
+        which = f"backend {backend!r}" if own is not None else "floating point"
         raise ScaleError(
             f"the geometry is {big:.3g} units across, outside what {which} handles "
             f"([{floor:g}, {MAX_EXTENT:g}]); scale it to units where it measures between 1e-3 and 1e6 "

@@ -5,69 +5,23 @@ Each backend module exposes ``tetrahedralize(plc, **options) -> TetMesh`` and
 across backends: ``max_volume``, ``radius_edge``, ``min_dihedral``, ``timeout``;
 backend-specific options pass through.  A missing backend is an error only when
 it is used (:class:`~tetpipe.errors.BackendUnavailable` with an install hint).
+
+The table of names lives in :mod:`tetpipe.backends._registry` (below the
+validator, which reads the facts each backend module states about itself:
+``HANDLES_INTERSECTIONS``, ``TOLERATES``, ``MIN_EXTENT``, ``CONFORMING``).
 """
 
 from __future__ import annotations
 
-import importlib
 import time
-from types import ModuleType
-from typing import Any, Literal
+from typing import Any
 
-from ..errors import BackendUnavailable, OptionError
+from ..errors import OptionError
 from ..mesh import TetMesh
 from ..poly import PLC
+from ._registry import BACKENDS, BackendName, available, fact, get
 
-__all__ = ["BACKENDS", "BackendName", "available", "get", "tetrahedralize"]
-
-BackendName = Literal["tetgen", "tetgen-lib", "pytetwild", "gmsh"]
-
-#: backend name -> (module path, install hint)
-BACKENDS: dict[str, tuple[str, str]] = {
-    "tetgen": (
-        "tetpipe.backends.tetgen",
-        "install the TetGen program: `apt-get install tetgen` (Debian/Ubuntu), or build it from "
-        "https://wias-berlin.de/software/tetgen and put it on PATH or in $TETPIPE_TETGEN",
-    ),
-    "tetgen-lib": ("tetpipe.backends.tetgen_lib", "install the TetGen 1.6 Python package: `pip install tetgen`"),
-    "pytetwild": ("tetpipe.backends.pytetwild", "install fTetWild's Python bindings: `pip install pytetwild`"),
-    "gmsh": ("tetpipe.backends.gmsh", "install Gmsh's Python API: `pip install gmsh`"),
-}
-
-
-#: backends whose mesh keeps the PLC's boundary exactly (checked by validate.check_mesh)
-_CONFORMING = frozenset({"tetgen", "tetgen-lib"})
-
-
-def get(name: str) -> ModuleType:
-    """The backend module called `name`; raises if unknown or not installed."""
-    if name not in BACKENDS:
-        raise OptionError(f"unknown backend {name!r}; known backends: {', '.join(sorted(BACKENDS))}")
-    modname, hint = BACKENDS[name]
-    try:
-        mod = importlib.import_module(modname)
-    except ImportError as exc:
-        raise BackendUnavailable(f"backend {name!r} cannot be imported ({exc}); {hint}", backend=name) from None
-    if not mod.available():
-        raise BackendUnavailable(f"backend {name!r} is not available here; {hint}", backend=name)
-    return mod
-
-
-def available() -> list[str]:
-    """Names of the backends usable on this machine, reference (tetgen) first."""
-    names = []
-    for name, (modname, _) in BACKENDS.items():
-        try:
-            mod = importlib.import_module(modname)
-        except ImportError:
-            continue
-        try:
-            ok = bool(mod.available())
-        except Exception:  # a broken optional install must not break the listing
-            ok = False
-        if ok:
-            names.append(name)
-    return names
+__all__ = ["BACKENDS", "BackendName", "available", "get", "fact", "tetrahedralize"]
 
 
 def tetrahedralize(
@@ -145,7 +99,7 @@ def tetrahedralize(
     mesh = mod.tetrahedralize(
         plc, max_volume=max_volume, radius_edge=radius_edge, min_dihedral=min_dihedral, timeout=timeout, **options
     )
-    if backend in _CONFORMING:  # TetGen exits normally after losing a facet: say so
+    if getattr(mod, "CONFORMING", False):  # TetGen exits normally after losing a facet: say so
         validate.check_mesh(plc, mesh, backend)
     mesh.info["backend"] = backend
     mesh.info["seconds_total"] = time.perf_counter() - t0

@@ -70,6 +70,9 @@ HANDLES_INTERSECTIONS = True
 #: envelope of the input, so a self-intersecting surface still gives a valid mesh)
 TOLERATES = frozenset({"self-intersection"})
 
+#: the smallest geometry (largest extent, in units) fTetWild survives: it segfaults on a 3e-7 cube
+MIN_EXTENT = 1e-5
+
 
 def available() -> bool:
     """True when the pytetwild package can be imported here."""

@@ -51,6 +51,8 @@ __all__ = ["tetrahedralize", "available", "version", "executable", "build_switch
 NAME = "tetgen"
 #: TetGen reports intersecting facets itself (a BackendError)
 HANDLES_INTERSECTIONS = True
+#: the mesh keeps the PLC's boundary exactly: a lost region or volume is TetGen's failure
+CONFORMING = True
 
 #: messages with which TetGen says the input is bad even when it exits 0
 _FAILURE_MARKERS = (

@@ -33,6 +33,8 @@ __all__ = ["tetrahedralize", "available", "version"]
 NAME = "tetgen-lib"
 #: TetGen reports intersecting facets itself (a BackendError)
 HANDLES_INTERSECTIONS = True
+#: the mesh keeps the PLC's boundary exactly: a lost region or volume is TetGen's failure
+CONFORMING = True
 
 
 def available() -> bool:
