@@ -64,8 +64,8 @@ from ._kernels import locate
 from ._kernels.arrays import cross, ids_text
 from ._kernels.polygons import polygon_cycle, polygon_normals
 from ._typing import FloatArray
-from .errors import BackendError, FacetError, InputError, NestedShellError, OpenSurfaceError, ScaleError
 from .backends._registry import fact
+from .errors import BackendError, FacetError, InputError, NestedShellError, OpenSurfaceError, ScaleError
 from .poly import PLC
 
 if TYPE_CHECKING:
@@ -457,7 +457,9 @@ def _check_nesting(plc: PLC, geo: _Geometry) -> None:
         ofac = np.unique(pfacet[geo.fan_poly[tshell == outer]])
         hint = ""
         centre = 0.5 * (lo[j] + hi[j])
-        if locate.inside(centre[None], tri_of(j))[0] and not any(locate.inside(centre[None], tri_of(k))[0] for k in inner):
+        if locate.inside(centre[None], tri_of(j))[0] and not any(
+            locate.inside(centre[None], tri_of(k))[0] for k in inner
+        ):
             hint = f" (e.g. {np.round(centre, 12).tolist()}, the centre of its bounding box)"
         raise NestedShellError(
             f"a closed shell (facets {ids_text(fac)}) lies inside another (facets {ids_text(ofac)}) with no hole point and "
@@ -466,7 +468,6 @@ def _check_nesting(plc: PLC, geo: _Geometry) -> None:
             "its own; or pass check=False if filling it is intended",
             facets=fac,
         )
-
 
 
 #: relative difference between a mesh's volume and its PLC's enclosed volume that raises.

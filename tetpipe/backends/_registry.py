@@ -81,4 +81,3 @@ def fact(name: str | None, attr: str, default: Any = None) -> Any:
     except ImportError:
         return default
     return getattr(mod, attr, default)
-
