@@ -43,7 +43,7 @@ import numpy as np
 
 from ._kernels.arrays import unit
 from ._kernels.polygons import polygon_cycle, polygon_normals
-from ._kernels.shells import winding_number
+from ._kernels.shells import shell_volumes, surface_fans, winding_number
 from ._triangulate import triangulate_plc
 from ._typing import FloatArray, IntArray
 from .poly import PLC
@@ -51,7 +51,7 @@ from .poly import PLC
 
 @dataclass
 class _Surface:
-    """The triangulated PLC with its edge/shell structure (internal)."""
+    """The triangulated PLC with its edge/shell structure (internal; the fans from :func:`surface_fans`)."""
 
     points: FloatArray  # (n, 3), centred on the bounding box
     tris: IntArray  # (t, 3)
@@ -59,11 +59,7 @@ class _Surface:
     normals: FloatArray  # (t, 3), length = 2 x area
     dbl_area: FloatArray  # (t,)
     he_tri: IntArray  # (3t,)
-    he_a: IntArray
-    he_b: IntArray
-    he_c: IntArray  # opposite vertex
-    he_edge: IntArray  # (3t,) edge id
-    he_pos: np.ndarray  # (3t,) bool: a < b
+    he_pos: np.ndarray  # (3t,) bool: the half-edge runs lo -> hi along its edge
     edges: IntArray  # (e, 2) lo, hi
     edge_count: IntArray  # (e,)
     order: IntArray  # (3t,) half-edges sorted by edge then angle
@@ -87,69 +83,31 @@ def _surface(plc: PLC) -> _Surface:
     t = len(tris)
     a, b, c = pts[tris[:, 0]], pts[tris[:, 1]], pts[tris[:, 2]]
     normals = np.cross(b - a, c - a)
-    dbl_area = np.linalg.norm(normals, axis=1)
-    he_a = tris.reshape(-1)
-    he_b = tris[:, [1, 2, 0]].reshape(-1)
-    he_c = tris[:, [2, 0, 1]].reshape(-1)
+    fans = surface_fans(pts, tris)
     he_tri = np.repeat(np.arange(t), 3)
-    lo, hi = np.minimum(he_a, he_b), np.maximum(he_a, he_b)
-    key = lo * max(plc.n_points, 1) + hi
-    ukey, he_edge, count = np.unique(key, return_inverse=True, return_counts=True)
-    he_edge = he_edge.reshape(-1)
-    n = max(plc.n_points, 1)
-    edges = np.stack([ukey // n, ukey % n], axis=1)
-    he_pos = he_a < he_b
-    # radial order of the triangles around each edge
-    axis = unit(pts[edges[:, 1]] - pts[edges[:, 0]])
-    d = pts[he_c] - pts[edges[he_edge, 0]]
-    ax = axis[he_edge]
-    d -= np.einsum("ij,ij->i", d, ax)[:, None] * ax
-    first = np.zeros(len(edges), np.int64)
-    first[he_edge[::-1]] = np.arange(len(he_edge))[::-1]
-    r1 = unit(d[first])
-    r2 = np.cross(axis, r1)
-    ang = np.arctan2(np.einsum("ij,ij->i", d, r2[he_edge]), np.einsum("ij,ij->i", d, r1[he_edge]))
-    order = np.lexsort((ang, he_edge))
-    group_start = np.concatenate([[0], np.cumsum(count)[:-1]])
-    e_sorted = he_edge[order]
-    pos = np.arange(len(order))
-    last = pos == (group_start + count - 1)[e_sorted]
-    nxt = np.where(last, group_start[e_sorted], pos + 1)
-    h0, h1 = order, order[nxt]
-    # side facing increasing angle of h0's triangle: + (bit 0) if the half-edge runs along the edge
-    n_inc = 2 * he_tri[h0] + np.where(he_pos[h0], 0, 1)
-    n_dec = 2 * he_tri[h1] + np.where(he_pos[h1], 1, 0)
-    g = coo_matrix((np.ones(len(h0)), (n_inc, n_dec)), shape=(2 * t, 2 * t))
-    _, side_shell = connected_components(g, directed=False)
-    vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
-    side_vol = np.stack([-vol, vol], axis=1).reshape(-1)  # a cell's outward normal is minus the facing side's
-    shell_volume = np.bincount(side_shell, side_vol, minlength=side_shell.max() + 1 if t else 0)
-    gt = coo_matrix((np.ones(len(h0)), (he_tri[h0], he_tri[h1])), shape=(t, t))
+    side_shell = fans.side_shell.reshape(-1)
+    shell_volume = shell_volumes(pts, tris, fans.side_shell, fans.n_shells)
+    gt = coo_matrix((np.ones(len(fans.order)), (he_tri[fans.order], he_tri[fans.after])), shape=(t, t))
     n_comp, tri_comp = connected_components(gt, directed=False)
     node_comp = np.repeat(tri_comp, 2)
     srt = np.lexsort((shell_volume[side_shell], node_comp))
     firsts = np.concatenate([[True], node_comp[srt][1:] != node_comp[srt][:-1]]) if t else np.zeros(0, bool)
     outer_shell = np.zeros(n_comp, np.int64)
     outer_shell[node_comp[srt][firsts]] = side_shell[srt][firsts]
-    wedge_shell = side_shell[n_inc]
     return _Surface(
         points=pts,
         tris=tris,
         tri_facet=tri_facet,
         normals=normals,
-        dbl_area=dbl_area,
+        dbl_area=np.linalg.norm(normals, axis=1),
         he_tri=he_tri,
-        he_a=he_a,
-        he_b=he_b,
-        he_c=he_c,
-        he_edge=he_edge,
-        he_pos=he_pos,
-        edges=edges,
-        edge_count=count,
-        order=order,
-        group_start=group_start,
+        he_pos=tris.reshape(-1) < tris[:, [1, 2, 0]].reshape(-1),
+        edges=fans.edges,
+        edge_count=fans.edge_count,
+        order=fans.order,
+        group_start=fans.group_start,
         side_shell=side_shell,
-        wedge_shell=wedge_shell,
+        wedge_shell=fans.wedge_shell,
         shell_volume=shell_volume,
         tri_comp=tri_comp,
         outer_shell=outer_shell,

@@ -91,7 +91,7 @@ class ExactInput:
 
 def exact_input(plc: PLC) -> ExactInput:
     """The exact volumes, areas and boundary of `plc` (its cells, as the backends should mesh them)."""
-    from ._kernels.shells import surface_shells, winding_signatures
+    from ._kernels.shells import shell_volumes, surface_shells, winding_signatures
     from ._triangulate import triangulate_plc
 
     tris, tri_facet = triangulate_plc(plc)
@@ -102,10 +102,8 @@ def exact_input(plc: PLC) -> ExactInput:
     a, b, c = (P[tris[:, i]] - c0 for i in range(3))
     cr = np.cross(b - a, c - a)
     area = 0.5 * np.linalg.norm(cr, axis=1)
-    vol6 = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
     side_shell, n_shells = surface_shells(P, tris)
-    # shell volume: back sides count the triangle as is, front sides reversed
-    shell_vol = np.bincount(side_shell[:, 1], vol6, n_shells) - np.bincount(side_shell[:, 0], vol6, n_shells)
+    shell_vol = shell_volumes(P - c0, tris, side_shell, n_shells)
     # probe each shell just off its fattest triangle, on the side the shell is made of
     la = np.linalg.norm(b - a, axis=1)
     lb = np.linalg.norm(c - b, axis=1)

@@ -3,18 +3,122 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from .._typing import FloatArray
+from .._typing import FloatArray, IntArray
+from .arrays import unit
 
 
-def surface_shells(points: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, int]:
-    """Split a triangle surface into shells: connected sets of triangle sides bounding one cell.
+@dataclass(frozen=True)
+class Fans:
+    """A triangle surface's edges with the triangles around each in radial order, and its shells.
+
+    Half-edge ``3 T + k`` runs from ``tris[T, k]`` to ``tris[T, (k + 1) % 3]``;
+    side ``2 T`` of triangle ``T`` is its front (the side its normal points
+    into), ``2 T + 1`` its back.
+
+    Attributes
+    ----------
+    edges : (e, 2) int64
+        Undirected edges ``(lo, hi)``, sorted.
+    he_edge : (3t,) int64
+        Edge of each half-edge.
+    edge_count : (e,) int64
+        Triangles around each edge.
+    order : (3t,) int64
+        Half-edges sorted by edge, then by angle around it (slot ``i``).
+    group_start : (e,) int64
+        First slot of each edge in `order`.
+    after : (3t,) int64
+        The half-edge following slot ``i``'s cyclically around its edge.
+    side_shell : (t, 2) int64
+        Shell of each triangle's front and back side.
+    wedge_shell : (3t,) int64
+        Shell of the wedge between slot ``i``'s triangle and the next one.
+    n_shells : int
+    """
+
+    edges: IntArray
+    he_edge: IntArray
+    edge_count: IntArray
+    order: IntArray
+    group_start: IntArray
+    after: IntArray
+    side_shell: IntArray
+    wedge_shell: IntArray
+    n_shells: int
+
+
+def surface_fans(points: FloatArray, tris: IntArray) -> Fans:
+    """Sort the triangles around every edge by angle and join the facing sides into shells.
 
     Around every edge the incident triangles are sorted by angle; the sides of
     two angular neighbours that face the wedge between them are joined.  A
-    boundary edge joins a triangle's two sides.
+    boundary edge joins a triangle's two sides.  Connected sets of joined sides
+    are *shells*: the oriented boundaries of the cells the surface bounds.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    tris : (t, 3) int64
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    points = np.asarray(points, np.float64)
+    tris = np.asarray(tris, np.int64).reshape(-1, 3)
+    t = len(tris)
+    he_a = tris.reshape(-1)
+    he_b = tris[:, [1, 2, 0]].reshape(-1)
+    he_c = tris[:, [2, 0, 1]].reshape(-1)
+    he_tri = np.repeat(np.arange(t), 3)
+    lo, hi = np.minimum(he_a, he_b), np.maximum(he_a, he_b)
+    n = max(len(points), 1)
+    ukey, he_edge, count = np.unique(lo * n + hi, return_inverse=True, return_counts=True)
+    he_edge = he_edge.reshape(-1)
+    edges = np.stack([ukey // n, ukey % n], axis=1)
+    # angle of each wing around its edge, from the edge's first half-edge's wing
+    axis = unit(points[edges[:, 1]] - points[edges[:, 0]])
+    ax = axis[he_edge]
+    d = points[he_c] - points[edges[he_edge, 0]]
+    d -= np.einsum("ij,ij->i", d, ax)[:, None] * ax
+    first = np.zeros(len(edges), np.int64)
+    first[he_edge[::-1]] = np.arange(len(he_edge))[::-1]
+    r1 = unit(d[first])
+    r2 = np.cross(axis, r1)
+    ang = np.arctan2(np.einsum("ij,ij->i", d, r2[he_edge]), np.einsum("ij,ij->i", d, r1[he_edge]))
+    order = np.lexsort((ang, he_edge))
+    group_start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
+    e_sorted = he_edge[order]
+    pos = np.arange(len(order))
+    last = pos == (group_start + count - 1)[e_sorted]
+    after = order[np.where(last, group_start[e_sorted], pos + 1)]
+    # the side of slot i's triangle facing increasing angle is its front iff the half-edge runs lo -> hi
+    # (its normal (b - a) x (c - a) is the edge's axis x the wing); it faces the next triangle's other side
+    along = he_a < he_b
+    s_inc = 2 * he_tri[order] + np.where(along[order], 0, 1)
+    s_dec = 2 * he_tri[after] + np.where(along[after], 1, 0)
+    graph = coo_matrix((np.ones(len(order)), (s_inc, s_dec)), shape=(2 * t, 2 * t))
+    n_shells, labels = connected_components(graph, directed=False)
+    return Fans(
+        edges=edges,
+        he_edge=he_edge,
+        edge_count=count.astype(np.int64),
+        order=order,
+        group_start=group_start,
+        after=after,
+        side_shell=labels.reshape(t, 2).astype(np.int64),
+        wedge_shell=labels[s_inc].astype(np.int64),
+        n_shells=int(n_shells),
+    )
+
+
+def surface_shells(points: FloatArray, tris: IntArray) -> tuple[IntArray, int]:
+    """Split a triangle surface into shells: connected sets of triangle sides bounding one cell.
+
+    See :func:`surface_fans`.
 
     Parameters
     ----------
@@ -28,51 +132,21 @@ def surface_shells(points: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, in
         into) and back (``[:, 1]``) side.
     n_shells : int
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    f = surface_fans(points, tris)
+    return f.side_shell, f.n_shells
 
-    t = len(tris)
-    e0 = tris[:, [0, 1, 2]].reshape(-1)
-    e1 = tris[:, [1, 2, 0]].reshape(-1)
-    opp = tris[:, [2, 0, 1]].reshape(-1)
-    owner = np.repeat(np.arange(t), 3)
-    lo, hi = np.minimum(e0, e1), np.maximum(e0, e1)
-    p_lo, p_hi, p_op = points[lo], points[hi], points[opp]
-    d = p_hi - p_lo
-    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
-    w = p_op - p_lo
-    w -= np.einsum("ij,ij->i", w, d)[:, None] * d
-    # group the (triangle, edge) incidences by undirected edge
-    order = np.lexsort((hi, lo))
-    lo_s, hi_s = lo[order], hi[order]
-    start = np.ones(len(order), bool)
-    start[1:] = (lo_s[1:] != lo_s[:-1]) | (hi_s[1:] != hi_s[:-1])
-    group = np.cumsum(start) - 1
-    first = np.flatnonzero(start)
-    # angle of each wing around the edge, measured from the group's first wing
-    u = w[order][first][group]
-    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
-    ds = d[order]
-    v = np.cross(ds, u)
-    ws = w[order]
-    theta = np.arctan2(np.einsum("ij,ij->i", ws, v), np.einsum("ij,ij->i", ws, u))
-    o2 = np.lexsort((theta, group))
-    inc = order[o2]  # incidences sorted by (edge, angle)
-    g = group[o2]
-    gstart = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
-    gend = np.r_[gstart[1:], len(g)]
-    nxt = np.arange(len(g)) + 1
-    nxt[gend - 1] = gstart  # cyclic successor within the edge's fan
-    # which side of the triangle faces increasing angle: front iff n . (d x w) > 0
-    tn = np.cross(points[tris[:, 1]] - points[tris[:, 0]], points[tris[:, 2]] - points[tris[:, 0]])
-    faces_inc = np.einsum("ij,ij->i", tn[owner], np.cross(d, w)) > 0
-    side_inc = 2 * owner + np.where(faces_inc, 0, 1)  # side facing increasing angle
-    side_dec = 2 * owner + np.where(faces_inc, 1, 0)
-    a_side = side_inc[inc]
-    b_side = side_dec[inc[nxt]]
-    graph = coo_matrix((np.ones(len(a_side)), (a_side, b_side)), shape=(2 * t, 2 * t))
-    n, labels = connected_components(graph, directed=False)
-    return labels.reshape(t, 2).astype(np.int64), int(n)
+
+def shell_volumes(points: FloatArray, tris: IntArray, side_shell: IntArray, n_shells: int) -> FloatArray:
+    """(n_shells,) volume each shell encloses, signed by the normal pointing out of its cell (Eq. 1: det / 6).
+
+    A back side counts its triangle as it is, a front side reversed (its normal
+    points into the cell).  The shell bounding a cell from outside is positive,
+    a cavity's or the unbounded outside's negative.  Translation invariant for
+    closed shells only: pass points centred on the geometry for round-off.
+    """
+    a, b, c = points[tris[:, 0]], points[tris[:, 1]], points[tris[:, 2]]
+    vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    return np.bincount(side_shell[:, 1], vol, n_shells) - np.bincount(side_shell[:, 0], vol, n_shells)
 
 
 def solid_angles(x: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:

@@ -5,7 +5,7 @@ directly:
 
 1. Its facets are triangulated (:func:`tetpipe._triangulate.triangulate_plc`) and
    the triangle surface is split into *cells* exactly as TetGen sees them:
-   shells of triangle sides (:func:`tetpipe.backends.pytetwild.surface_shells`)
+   shells of triangle sides (:func:`tetpipe._kernels.shells.surface_shells`)
    grouped by their generalized winding-number signature (a probe just off each
    shell); the all-zero signature is the outside.  A cell holding a hole point is
    a hole, one holding a region seed gets its attribute, other enclosed cells get
@@ -105,20 +105,14 @@ def surface_cells(plc: poly.PLC, tris: np.ndarray) -> tuple[np.ndarray, np.ndarr
     cell_region : (c,) int64
         Row of the region list whose seed lies in the cell (the last one, as in TetGen), or -1.
     """
-    from .._kernels.shells import surface_shells, winding_signatures
+    from .._kernels.shells import shell_volumes, surface_shells, winding_signatures
 
     pts = plc.points
     side_shell, n_shells = surface_shells(pts, tris)
     a, b, c = pts[tris[:, 0]], pts[tris[:, 1]], pts[tris[:, 2]]
     cr = np.cross(b - a, c - a)
     area2 = np.linalg.norm(cr, axis=1)
-    det = np.einsum("ij,ij->i", a, np.cross(b, c))
-    # volume enclosed by each shell with its sides turned away from its cell: the
-    # front side faces the cell (normal into it), so it counts reversed
-    vol = np.zeros(n_shells)
-    np.add.at(vol, side_shell[:, 0], -det)
-    np.add.at(vol, side_shell[:, 1], det)
-    shell_outer = vol > 0
+    shell_outer = shell_volumes(pts, tris, side_shell, n_shells) > 0
     # one probe per shell, just off the centroid of its largest triangle side
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     diag = float(np.linalg.norm(hi - lo))
