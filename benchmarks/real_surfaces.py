@@ -7,7 +7,7 @@ Usage::
 
 DIR defaults to ``../shared/corpus`` (from the project root) when it is there.
 For every surface file (OBJ, STL, PLY, OFF) in DIR: read it with
-:func:`tetpipe._readers.read_surface` (merged by position), whether it is
+:func:`tetpipe.io.read_surface` (merged by position), whether it is
 closed, its bodies (connected components), the errors and warnings of
 :func:`tetpipe.recommendations.check`, then for every closed and valid one each
 backend's default run: tets, relative volume error against the enclosed volume
@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 
 import tetpipe as tp
-from tetpipe.geometry import _readers
+from tetpipe.geometry.surface import defects
+from tetpipe.io import read_surface
 
 ROOT = Path(__file__).resolve().parent.parent
 SUFFIXES = (".obj", ".stl", ".ply", ".off")
@@ -53,11 +54,11 @@ def row(path: Path, backends: list[str], gmsh_max: int, inexact: bool) -> str:
     cells = [path.name]
     t0 = time.perf_counter()
     try:
-        s = _readers.read_surface(path)
+        s = read_surface(path)
     except tp.TetpipeError as exc:
         return f"| {path.name} | no: {str(exc)[:60]} |" + " |" * (4 + len(backends))
     cells.append(f"ok ({len(s.faces)} tris, {time.perf_counter() - t0:.2f} s)")
-    found = _readers.defects(s.points, s.faces)
+    found = defects(s.points, s.faces)
     cells.append("yes" if not found else "no: " + ", ".join(f"{n} {k}" for k, n, _ in found))
     cells.append(str(_bodies(s.faces, len(s.points))))
     # the user's path: from_surface -> Assembly -> to_plc (coplanar triangles merged into polygons)

@@ -17,7 +17,7 @@ import pytest
 from _shapes import cube_sphere, enclosed_volume, torus_surface
 
 import tetpipe as tp
-from tetpipe.geometry import _readers
+from tetpipe.io import read_surface
 
 EXACT = [b for b in ("tetgen", "tetgen-lib", "gmsh") if b in tp.backends.available()]
 
@@ -76,7 +76,7 @@ CORPUS_EXACT = ["bunny", "penguin", "spot_low_resolution", "torus"]
 @pytest.mark.parametrize("name", CORPUS_EXACT)
 def test_corpus_surfaces_mesh_to_their_enclosed_volume(backend, name):
     path = CORPUS / f"{name}.obj"
-    s = _readers.read_surface(path)
+    s = read_surface(path)
     volume = enclosed_volume(s.points, s.faces)
     plc = tp.Assembly((tp.geometry.from_surface(path),)).to_plc()
     mesh = tp.tetrahedralize(plc, backend=backend)

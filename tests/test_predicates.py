@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tetpipe._kernels import predicates as P
-from tetpipe.geometry import _readers
+from tetpipe.io import read_surface
 
 CORPUS = Path(__file__).resolve().parents[1] / ".." / "shared" / "corpus"
 requires_tetgen = pytest.mark.skipif(shutil.which("tetgen") is None, reason="the TetGen program is not installed")
@@ -126,5 +126,5 @@ CORPUS_FILES = sorted(CORPUS.glob("*.obj")) if CORPUS.is_dir() else []
 @pytest.mark.skipif(not CORPUS_FILES, reason=f"the shared corpus is not at {CORPUS} (a user's own clone)")
 @pytest.mark.parametrize("path", CORPUS_FILES, ids=lambda p: p.stem)
 def test_corpus_agrees_with_tetgen(path, tmp_path):
-    s = _readers.read_surface(path)  # merged by position
+    s = read_surface(path)  # merged by position
     assert tetgen_intersections(s.points, s.faces, tmp_path) == _mine(s.points, s.faces)

@@ -10,7 +10,8 @@ import pytest
 
 import tetpipe as tp
 from tetpipe.errors import GeometryError, IntersectionError, OpenSurfaceError
-from tetpipe.geometry import _readers
+from tetpipe.geometry.surface import defects
+from tetpipe.io import Surface, read_surface
 
 CORPUS = Path(__file__).resolve().parents[1] / ".." / "shared" / "corpus"
 
@@ -19,9 +20,9 @@ CORNERS = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], 
 QUADS = np.array([[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]])
 
 
-def _closed_ok(s: _readers.Surface, n_points: int, volume: float) -> None:
+def _closed_ok(s: Surface, n_points: int, volume: float) -> None:
     assert len(s.points) == n_points
-    assert _readers.defects(s.points, s.faces) == []
+    assert defects(s.points, s.faces) == []
     p = s.points[s.faces]
     assert np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6 == pytest.approx(volume, rel=1e-12)
 
@@ -39,7 +40,7 @@ def test_obj_seams_quads_groups_and_negative_indices(tmp_path):
             lines.append("f " + " ".join(f"{4 * k + j + 1}/{k + 1}/{k + 1}" for j in range(4)))
     path = tmp_path / "cube.obj"
     path.write_text("\n".join(lines) + "\n")
-    s = _readers.read_surface(path)
+    s = read_surface(path)
     _closed_ok(s, 8, 1.0)
     assert len(s.faces) == 12 and s.group_names == ["bottom", "sides"]
     assert np.bincount(s.groups).tolist() == [4, 8] and s.markers.min() == 1
@@ -57,7 +58,7 @@ def test_obj_ngon_nonconvex(tmp_path):
         "".join(f"v {x} {y} {z}\n" for x, y, z in pts)
         + "".join("f " + " ".join(str(i + 1) for i in f) + "\n" for f in faces)
     )
-    s = _readers.read_surface(path)
+    s = read_surface(path)
     _closed_ok(s, 12, 3.0)
     assert len(s.faces) == 2 * 4 + 6 * 2 and set(np.bincount(s.polygon).tolist()) == {4, 2}
 
@@ -79,7 +80,7 @@ def test_stl_ascii_solids_as_groups(tmp_path):
         body.append(f"endsolid {name}")
     path = tmp_path / "cube.stl"
     path.write_text("\n".join(body) + "\n")
-    s = _readers.read_surface(path)
+    s = read_surface(path)
     _closed_ok(s, 8, 1.0)
     assert s.group_names == ["top side", "rest"] and np.bincount(s.groups).tolist() == [6, 6]
 
@@ -91,7 +92,7 @@ def test_stl_binary(tmp_path):
         data += struct.pack("<12fH", 0, 0, 0, *pts[t].reshape(-1), 0)
     path = tmp_path / "cube.stl"
     path.write_bytes(data)
-    s = _readers.read_surface(path)
+    s = read_surface(path)
     _closed_ok(s, 8, 1.0)
     assert s.group_names == ["binary cube"]
 
@@ -111,7 +112,7 @@ def test_ply_with_quads_and_extra_properties(tmp_path, fmt):
         data += b"".join(struct.pack(bo + "dddB", *p, 255) for p in CORNERS)
         data += b"".join(struct.pack(bo + "B4i", 4, *q) for q in QUADS)
         path.write_bytes(data)
-    s = _readers.read_surface(path)
+    s = read_surface(path)
     _closed_ok(s, 8, 1.0)
 
 
@@ -122,7 +123,7 @@ def test_off_polygons(tmp_path, kw):
     rows += ["4 " + " ".join(map(str, q)) + " 0.5 0.5 0.5" for q in QUADS]
     path = tmp_path / "cube.off"
     path.write_text("\n".join(rows) + "\n")
-    s = _readers.read_surface(path)
+    s = read_surface(path)
     _closed_ok(s, 8, 1.0)
     assert tp.geometry.from_surface(path).volume == pytest.approx(1.0)
 
@@ -155,9 +156,9 @@ def test_unreadable(tmp_path):
     p = tmp_path / "x.off"
     p.write_text("OFF\n3 1 0\n0 0 0\n1 0 0\n")
     with pytest.raises(GeometryError, match="expected 3 vertex and 1 face lines"):
-        _readers.read_surface(p)
+        read_surface(p)
     with pytest.raises(GeometryError, match="unknown surface format"):
-        _readers.read_surface(tmp_path / "x.3ds" if (tmp_path / "x.3ds").write_text("") == 0 else p)
+        read_surface(tmp_path / "x.3ds" if (tmp_path / "x.3ds").write_text("") == 0 else p)
 
 
 SEAMED = ["bunny", "fish_low_resolution", "skull_low_resolution", "spot_low_resolution", "cube"]
@@ -166,8 +167,8 @@ SEAMED = ["bunny", "fish_low_resolution", "skull_low_resolution", "spot_low_reso
 @pytest.mark.skipif(not CORPUS.is_dir(), reason=f"the shared corpus is not at {CORPUS} (a user's own clone)")
 @pytest.mark.parametrize("name", SEAMED)
 def test_corpus_seam_split_files_are_closed(name):
-    s = _readers.read_surface(CORPUS / f"{name}.obj")
-    assert _readers.defects(s.points, s.faces) == []
+    s = read_surface(CORPUS / f"{name}.obj")
+    assert defects(s.points, s.faces) == []
 
 
 def _write_obj(path: Path, pts: np.ndarray, faces: np.ndarray) -> None:

@@ -9,11 +9,11 @@ from manifold3d import Error, Manifold, Mesh64
 
 from .._kernels.shells import winding_number
 from .._typing import ArrayLike, FloatArray, IntArray
-from ..errors import GeometryError
-from . import _readers  # files as they are (issue 19): merged by position, n-gons, groups
+from ..errors import GeometryError, IntersectionError, OpenSurfaceError
+from ..io import Surface, read_surface
 from .model import Assembly, Part
 
-__all__ = ["from_surface", "check_surface"]
+__all__ = ["from_surface", "check_surface", "defects", "check_closed", "check_intersections", "split_bodies"]
 
 
 # ---------------------------------------------------------------------------- surface import
@@ -31,7 +31,7 @@ def from_surface(
     Parameters
     ----------
     source : path or (points (n, 3) float, faces (t, 3) int)
-        Files are read by :func:`tetpipe.geometry._readers.read_surface` (OBJ, STL ascii and
+        Files are read by :func:`tetpipe.io.read_surface` (OBJ, STL ascii and
         binary, PLY, OFF/COFF/NOFF): vertices merged by exact position whatever
         the file's indexing (texture seams), polygons triangulated; an open,
         non-manifold or self-intersecting surface raises naming the defect.  A
@@ -50,11 +50,11 @@ def from_surface(
     """
     if isinstance(source, (str, Path)):
         path = Path(source)
-        surf = _readers.read_surface(path)
+        surf = read_surface(path)
         label = name or path.stem
-        _readers.check_closed(surf, label)
-        _readers.check_intersections(surf, label)
-        bodies = _readers.split_bodies(surf)
+        check_closed(surf, label)
+        check_intersections(surf, label)
+        bodies = split_bodies(surf)
         if len(bodies) > 1:  # several closed bodies: an Assembly (nested ones: holes or regions)
             return assembly_of_bodies(bodies, label, marker, region_attribute, max_volume)  # type: ignore[return-value]
         points, faces = surf.points, surf.faces
@@ -173,3 +173,106 @@ def assembly_of_bodies(
         )
         parts.append(part)
     return Assembly(tuple(parts), name=label, resolve="csg")
+
+
+# ---------------------------------------------------------------------------- defects of a file's surface
+def _edges(faces: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+    u = faces.reshape(-1)
+    v = faces[:, [1, 2, 0]].reshape(-1)
+    key = np.stack([np.minimum(u, v), np.maximum(u, v)], 1)
+    uk, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return u, v, uk, inv.reshape(-1), cnt  # type: ignore[return-value]
+
+
+def _where(points: FloatArray, ids: IntArray, n: int = 3) -> str:
+    return ", ".join(f"({a}, {b}) at {tuple(round(float(x), 6) for x in points[a])}" for a, b in ids[:n])
+
+
+def defects(points: FloatArray, faces: IntArray) -> list[tuple[str, int, str]]:
+    """What keeps (points, faces) from being a closed, consistently oriented manifold.
+
+    Returns
+    -------
+    list of (kind, count, where): kinds ``"open"`` (edges of one triangle),
+    ``"non-manifold"`` (edges of more than two), ``"orientation"`` (edges used
+    twice in the same direction); `where` names the first few edges by vertex
+    ids and the coordinates of their first vertex.
+    """
+    out = []
+    if len(faces) == 0:
+        return [("empty", 0, "no triangles")]
+    u, v, uk, inv, cnt = _edges(faces)
+    if np.any(cnt == 1):
+        e = uk[cnt == 1]
+        out.append(("open", len(e), _where(points, e)))
+    if np.any(cnt > 2):
+        e = uk[cnt > 2]
+        out.append(("non-manifold", len(e), _where(points, e)))
+    d, dc = np.unique(np.stack([u, v], 1), axis=0, return_counts=True)
+    if np.any(dc > 1):
+        e = d[dc > 1]
+        out.append(("orientation", len(e), _where(points, e)))
+    return out
+
+
+_ADVICE = {
+    "open": "the surface is not closed: {n} boundary edges (edges of one triangle only), e.g. {w}",
+    "non-manifold": "the surface is not manifold: {n} edges shared by more than two triangles, e.g. {w}",
+    "orientation": "inconsistent orientation: {n} edges traversed twice in the same direction, e.g. {w}",
+    "empty": "the file has no triangles",
+}
+
+
+def check_closed(surface: Surface, label: str) -> None:
+    """Raise a GeometryError naming every defect (count, ids, coordinates) and what to do."""
+    found = defects(surface.points, surface.faces)
+    if not found:
+        return
+    lines = [_ADVICE[k].format(n=n, w=w) for k, n, w in found]
+    raise OpenSurfaceError(
+        f"{label}: " + "; ".join(lines) + ". Vertices were merged by exact position; close the surface "
+        "(fill its holes, remove extra sheets) in a mesh editor, or pass repair=True when it is available"
+    )
+
+
+def check_intersections(surface: Surface, label: str) -> None:
+    """Raise an IntersectionError when triangles meet away from shared edges (exact predicates)."""
+    from .._kernels.predicates import self_intersections
+
+    hits = self_intersections(surface.points, surface.faces)
+    if len(hits) == 0:
+        return
+    c = surface.points[surface.faces[hits[:3].reshape(-1)]].mean(axis=1).reshape(-1, 2, 3).mean(axis=1)
+    where = ", ".join(
+        f"triangles {a} and {b} near {tuple(round(float(x), 6) for x in p)}" for (a, b), p in zip(hits[:3], c)
+    )
+    raise IntersectionError(
+        f"{label}: the surface intersects itself: {len(hits)} triangle pairs meet away from shared edges and "
+        f"vertices (exact test), e.g. {where}. Separate or unite the touching parts in a mesh editor, mesh it "
+        "with backend='pytetwild' (meshes the union), or pass repair=True when it is available",
+        facets=np.unique(hits),
+    )
+
+
+# ---------------------------------------------------------------------------- several bodies
+def split_bodies(surface: Surface) -> list[tuple[FloatArray, IntArray]]:
+    """The surface's connected pieces (triangles joined through shared vertices), each (points, faces)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = surface.faces
+    n = len(surface.points)
+    e = f[:, [0, 1, 1, 2]].reshape(-1, 2)
+    k, lab = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+    face_lab = lab[f[:, 0]]
+    used = np.unique(face_lab)
+    if len(used) <= 1:
+        return [(surface.points, f)]
+    out = []
+    for c in used:
+        ff = f[face_lab == c]
+        keep = np.unique(ff)
+        remap = np.full(n, -1, np.int64)
+        remap[keep] = np.arange(len(keep))
+        out.append((surface.points[keep], remap[ff]))
+    return out

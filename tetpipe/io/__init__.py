@@ -14,23 +14,43 @@ through meshio (:mod:`tetpipe.io.generic`: VTU and the rest).
 
 Region attributes and face markers survive every round trip.
 
+Triangle surfaces, the input of :func:`tetpipe.geometry.from_surface`, are read
+as they are by :func:`read_surface`: :mod:`tetpipe.io.obj`, :mod:`tetpipe.io.stl`,
+:mod:`tetpipe.io.ply`, :mod:`tetpipe.io.off` (each registers its suffixes with
+``register_surface_format``), all returning a :class:`~tetpipe.io._surface.Surface`.
+
 A new format: a module here with ``read(path, **kw) -> TetMesh`` and
-``write(mesh, path, **kw) -> Path``, ending in a ``register_format`` call, and
-one import line below.
+``write(mesh, path, **kw) -> Path``, ending in a ``register_format`` call (a
+surface format: ``read_surface(path) -> Surface`` and ``register_surface_format``),
+and one import line below.
 """
 
 from __future__ import annotations
 
 import os
+import struct
 from pathlib import Path
 from typing import Any
 
+from ..errors import GeometryError
 from ..mesh import TetMesh
-from . import generic, gmsh, tetgen, xdmf  # noqa: F401  (each registers its suffixes)
+from . import generic, gmsh, obj, off, ply, stl, tetgen, xdmf  # noqa: F401  (each registers its suffixes)
 from ._registry import REGISTRY as _REGISTRY
-from ._registry import register_format
+from ._registry import SURFACE_REGISTRY as _SURFACES
+from ._registry import register_format, register_surface_format
+from ._surface import Surface
 
-__all__ = ["save_mesh", "load_mesh", "register_format", "formats", "TETGEN_SUFFIXES"]
+__all__ = [
+    "save_mesh",
+    "load_mesh",
+    "read_surface",
+    "Surface",
+    "register_format",
+    "register_surface_format",
+    "formats",
+    "surface_formats",
+    "TETGEN_SUFFIXES",
+]
 
 TETGEN_SUFFIXES = tetgen.SUFFIXES
 
@@ -61,3 +81,34 @@ def load_mesh(path: str | os.PathLike[str], **kwargs: Any) -> TetMesh:
     reader = entry[1] if entry is not None and entry[1] is not None else generic.read
     return reader(path, **kwargs)
 
+
+
+def surface_formats() -> dict[str, str]:
+    """suffix -> format name, for the triangle-surface files :func:`read_surface` reads."""
+    return {s: v[0] for s, v in sorted(_SURFACES.items())}
+
+
+def read_surface(path: str | os.PathLike[str]) -> Surface:
+    """Read a surface file (OBJ, STL, PLY, OFF) as it is: merged by position, polygons triangulated.
+
+    See :mod:`tetpipe.io._surface`; :func:`tetpipe.geometry.from_surface` makes a
+    Part (or, for several bodies, an Assembly) of it.
+
+    Raises
+    ------
+    GeometryError
+        A missing file, an unknown suffix, or a file that cannot be read,
+        naming the file and (where known) the line.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise GeometryError(f"{path}: no such file")
+    entry = _SURFACES.get(path.suffix.lower())
+    if entry is None:
+        raise GeometryError(f"{path}: unknown surface format {path.suffix!r}; known: {', '.join(sorted(_SURFACES))}")
+    try:
+        return entry[1](path)
+    except GeometryError:
+        raise
+    except (ValueError, IndexError, KeyError, struct.error, UnicodeDecodeError) as exc:
+        raise GeometryError(f"{path}: cannot read the surface ({type(exc).__name__}: {exc})") from None
