@@ -179,6 +179,28 @@ def test_shells_and_winding_signatures_identify_cells():
     assert not np.any(sig[0])  # outside: every winding number 0
     assert np.array_equal(sig[1], sig[3])  # two points of the shell region
     assert len({tuple(s) for s in sig[:3]}) == 3
+    # volumes out of each shell's cell: outer box 4^3 and inner 2^3 (nested_boxes), the outsides negative
+    vol = np.sort(shells.shell_volumes(plc.points - 2.0, tris, side_shell, n))
+    np.testing.assert_allclose(vol, [-64.0, -8.0, 8.0, 64.0], rtol=1e-12)
+
+
+def test_fans_around_an_interface_edge():
+    """Two boxes sharing a face: the edges where the interface meets the boundary carry three triangles,
+    and their three wedges belong to three different shells (left, right, outside)."""
+    from tetpipe._triangulate import triangulate_plc
+
+    plc = two_boxes(0.1, 0.1)
+    tris, _ = triangulate_plc(plc)
+    f = shells.surface_fans(plc.points, tris)
+    assert f.n_shells == 3 and f.edge_count.sum() == 3 * len(tris)
+    three = np.flatnonzero(f.edge_count == 3)
+    assert len(three) >= 4
+    for e in three.tolist():
+        slots = np.arange(f.group_start[e], f.group_start[e] + 3)
+        assert len(set(f.wedge_shell[slots].tolist())) == 3
+        assert set(f.after[slots].tolist()) == set(f.order[slots].tolist())  # a cycle within the fan
+    vol = np.sort(shells.shell_volumes(plc.points, tris, f.side_shell, f.n_shells))
+    np.testing.assert_allclose(vol, [-2.0, 1.0, 1.0], rtol=1e-12)  # the outside, left and right boxes
 
 
 @pytest.mark.skipif("pytetwild" not in BACKENDS, reason="pytetwild is not installed")
