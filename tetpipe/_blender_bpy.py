@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ._kernels.arrays import ranges
-from ._kernels.polygons import next_in_polygon
+from ._kernels.polygons import next_in_polygon, polygon_normals
 from ._typing import FloatArray, IntArray
 from .errors import GeometryError, OpenSurfaceError, OptionError
 
@@ -123,13 +123,9 @@ def _planar(points: FloatArray, pv: IntArray, po: IntArray) -> np.ndarray:
     sz = np.diff(po)
     diag = float(np.linalg.norm(np.ptp(points, axis=0))) if len(points) else 0.0
     a = points[pv]
-    b = points[pv[next_in_polygon(po)]]
-    # Newell's normal: sum over edges of (a - b) x (a + b), per polygon
-    cr = np.cross(a - b, a + b)
+    normal = polygon_normals(points, pv, po)
     start = po[:-1]
     ok = sz > 0
-    normal = np.zeros((n, 3))
-    normal[ok] = np.add.reduceat(cr, start[ok], axis=0)
     cent = np.zeros((n, 3))
     cent[ok] = np.add.reduceat(a, start[ok], axis=0) / sz[ok, None]
     length = np.linalg.norm(normal, axis=1)

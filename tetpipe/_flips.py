@@ -18,9 +18,10 @@ every region's volume stay exactly as they are:
 
 Flips are vectorized: every candidate around the bad tets is evaluated at once
 and an independent set of the winners (no two sharing a tet) applied per pass.
-Insertion loops in Python over the few bad tets left after the flips (measured:
-0.1-0.6 s for 30-140 targets).  All of it runs on the submesh of the tets sharing
-a vertex with a bad tet, whose own outer faces are protected.
+Insertion loops in Python over the few bad tets left after the flips (its cost is
+measured by ``benchmarks/optimize_speed.py``, not stated here).  All of it runs on
+the submesh of the tets sharing a vertex with a bad tet, whose own outer faces
+are protected.
 
 :func:`search_smooth` is the vertex smoother that goes with them (a vectorized
 pattern search maximizing each star's worst tet, as Stellar's smoothing does

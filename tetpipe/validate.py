@@ -550,5 +550,6 @@ def _closed_surface_volume(plc: PLC) -> float | None:
     if connected_components(g, directed=False)[0] != 1:
         return None
     p = plc.points
-    area2 = cross(p[a], p[b])  # twice the area vector, summed per polygon (Newell)
-    return abs(float(np.einsum("ij,ij->", p[pv[po[:-1]][poly_of]], area2) / 6.0))
+    area2 = polygon_normals(p, pv, po)  # twice the area vector of each polygon (Newell)
+    first = pv[np.minimum(po[:-1], len(pv) - 1)]
+    return abs(float(np.einsum("ij,ij->", p[first], area2) / 6.0))

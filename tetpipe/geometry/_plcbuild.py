@@ -30,7 +30,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .._kernels import locate
-from .._kernels.polygons import plane_basis
+from .._kernels.polygons import plane_basis, polygon_cycle, signed_area_2d
 from .._manifold import even_odd, offset
 from .._typing import FloatArray, IntArray
 from ..errors import GeometryError
@@ -262,8 +262,7 @@ def plane_buckets(
 
 def _hole_point(loop2d: FloatArray) -> FloatArray:
     """A point strictly inside the simple polygon `loop2d` (k, 2), any orientation."""
-    area = 0.5 * np.sum(loop2d[:, 0] * np.roll(loop2d[:, 1], -1) - np.roll(loop2d[:, 0], -1) * loop2d[:, 1])
-    poly = loop2d if area > 0 else loop2d[::-1]
+    poly = loop2d if signed_area_2d(loop2d) > 0 else loop2d[::-1]
     tri = np.asarray(_triangulate([np.ascontiguousarray(poly)]), np.int64)
     if len(tri) == 0:
         return poly.mean(axis=0)
@@ -282,8 +281,7 @@ def loops_to_facet_holes(points: FloatArray, loops: list[IntArray], normal: Floa
     for lp in loops:
         q = points[lp]
         x, y = q @ e1, q @ e2
-        area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
-        if area < 0:
+        if signed_area_2d(np.c_[x, y]) < 0:
             h = _hole_point(np.c_[x, y])
             # back to 3D in the plane of the loop
             off = q[0] - (x[0] * e1 + y[0] * e2)
@@ -390,8 +388,7 @@ def overlay_bucket(
                 vid_a = vid_a[keep]
                 if len(vid_a) < 3:
                     continue
-                area = 0.5 * np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])
-                if area < 0:
+                if signed_area_2d(poly) < 0:
                     h = _hole_point(poly) / s
                     holes.append(o + h[0] * e1 + h[1] * e2)
                 vloops.append(vid_a)
@@ -446,10 +443,8 @@ def _csr(loops: list[IntArray]) -> tuple[IntArray, IntArray, IntArray, IntArray]
     sizes = np.fromiter(map(len, loops), np.int64, len(loops))
     flat = np.concatenate(loops).astype(np.int64)
     offs = np.concatenate([[0], np.cumsum(sizes)])
-    loop_id = np.repeat(np.arange(len(loops)), sizes)
-    start, size = offs[loop_id], sizes[loop_id]
-    pos = np.arange(len(flat)) - start
-    return flat, offs, start + (pos + 1) % size, start + (pos - 1) % size
+    nxt, prv, _ = polygon_cycle(offs)
+    return flat, offs, nxt, prv
 
 
 def split_edges(points: FloatArray, loops: list[IntArray], tol: float) -> list[IntArray]:
