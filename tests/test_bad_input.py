@@ -348,6 +348,20 @@ def test_a_crash_in_the_child_is_reported_not_fatal(tmp_path):
 
 
 # ---------------------------------------------------------------------------- validation units
+def test_scale_floor_is_a_fact_the_backend_states(monkeypatch):
+    """validate keeps no table of backends: the floor is the backend module's own MIN_EXTENT."""
+    from tetpipe.backends import tetgen as tg
+
+    assert tp.backends.fact("pytetwild", "MIN_EXTENT") == 1e-5
+    assert tp.backends.fact("tetgen", "MIN_EXTENT") is None and tp.backends.fact("no-such", "MIN_EXTENT", 7) == 7
+    small = box((0, 0, 0), (1e-3,) * 3)
+    validate_plc(small, "tetgen")
+    monkeypatch.setattr(tg, "MIN_EXTENT", 1e-2, raising=False)
+    with pytest.raises(errors.ScaleError, match=r"outside what backend 'tetgen' handles \(\[0\.01, 1e\+30\]\)"):
+        validate_plc(small, "tetgen")
+    validate_plc(small)  # no backend: floating point's floor only
+
+
 def test_validation_messages_name_ids_and_fixes():
     with pytest.raises(errors.OpenSurfaceError) as info:
         validate_plc(CASES["open-surface"].build(Path(".")), "tetgen")
