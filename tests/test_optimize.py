@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import functools
+import io
+import os
 
 import numpy as np
 import pytest
@@ -354,6 +356,33 @@ def test_compiled_quality_matches_numpy():
     finally:
         _optkernels.PARALLEL_MIN = old
     np.testing.assert_allclose(_flips._star_quality(p[:7, :3], p[:9, 3], _T), star_ref, atol=1e-12)
+
+
+def test_no_numba_environment_variable_gives_the_numpy_path():
+    """``TETPIPE_NO_NUMBA=1``: numba is never imported and the numpy code gives the compiled kernels' values."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np; from tetpipe import _flips, _optkernels as K; "
+        "assert not K.ENABLED and 'numba' not in sys.modules; "
+        "p = np.random.default_rng(3).random((200, 4, 3)); "
+        "np.save(sys.stdout.buffer, _flips.tet_quality(p, (70.0, 110.0)))"
+    )
+    env = dict(os.environ, TETPIPE_NO_NUMBA="1")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, check=True, timeout=120)
+    got = np.load(io.BytesIO(out.stdout))
+    p = np.random.default_rng(3).random((200, 4, 3))
+    from tetpipe import _flips, _optkernels
+
+    old = _optkernels.ENABLED
+    _optkernels.ENABLED = False
+    try:
+        ref = _flips.tet_quality(p, (70.0, 110.0))
+    finally:
+        _optkernels.ENABLED = old
+    np.testing.assert_array_equal(got, ref)
+    assert (got == -1).any() and (got > 0).any()
 
 
 def test_threaded_and_serial_kernels_are_cached_apart():
