@@ -62,9 +62,14 @@ class Surface:
 
 
 # ---------------------------------------------------------------------------- polygons -> triangles
-def _fan(loops: list[FloatArray]) -> IntArray:
-    k = len(loops[0])
+def _fan(k: int) -> IntArray:
+    """(k - 2, 3) local triangles fanning a k-gon from its first corner."""
     return np.stack([np.zeros(k - 2, np.int64), np.arange(1, k - 1), np.arange(2, k)], 1)
+
+
+def _fan_loop(loops: list[FloatArray]) -> IntArray:
+    """The ear clipper's fallback (no ear left: a degenerate polygon): fan what is left."""
+    return _fan(len(loops[0]))
 
 
 def _triangulate_polygons(points: FloatArray, polys: list[list[int]] | IntArray) -> tuple[IntArray, IntArray]:
@@ -94,13 +99,13 @@ def _triangulate_polygons(points: FloatArray, polys: list[list[int]] | IntArray)
             c = np.cross(P[:, (j + 1) % k] - P[:, j], P[:, (j + 2) % k] - P[:, (j + 1) % k])
             convex &= np.einsum("ij,ij->i", c, nrm) >= 0
         cv = np.flatnonzero(convex)
-        tris.append(rows[cv][:, _fan([P[0]])].reshape(-1, 3))
+        tris.append(rows[cv][:, _fan(k)].reshape(-1, 3))
         owner.append(np.repeat(idx[cv], k - 2))
         bad = np.flatnonzero(~convex)
         if len(bad):  # rare: non-convex n-gons, ear clipping in their plane (counter-clockwise in u, v)
             u, v = plane_basis(nrm[bad])
             for i, ui, vi in zip(bad.tolist(), u, v):
-                t = ear_clip(np.stack([P[i] @ ui, P[i] @ vi], 1), fallback=_fan)
+                t = ear_clip(np.stack([P[i] @ ui, P[i] @ vi], 1), fallback=_fan_loop)
                 tris.append(rows[i][t])
                 owner.append(np.full(len(t), idx[i]))
     if not tris:
