@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import functools
+import io
+import os
 
 import numpy as np
 import pytest
@@ -354,6 +356,52 @@ def test_compiled_quality_matches_numpy():
     finally:
         _optkernels.PARALLEL_MIN = old
     np.testing.assert_allclose(_flips._star_quality(p[:7, :3], p[:9, 3], _T), star_ref, atol=1e-12)
+
+
+def test_no_numba_environment_variable_gives_the_numpy_path():
+    """``TETPIPE_NO_NUMBA=1``: numba is never imported and the numpy code gives the compiled kernels' values."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np; from tetpipe import _flips, _optkernels as K; "
+        "assert not K.ENABLED and 'numba' not in sys.modules; "
+        "p = np.random.default_rng(3).random((200, 4, 3)); "
+        "np.save(sys.stdout.buffer, _flips.tet_quality(p, (70.0, 110.0)))"
+    )
+    env = dict(os.environ, TETPIPE_NO_NUMBA="1")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, check=True, timeout=120)
+    got = np.load(io.BytesIO(out.stdout))
+    p = np.random.default_rng(3).random((200, 4, 3))
+    from tetpipe import _flips, _optkernels
+
+    old = _optkernels.ENABLED
+    _optkernels.ENABLED = False
+    try:
+        ref = _flips.tet_quality(p, (70.0, 110.0))
+    finally:
+        _optkernels.ENABLED = old
+    np.testing.assert_array_equal(got, ref)
+    assert (got == -1).any() and (got > 0).any()
+
+
+def test_threaded_and_serial_kernels_are_cached_apart():
+    """One body per kernel, compiled threaded and serial under different cache names.
+
+    numba's ``cache=True`` files are named by qualified name and line, not by
+    ``parallel``: one function object compiled both ways would load one
+    variant's machine code for the other from the cache.
+    """
+    from tetpipe import _optkernels
+
+    if not _optkernels.ENABLED:
+        pytest.skip("compiled kernels off (numpy run, or numba not installed)")
+    for kernel in ("_quality_points", "_quality_indexed"):
+        par = getattr(_optkernels, kernel + "_parallel")
+        ser = getattr(_optkernels, kernel + "_serial")
+        assert par.targetoptions.get("parallel") and not ser.targetoptions.get("parallel")
+        assert par.py_func.__code__ is ser.py_func.__code__  # the body is written once
+        assert par.py_func.__qualname__ != ser.py_func.__qualname__  # ... and cached under two names
 
 
 def test_improve_is_deterministic():

@@ -39,10 +39,9 @@ import numpy as np
 
 from .._kernels.locate import hausdorff
 from .._kernels.predicates import self_intersections
-from .._kernels.shells import winding_number
+from .._kernels.shells import defects, winding_number
 from .._typing import FloatArray, IntArray
 from ..errors import GeometryError
-from . import _readers  # the one defect predicate (open, non-manifold, orientation)
 
 __all__ = [
     "RepairReport",
@@ -155,7 +154,7 @@ class RepairReport:
 # ---------------------------------------------------------------------------- measures
 def _defects(points: FloatArray, faces: IntArray) -> list[tuple[str, int]]:
     """(kind, count) of what keeps the surface from being a closed oriented manifold (the readers' predicate)."""
-    return [(k, n) for k, n, _ in _readers.defects(points, faces)]
+    return [(k, n) for k, n, _ in defects(points, faces)]
 
 
 def _signed_volume(points: FloatArray, faces: IntArray) -> float:
@@ -456,7 +455,7 @@ def repair_surface(
     ----------
     points : (n, 3) float64
     faces : (t, 3) int64
-        Vertices merged by position (as :func:`tetpipe.geometry._readers.read_surface` does).
+        Vertices merged by position (as :func:`tetpipe.io.read_surface` does).
     label : str
         Name used in messages.
     method : {"auto", "fill", "winding"}
