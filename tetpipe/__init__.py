@@ -72,6 +72,7 @@ __all__ = [
     "check",
     "measure",
     "solve_laplace",
+    "adapt",
 ]
 
 # Submodules with heavier imports load on first attribute access, so that
@@ -95,6 +96,7 @@ _LAZY_ATTRS = {
     "check": ("recommendations", "check"),
     "measure": ("quality", "measure"),
     "solve_laplace": ("fem", "solve_laplace"),
+    "adapt": ("fem", "adapt"),
 }
 
 

@@ -48,6 +48,7 @@ from ._assembly import (
     _permittivity,
     _stiffness_table,
 )
+from ._estimate import AdaptLevel, AdaptResult, dorfler_mark, zz_estimate
 from ._kernels.polygons import plane_basis
 from ._kernels.tets import TET_EDGES
 from ._typing import ArrayLike, FloatArray, IntArray
@@ -57,7 +58,7 @@ from .mesh import TetMesh
 if TYPE_CHECKING:  # pragma: no cover
     import matplotlib.axes
 
-__all__ = ["solve_laplace", "LaplaceSolution", "Section", "DIRECT_MAX_DOFS"]
+__all__ = ["solve_laplace", "LaplaceSolution", "Section", "DIRECT_MAX_DOFS", "adapt", "AdaptResult", "AdaptLevel"]
 
 log = logging.getLogger(__name__)
 
@@ -246,6 +247,184 @@ def solve_laplace(
         dirichlet_mask=is_d,
         info=info,
     )
+
+
+# ---------------------------------------------------------------------------------------
+# adaptive solve
+# ---------------------------------------------------------------------------------------
+def adapt(
+    plc_or_mesh: Any,
+    dirichlet: Mapping[int, DirichletValue],
+    permittivity: float | Mapping[int, float] | None = None,
+    *,
+    tol: float = 1e-3,
+    order: int = 1,
+    max_tets: int | None = 1_000_000,
+    max_levels: int = 30,
+    theta: float = 0.4,
+    volume_factor: float = 8.0,
+    backend: str = "tetgen",
+    radius_edge: float | None = 1.4,
+    min_dihedral: float | None = None,
+    mesh_options: Mapping[str, Any] | None = None,
+    rtol: float = 1e-10,
+    solver: SolverName = "auto",
+    maxiter: int = 1000,
+    keep_solutions: bool = False,
+    callback: Callable[[AdaptLevel], None] | None = None,
+) -> AdaptResult:
+    """Solve, estimate, mark, refine: Laplace's equation on a mesh adapted to the solution.
+
+    Each step solves as :func:`solve_laplace`, estimates the error per tet by
+    Zienkiewicz-Zhu gradient recovery (:mod:`tetpipe._estimate`), marks the
+    fewest tets holding a fraction `theta` of the estimated squared error
+    (Dörfler), and refines those to ``volume / volume_factor`` through
+    :func:`tetpipe.refine` (TetGen ``-r``: points, regions and face markers are
+    kept; TetGen's quality bounds grade the mesh around the marked tets).
+
+    Parameters
+    ----------
+    plc_or_mesh : PLC or TetMesh
+        A PLC is meshed first by `backend` with `mesh_options`; a mesh is used as is.
+    dirichlet, permittivity, order, rtol, solver, maxiter
+        As :func:`solve_laplace`; the permittivity is a number or one per region
+        (a per-tet array would not follow the refinement).
+    tol : float
+        Stop when the estimated relative error of the energy, ``eta^2 / int eps
+        |grad u_h|^2`` (= that of a capacitance ``2 W / V^2``), is at most `tol`.
+    max_tets : int or None
+        Tet budget: a refinement that would pass it (by :func:`tetpipe.sizing.estimate_tets`,
+        or TetGen's own count, capped inside TetGen) is not made; the levels so far are returned.
+    max_levels : int
+        At most this many solves.
+    theta : float in (0, 1)
+        Dörfler's bulk fraction.
+    volume_factor : float > 1
+        Marked tets get the volume bound ``volume / volume_factor`` (8: half the edge).
+    backend : str
+        The mesher for a PLC (refinement is always TetGen's).
+    radius_edge, min_dihedral : float, optional
+        Quality bounds for the refinement (as :func:`tetpipe.refine`).  The default
+        1.4 (TetGen's own is 2.0) matters: measured on the capacitor, 2.0 gives 10x
+        the CG iterations at the same size and needs more tets for the same estimate.
+    mesh_options : dict, optional
+        Passed to :func:`tetpipe.tetrahedralize` for a PLC.
+    keep_solutions : bool
+        Keep every step's solution (and mesh) in ``levels[i].solution`` (memory!).
+    callback : callable, optional
+        Called with each :class:`AdaptLevel` as soon as it is done.
+
+    Returns
+    -------
+    AdaptResult
+        ``levels``, ``mesh`` and ``solution`` of the last step, ``stopped``.
+
+    Raises
+    ------
+    OptionError
+        Bad `tol`, `theta`, `volume_factor`, `max_tets`, `max_levels` or a per-tet permittivity.
+    """
+    from .backends import tetrahedralize
+    from .sizing import estimate_tets, refine
+
+    if not (np.isfinite(tol) and tol > 0):
+        raise OptionError(f"`tol` must be a positive number, got {tol!r}")
+    if not 0 < theta < 1:
+        raise OptionError(f"`theta` must be in (0, 1), got {theta!r}")
+    if not volume_factor > 1:
+        raise OptionError(f"`volume_factor` must be > 1, got {volume_factor!r}")
+    if max_tets is not None and int(max_tets) < 1:
+        raise OptionError(f"`max_tets` must be >= 1 or None, got {max_tets!r}")
+    if int(max_levels) < 1:
+        raise OptionError(f"`max_levels` must be >= 1, got {max_levels!r}")
+    if permittivity is not None and not isinstance(permittivity, (int, float, Mapping)):
+        raise OptionError("`permittivity` for adapt must be a number or a dict {region: value}: "
+                          "a per-tet array does not follow the refinement")
+    if isinstance(plc_or_mesh, TetMesh):
+        mesh = plc_or_mesh
+    else:
+        mesh = tetrahedralize(plc_or_mesh, backend=backend, **dict(mesh_options or {}))
+    gd = [float(v) for v in dirichlet.values() if isinstance(v, (int, float))]
+    voltage = max(gd) - min(gd) if len(gd) == len(dirichlet) and len(gd) >= 2 else 0.0
+    levels: list[AdaptLevel] = []
+    stopped = ""
+    while not stopped:
+        t0 = time.perf_counter()
+        sol = solve_laplace(mesh, dirichlet, permittivity, order=order, rtol=rtol, solver=solver, maxiter=maxiter)
+        t1 = time.perf_counter()
+        eta2, est = zz_estimate(sol)
+        t2 = time.perf_counter()
+        energy = sol.energy()
+        lv = AdaptLevel(
+            n_points=mesh.n_points, n_tets=mesh.n_tets, n_dofs=int(sol.info["n_dofs"]), estimate=est["estimate"],
+            relative=est["relative"], relative_energy=est["relative_energy"], energy=energy,
+            capacitance=2 * energy / voltage**2 if voltage > 0 else None, n_marked=0,
+            seconds={"solve": t1 - t0, "estimate": t2 - t1, "refine": 0.0}, solution=sol if keep_solutions else None,
+        )
+        levels.append(lv)
+        if lv.relative_energy <= tol:
+            stopped = "tol"
+        elif len(levels) >= int(max_levels):
+            stopped = "max_levels"
+        else:
+            marked = dorfler_mark(eta2, theta)
+            bounds = np.full(mesh.n_tets, np.inf)
+            bounds[marked] = mesh.signed_volumes()[marked] / volume_factor
+            lv.n_marked = len(marked)
+            if max_tets is not None and estimate_tets(mesh, bounds) > int(max_tets):
+                stopped = "max_tets"
+            else:
+                # one marker per plane of each marker for TetGen, mapped back after: with shared
+                # markers TetGen -r merges near-coplanar faces of a curved surface into one facet
+                # and crashes (SIGSEGV, or no end) on the cube-sphere shells
+                ids, first = _plane_ids(mesh)
+                own = mesh.replace(face_markers=ids)
+                try:
+                    new = None
+                    # TetGen 1.5 -r leaves, rarely, a flat tet (4 boundary points) on a curved surface;
+                    # slightly different bounds give another mesh, else stop with the levels so far
+                    for shrink in (1.0, 0.9, 0.8):
+                        cand = refine(own, bounds * shrink, radius_edge=radius_edge, min_dihedral=min_dihedral,
+                                      max_tets=max_tets)
+                        if _flat_tets(cand) == 0:
+                            new = cand
+                            break
+                        log.warning("adapt: TetGen's refinement left %d flat tets; retrying", _flat_tets(cand))
+                except OptionError:  # the bounds are valid: only the budget can fail here
+                    stopped = "max_tets"
+                else:
+                    if new is None:
+                        stopped = "flat_tets"
+                    else:
+                        mesh = new.replace(face_markers=np.asarray(mesh.face_markers)[first[np.asarray(new.face_markers) - 1]])
+            lv.seconds["refine"] = time.perf_counter() - t2
+        lv.seconds["total"] = time.perf_counter() - t0
+        if callback is not None:
+            callback(lv)
+        log.info("adapt: level %d, %d tets, relative energy error %.3g", len(levels) - 1, lv.n_tets, lv.relative_energy)
+    return AdaptResult(levels=levels, mesh=sol.mesh, solution=sol, stopped=stopped, order=order, tol=tol)
+
+
+def _plane_ids(mesh: TetMesh) -> tuple[IntArray, IntArray]:
+    """(f,) int32 ids 1.. of (marker, plane) classes of the faces, and the first face of each class."""
+    t = mesh.points[mesh.faces]
+    nrm = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    # one orientation per plane: the largest component positive
+    k = np.abs(nrm).argmax(1)
+    nrm *= np.sign(nrm[np.arange(len(nrm)), k])[:, None]
+    diag = float(np.linalg.norm(np.ptp(mesh.points, axis=0))) or 1.0
+    off = (nrm * t[:, 0]).sum(1) / diag
+    key = np.column_stack([np.asarray(mesh.face_markers, np.float64), np.round(nrm, 8), np.round(off, 8)])
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return (inv.reshape(-1) + 1).astype(np.int32), first
+
+
+def _flat_tets(mesh: TetMesh, rel: float = 1e-10) -> int:
+    """Tets whose volume is below `rel` x their longest edge cubed (numerically flat)."""
+    e = mesh.points[mesh.tets[:, TET_EDGES[:, 1]]] - mesh.points[mesh.tets[:, TET_EDGES[:, 0]]]
+    longest = np.sqrt((e**2).sum(-1).max(1))
+    return int(np.count_nonzero(mesh.signed_volumes() < rel * longest**3))
 
 
 # ---------------------------------------------------------------------------------------
