@@ -200,6 +200,14 @@ def test_capacitor(work: Path, tmp_path: Path) -> None:
     assert (tmp_path / "cap.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_capacitor_adapt(work: Path, tmp_path: Path) -> None:
+    r = run("capacitor", "--adapt", "--targets", "3000", "--max-tets", "8000", "-o", str(tmp_path / "conv.png"), cwd=work)
+    assert r.returncode == 0, r.stderr
+    assert "| adaptive P1 |" in r.stdout and "| adaptive P2 |" in r.stdout and "| uniform P1 | " in r.stdout
+    for name in ("conv.png", "conv-sections.png", "conv-cut.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
 def test_crosscheck_on_model_and_file(work: Path) -> None:
     have = tp.backends.available()
     if "tetgen-lib" not in have:

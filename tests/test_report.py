@@ -79,7 +79,8 @@ def test_demo_writes_everything(report: Path) -> None:
         for kind in ("raw-cut", "refined-cut", "aspect", "dihedral"):
             assert f"figures/{name}-{kind}.png" in md
             assert (report / "figures" / f"{name}-{kind}.png").read_bytes()[:4] == b"\x89PNG"
-    for fig in ("meshing-time", "capacitor-sections"):
+    for fig in ("meshing-time", "capacitor-sections", "capacitor-convergence", "capacitor-adapted-sections",
+                "capacitor-adapted-cut"):
         assert f"figures/{fig}.png" in md
     # the paper's figures beside ours
     assert "1,788,145" in md and "5.9 – 166.7" in md and "(3,251)" in md

@@ -79,7 +79,7 @@ __all__ = [
 # `import tetpipe` stays fast (manifold3d, scipy, matplotlib are not touched).
 _LAZY = {
     "geometry", "quality", "fem", "study", "recommendations", "backends", "formats", "io", "plot", "validate",
-    "blender", "compare", "optimization", "sizing", "parallel", "cli", "demo", "report", "render",
+    "blender", "compare", "optimization", "sizing", "parallel", "cli", "demo", "report", "render", "convergence",
 }
 #: public names that live in a lazily imported submodule: name -> (module, attribute).
 #: A module never shares its name with a public function here: importing

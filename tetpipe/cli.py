@@ -294,11 +294,35 @@ def cmd_capacitor(args: argparse.Namespace, out: _Out) -> int:
     fn = getattr(study, "capacitor_study", None)
     if fn is None:
         raise UsageError("the capacitor study is not part of this build (tetpipe.study.capacitor_study is missing)")
+    if args.adapt:
+        return _capacitor_adapt(args, out)
     cs = fn(targets=tuple(args.targets), order=args.order, progress=out.progress)
     out.result(cs.to_markdown())
     if args.output:
         cs.plot(args.output)
         out.note(f"wrote {args.output}")
+    return 0
+
+
+def _capacitor_adapt(args: argparse.Namespace, out: _Out) -> int:
+    """``tetpipe capacitor --adapt``: uniform and adaptive P1/P2 against the reference capacitance."""
+    from pathlib import Path
+
+    from .convergence import capacitor_convergence
+
+    targets = [t for t in args.targets if t >= 1_000] or [3_000, 12_000]
+    cc = capacitor_convergence(
+        uniform_p1=targets, uniform_p2=[t for t in targets if t <= 50_000], adaptive_p1=args.max_tets,
+        adaptive_p2=args.max_tets, callback=lambda label, row: out.note(f"{label}: {row['n_tets']:,} tets, "
+                                                                         f"C = {row['capacitance_pF']:.6f} pF"),
+    )
+    out.result(cc.to_markdown())
+    if args.output:
+        path = Path(args.output)
+        cc.plot(path)
+        cc.sections(path.with_name(path.stem + "-sections.png"))
+        cc.mesh_cut(path.with_name(path.stem + "-cut.png"))
+        out.note(f"wrote {path}, {path.stem}-sections.png, {path.stem}-cut.png")
     return 0
 
 
@@ -446,7 +470,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--targets", type=_positive(int), nargs="+", default=[148, 3_251, 122_842], metavar="N",
                    help="tet counts of the levels, default the paper's 148 3251 122842")
     s.add_argument("--order", type=int, choices=(1, 2), default=1, help="finite-element order, default 1")
-    s.add_argument("-o", "--output", metavar="OUT.png", help="write the equipotential panels (the paper's Fig. 31)")
+    s.add_argument("-o", "--output", metavar="OUT.png", help="write the equipotential panels (the paper's Fig. 31); "
+                   "with --adapt the convergence figure, and OUT-sections.png, OUT-cut.png")
+    s.add_argument("--adapt", action="store_true", help="uniform and adaptive P1/P2 against the reference 0.014067 pF "
+                   "(uniform levels at the --targets of 1,000 tets or more)")
+    s.add_argument("--max-tets", type=_positive(int), default=60_000, metavar="N",
+                   help="tet budget of each adaptive run (--adapt), default 60,000")
     s.set_defaults(func=cmd_capacitor)
 
     s = sub.add_parser("crosscheck", parents=[common, meshopts], help="mesh with every backend, compare with the input",

@@ -88,14 +88,15 @@ class DemoSize:
     hausdorff_samples: int = 200_000
     crosscheck_max_tets: int = 10**9
     crosscheck_backends: tuple[str, ...] | None = None  #: None: every available backend
+    adapt_tets: int = 20_000  #: tet budget of the demo's adaptive capacitor runs (0: none)
 
 
 SIZES: dict[str, DemoSize] = {
-    "full": DemoSize(6, 2_000_000, 200_000, True, (148, 3_251, 122_842, 400_000), 60_000, 300_000),
+    "full": DemoSize(6, 2_000_000, 200_000, True, (148, 3_251, 122_842, 400_000), 60_000, 300_000, adapt_tets=100_000),
     "quick": DemoSize(3, 60_000, 20_000, False, (148, 3_251, 122_842), 250_000, 10**9, timeout=60.0,
                       hausdorff_samples=5_000, crosscheck_max_tets=7_000),
     "tiny": DemoSize(2, 12_000, 4_000, False, (148, 3_251), 100_000, 10**9, (520, 400), timeout=20.0, hausdorff_samples=2_000,
-                    crosscheck_max_tets=7_000, crosscheck_backends=("tetgen", "tetgen-lib")),
+                    crosscheck_max_tets=7_000, crosscheck_backends=("tetgen", "tetgen-lib"), adapt_tets=6_000),
 }
 
 
@@ -250,6 +251,8 @@ def run_demo(
             sections["crosscheck"] = _crosscheck_section(doc, [r for r in results if r.error is None], cfg, say)
         if capacitor and "capacitor" in geometry.MODELS:
             sections["capacitor"] = _capacitor_section(doc, cfg, out, progress, say)
+            if cfg.adapt_tets:
+                sections["capacitor_adapt"] = _adapt_section(doc, cfg, out, say)
     sections["python_warnings"] = sorted({str(w.message).splitlines()[0] for w in caught})
     seconds = time.perf_counter() - t_start
     doc.heading("This run")
@@ -560,3 +563,41 @@ def _capacitor_section(doc: Any, cfg: DemoSize, out: Path, progress: bool | None
         doc.figure(Figure(_png(path), "figures/capacitor-sections.png", "capacitor equipotentials",
                           "Equipotential lines on x = 0.011 cm, one panel per mesh, one colour scale 0-3,500 V (the paper's Fig. 31)."))
     return {"seconds": seconds, "rows": cs.rows() if hasattr(cs, "rows") else []}
+
+
+def _adapt_section(doc: Any, cfg: DemoSize, out: Path, say: Callable[[str], None]) -> dict[str, Any]:
+    from .convergence import REFERENCE_PF, capacitor_convergence
+    from .report import Figure
+
+    doc.heading("The capacitor, adaptive: solve, estimate, mark, refine (issue 21)", level=3)
+    say(f"adaptive capacitor: P1 and P2 up to {cfg.adapt_tets:,} tets")
+    t0 = time.perf_counter()
+    uni = tuple(t for t in (3_000, 12_000, 48_000) if t <= cfg.adapt_tets) or (3_000,)
+    try:
+        cc = capacitor_convergence(uniform_p1=uni, uniform_p2=uni[:2], adaptive_p1=cfg.adapt_tets,
+                                   adaptive_p2=cfg.adapt_tets)
+    except TetpipeError as exc:
+        doc.paragraph(f"The adaptive capacitor failed: {str(exc).splitlines()[0]}", kind="err")
+        return {"error": str(exc)}
+    seconds = time.perf_counter() - t0
+    doc.paragraph(
+        f"`tp.fem.adapt`: Zienkiewicz-Zhu gradient recovery per tet, Dörfler marking (theta 0.4), the marked tets "
+        f"refined to 1/8 of their volume by TetGen (`tp.refine`), here up to {cfg.adapt_tets:,} tets; uniform meshes "
+        f"beside it. Error against {REFERENCE_PF} pF (NGSolve, adaptive P3); the goals (0.1 % with P2 at 200,000 "
+        "tets, 0.5 % with P1 at 1.5 M) run in `benchmarks/adapt_capacitor.py`."
+    )
+    doc.markdown_table(cc.to_markdown(), caption="Capacitor: uniform and adaptive P1/P2")
+    figs = []
+    for stem, draw, alt, caption in (
+        ("capacitor-convergence", cc.plot, "capacitance against tets",
+         "Capacitance and its error against tets, log-log: uniform P1/P2 (dashed), adaptive P1/P2, the reference."),
+        ("capacitor-adapted-sections", cc.sections, "equipotentials, uniform and adapted",
+         "The paper's Fig. 31 view (x = 0.011 cm, 0-3,500 V) on the finest uniform P1 mesh and on the adapted meshes."),
+        ("capacitor-adapted-cut", cc.mesh_cut, "adapted mesh cut",
+         "The adapted mesh cut by y = 0, cells coloured by tet size: refined at the plates' edges."),
+    ):
+        path = out / "figures" / f"{stem}.png"
+        draw(path)
+        figs.append(Figure(_png(path), f"figures/{stem}.png", alt, caption))
+    doc.figure(figs)
+    return {"seconds": seconds, "series": cc.series, "stopped": cc.stopped}

@@ -381,11 +381,11 @@ def adapt(
                 own = mesh.replace(face_markers=ids)
                 try:
                     new = None
-                    # TetGen 1.5 -r leaves, rarely, a flat tet (4 boundary points) on a curved surface;
-                    # slightly different bounds give another mesh, else stop with the levels so far
-                    for shrink in (1.0, 0.9, 0.8):
+                    # TetGen 1.5 -r leaves, now and then, a numerically flat tet (volume ~1e-17 x edge^3,
+                    # seen on the capacitor and on curved surfaces); its optimizer (-O1) flips it away
+                    for shrink, opt in ((1.0, 0), (1.0, 1), (0.9, 2)):
                         cand = refine(own, bounds * shrink, radius_edge=radius_edge, min_dihedral=min_dihedral,
-                                      max_tets=max_tets)
+                                      optimize=opt, max_tets=max_tets)
                         if _flat_tets(cand) == 0:
                             new = cand
                             break

@@ -33,10 +33,12 @@ if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+    from .convergence import CapacitorConvergence
     from .fem import LaplaceSolution
     from .study import CapacitorStudy
 
 __all__ = [
+    "potential_panels", "mesh_section", "capacitance_convergence",
     "aspect_histograms", "dihedral_histograms", "meshing_time", "fit_power_law", "section_contours", "capacitor_sections",
 ]
 
@@ -455,4 +457,98 @@ def capacitor_sections(study: CapacitorStudy, path: str | os.PathLike[str], n_pa
     sm = ScalarMappable(cmap="jet", norm=Normalize(0, study.voltage))
     fig.colorbar(sm, ax=axes, label="electric potential (V)", shrink=0.85, pad=0.01)
     fig.suptitle(f"Parallel-plate capacitor: potential on the plane x = {study.section_x:g} cm (plates end at x = 0.01 cm)")
+    return _save(fig, path)
+
+
+def potential_panels(
+    panels: Sequence[tuple[str, LaplaceSolution]], section_x: float, voltage: float, path: str | os.PathLike[str]
+) -> Path:
+    """Equipotentials on the plane x = `section_x`, one panel per (title, solution), one 0-`voltage` scale.
+
+    The layout of the paper's Fig. 31 (y across, z up); writes one PNG at `path`.
+    """
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from matplotlib.ticker import MaxNLocator
+    from matplotlib.tri import Triangulation
+
+    if not panels:
+        raise OptionError("no solution to draw")
+    fig, axes = _new_figure(len(panels), width=5.0, height=3.4)
+    fig.set_size_inches(5.0 * len(panels) + 1.0, 3.4)
+    for ax, (title, sol) in zip(axes, panels):
+        sec = sol.section((section_x, 0.0, 0.0), (1.0, 0.0, 0.0))
+        tri = Triangulation(sec.points[:, 1], sec.points[:, 2], sec.triangles())
+        ax.tricontourf(tri, sec.values, levels=np.linspace(0, voltage, 36), cmap="jet", extend="both")
+        ax.tricontour(tri, sec.values, levels=np.linspace(0, voltage, 15)[1:-1], colors="k", linewidths=0.5)
+        ax.set_aspect("equal")
+        ax.set_title(f"{title} ({sec.n_tets:,} cross the plane)", fontsize=9)
+        ax.set_xlabel("y (cm)")
+        ax.set_ylabel("z (cm)")
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+    sm = ScalarMappable(cmap="jet", norm=Normalize(0, voltage))
+    fig.colorbar(sm, ax=axes, label="electric potential (V)", shrink=0.85, pad=0.01)
+    fig.suptitle(f"Potential on the plane x = {section_x:g} cm, uniform and adapted meshes")
+    return _save(fig, path)
+
+
+def mesh_section(
+    solution: LaplaceSolution, origin: ArrayLike, normal: ArrayLike, path: str | os.PathLike[str], title: str = ""
+) -> Path:
+    """The cut polygons of a solution's mesh by a plane, coloured by log10 of their tet's edge scale.
+
+    Shows where a mesh is refined (an adapted mesh: at the singular edges); writes one PNG.
+    """
+    from matplotlib.collections import PolyCollection
+
+    sec = solution.section(origin, normal)
+    if len(sec.polygons) == 0:
+        raise SolverError("the plane does not cut the mesh")
+    m = solution.mesh
+    h = np.cbrt(6 * np.sqrt(2) * m.signed_volumes()[sec.polygon_tets])  # edge of the regular tet of that volume
+    # drawn in the two coordinates the plane is least normal to (x, z for the plane y = 0)
+    ij = np.sort(np.argsort(np.abs(sec.normal))[:2])
+    xy = sec.points[:, ij]
+    verts = [xy[p[p >= 0]] for p in sec.polygons]
+    span = np.ptp(xy, axis=0)
+    fig, axes = _new_figure(1, width=min(10.0, 2.0 + 5.0 * span[0] / max(span[1], 1e-300)), height=5.0)
+    ax = axes[0]
+    ax.set_xlabel("xyz"[ij[0]])
+    ax.set_ylabel("xyz"[ij[1]])
+    pc = PolyCollection(verts, array=np.log10(h), cmap="viridis_r", edgecolors="k", linewidths=0.2)
+    ax.add_collection(pc)
+    ax.autoscale_view()
+    ax.set_aspect("equal")
+    fig.colorbar(pc, ax=ax, label="log10 tet size (cm)", shrink=0.8)
+    ax.set_title(title or f"{m.n_tets:,} tets, {len(sec.polygons):,} cut polygons", fontsize=10)
+    return _save(fig, path)
+
+
+def capacitance_convergence(study: CapacitorConvergence, path: str | os.PathLike[str], reference: float) -> Path:
+    """Capacitance (left) and |error| against `reference` (pF, right) vs tets, log-log, every series."""
+    REFERENCE_PF = reference  # noqa: N806
+    fig, (a1, a2) = _new_figure(2, width=5.6, height=4.2)
+    styles = {"uniform P1": ("C0", "o--"), "uniform P2": ("C1", "s--"), "adaptive P1": ("C0", "o-"),
+              "adaptive P2": ("C1", "s-")}
+    nmin, nmax = np.inf, 0.0
+    for label in study.series:
+        n, e = study.error(label)
+        c = (1 + e) * REFERENCE_PF
+        color, style = styles.get(label, ("C2", "^-"))
+        a1.semilogx(n, c, style, color=color, label=label, ms=4)
+        a2.loglog(n, np.abs(e), style, color=color, label=label, ms=4)
+        nmin, nmax = min(nmin, n.min()), max(nmax, n.max())
+    a1.axhline(REFERENCE_PF, color="k", lw=0.8, label=f"reference {REFERENCE_PF} pF")
+    a1.set_xlabel("tets")
+    a1.set_ylabel("capacitance (pF)")
+    a1.legend(fontsize=8)
+    if np.isfinite(nmin):
+        nn = np.array([nmin, nmax])
+        a2.loglog(nn, 0.3 * (nn / nmin) ** (-2 / 3), "k:", lw=0.8, label="~ tets^(-2/3)")
+    a2.axhline(1e-3, color="0.6", lw=0.6)
+    a2.axhline(5e-3, color="0.6", lw=0.6, ls="--")
+    a2.set_xlabel("tets")
+    a2.set_ylabel(f"|C / {REFERENCE_PF} pF - 1|")
+    a2.legend(fontsize=8)
+    fig.suptitle("Capacitor: uniform and adaptive P1/P2 against the NGSolve reference")
     return _save(fig, path)
