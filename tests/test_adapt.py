@@ -18,7 +18,7 @@ from conftest import requires_tetgen
 
 import tetpipe as tp
 from tetpipe import fem
-from tetpipe._estimate import dorfler_mark, mass_table, zz_estimate
+from tetpipe._estimate import budget_mark, dorfler_mark, mass_table, zz_estimate
 from tetpipe.errors import OptionError
 
 A, B = 1.0, 1.5
@@ -112,6 +112,15 @@ def test_zz_is_zero_on_a_solution_the_space_holds(order):
     if order == 1:  # and P1 misses the quadratic: the estimate sees it
         q = fem.solve_laplace(mesh, {k: (lambda p: p[:, 0] ** 2 - p[:, 1] ** 2) for k in range(1, 7)})
         assert zz_estimate(q)[1]["relative"] > 1e-2
+
+
+def test_budget_mark_keeps_the_worst_that_fit():
+    eta2 = np.array([1.0, 5.0, 0.5, 3.0, 0.5, 2.0])
+    marked = np.array([0, 1, 3, 5])
+    assert budget_mark(eta2, marked, 100, 1000, 10.0).tolist() == [0, 1, 3, 5]  # room for 90
+    assert budget_mark(eta2, marked, 100, 145, 10.0).tolist() == [1, 3]  # room for 2 (85 %): the worst two
+    assert budget_mark(eta2, marked, 100, 105, 10.0).tolist() == []  # no room
+    assert budget_mark(eta2, marked, 100, 100, 10.0).tolist() == []
 
 
 def test_dorfler_marks_the_fewest_tets_holding_theta():

@@ -32,7 +32,7 @@ from ._assembly import _barycentric_gradients, _blocks, _grad_coeffs
 from ._kernels.tets import TET_EDGES
 from ._typing import FloatArray, IntArray
 
-__all__ = ["zz_estimate", "dorfler_mark", "mass_table", "AdaptLevel", "AdaptResult"]
+__all__ = ["zz_estimate", "dorfler_mark", "budget_mark", "plane_ids", "flat_tets", "mass_table", "AdaptLevel", "AdaptResult"]
 
 
 @cache
@@ -150,6 +150,44 @@ def dorfler_mark(eta2: FloatArray, theta: float) -> IntArray:
     k = int(np.searchsorted(c, theta * c[-1])) + 1
     return np.sort(order[: min(k, len(order))])
 
+
+
+def budget_mark(eta2: FloatArray, marked: IntArray, n_tets: int, budget: int, per_marked: float) -> IntArray:
+    """The worst of `marked` that a mesh of `n_tets` can refine within 85 % of `budget` tets.
+
+    `per_marked` is the number of tets a refinement adds per marked tet (measured on
+    the previous step); all of `marked` when they fit, none when there is room for
+    less than a tenth of them (a step that small costs a whole solve for little).
+    """
+    room = int((0.85 * budget - n_tets) / per_marked)  # a margin: TetGen's count varies
+    if room >= len(marked):
+        return marked
+    if room < max(1, len(marked) // 10):
+        return marked[:0]
+    worst = marked[np.argsort(eta2[marked])[::-1][:room]]
+    return np.sort(worst)
+
+
+def plane_ids(mesh: Any) -> tuple[IntArray, IntArray]:
+    """(f,) int32 ids 1.. of (marker, plane) classes of the faces, and the first face of each class."""
+    t = mesh.points[mesh.faces]
+    nrm = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    # one orientation per plane: the largest component positive
+    k = np.abs(nrm).argmax(1)
+    nrm *= np.sign(nrm[np.arange(len(nrm)), k])[:, None]
+    diag = float(np.linalg.norm(np.ptp(mesh.points, axis=0))) or 1.0
+    off = (nrm * t[:, 0]).sum(1) / diag
+    key = np.column_stack([np.asarray(mesh.face_markers, np.float64), np.round(nrm, 8), np.round(off, 8)])
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return (inv.reshape(-1) + 1).astype(np.int32), first
+
+
+def flat_tets(mesh: Any, rel: float = 1e-10) -> int:
+    """Tets whose volume is below `rel` x their longest edge cubed (numerically flat)."""
+    e = mesh.points[mesh.tets[:, TET_EDGES[:, 1]]] - mesh.points[mesh.tets[:, TET_EDGES[:, 0]]]
+    longest = np.sqrt((e**2).sum(-1).max(1))
+    return int(np.count_nonzero(mesh.signed_volumes() < rel * longest**3))
 
 
 @dataclass

@@ -176,7 +176,7 @@ def capacitor_convergence(
         label = f"adaptive P{order}"
 
         def level(lv: Any, label: str = label) -> None:
-            add(label, {"n_tets": lv.n_tets, "n_dofs": lv.n_dofs, "estimate": lv.relative_energy,
+            add(label, {"n_tets": lv.n_tets, "n_dofs": lv.n_dofs, "estimate": lv.relative_energy, "n_marked": lv.n_marked,
                         "capacitance_pF": lv.capacitance * 1e12, "seconds": lv.seconds["total"]})
 
         res = fem.adapt(plc, dirichlet, EPS0_F_PER_CM, order=order, tol=tol, max_tets=int(budget), rtol=rtol,

@@ -22,6 +22,7 @@ True
 from __future__ import annotations
 
 import logging
+import math
 import time
 import warnings
 from collections.abc import Callable, Mapping
@@ -48,7 +49,7 @@ from ._assembly import (
     _permittivity,
     _stiffness_table,
 )
-from ._estimate import AdaptLevel, AdaptResult, dorfler_mark, zz_estimate
+from ._estimate import AdaptLevel, AdaptResult, budget_mark, dorfler_mark, flat_tets, plane_ids, zz_estimate
 from ._kernels.polygons import plane_basis
 from ._kernels.tets import TET_EDGES
 from ._typing import ArrayLike, FloatArray, IntArray
@@ -293,8 +294,11 @@ def adapt(
         Stop when the estimated relative error of the energy, ``eta^2 / int eps
         |grad u_h|^2`` (= that of a capacitance ``2 W / V^2``), is at most `tol`.
     max_tets : int or None
-        Tet budget: a refinement that would pass it (by :func:`tetpipe.sizing.estimate_tets`,
-        or TetGen's own count, capped inside TetGen) is not made; the levels so far are returned.
+        Tet budget.  When the marked set would pass it (tets added per marked tet as
+        measured in the previous step) only the worst tets it has room for are
+        marked; a refinement that would still pass it (by
+        :func:`tetpipe.sizing.estimate_tets`, or TetGen's own count, capped inside
+        TetGen) is not made, and the levels so far are returned.
     max_levels : int
         At most this many solves.
     theta : float in (0, 1)
@@ -348,6 +352,7 @@ def adapt(
     voltage = max(gd) - min(gd) if len(gd) == len(dirichlet) and len(gd) >= 2 else 0.0
     levels: list[AdaptLevel] = []
     stopped = ""
+    per_marked = 3.0 * (math.ceil(volume_factor) - 1)  # tets added per marked tet; measured after each step
     while not stopped:
         t0 = time.perf_counter()
         sol = solve_laplace(mesh, dirichlet, permittivity, order=order, rtol=rtol, solver=solver, maxiter=maxiter)
@@ -368,16 +373,19 @@ def adapt(
             stopped = "max_levels"
         else:
             marked = dorfler_mark(eta2, theta)
+            if max_tets is not None:
+                # near the budget: refine only the worst tets the budget has room for
+                marked = budget_mark(eta2, marked, mesh.n_tets, int(max_tets), per_marked)
             bounds = np.full(mesh.n_tets, np.inf)
             bounds[marked] = mesh.signed_volumes()[marked] / volume_factor
             lv.n_marked = len(marked)
-            if max_tets is not None and estimate_tets(mesh, bounds) > int(max_tets):
+            if len(marked) == 0 or (max_tets is not None and estimate_tets(mesh, bounds) > int(max_tets)):
                 stopped = "max_tets"
             else:
                 # one marker per plane of each marker for TetGen, mapped back after: with shared
                 # markers TetGen -r merges near-coplanar faces of a curved surface into one facet
                 # and crashes (SIGSEGV, or no end) on the cube-sphere shells
-                ids, first = _plane_ids(mesh)
+                ids, first = plane_ids(mesh)
                 own = mesh.replace(face_markers=ids)
                 try:
                     new = None
@@ -386,16 +394,17 @@ def adapt(
                     for shrink, opt in ((1.0, 0), (1.0, 1), (0.9, 2)):
                         cand = refine(own, bounds * shrink, radius_edge=radius_edge, min_dihedral=min_dihedral,
                                       optimize=opt, max_tets=max_tets)
-                        if _flat_tets(cand) == 0:
+                        if flat_tets(cand) == 0:
                             new = cand
                             break
-                        log.warning("adapt: TetGen's refinement left %d flat tets; retrying", _flat_tets(cand))
+                        log.warning("adapt: TetGen's refinement left %d flat tets; retrying", flat_tets(cand))
                 except OptionError:  # the bounds are valid: only the budget can fail here
                     stopped = "max_tets"
                 else:
                     if new is None:
                         stopped = "flat_tets"
                     else:
+                        per_marked = max(1.0, (new.n_tets - mesh.n_tets) / len(marked))
                         mesh = new.replace(face_markers=np.asarray(mesh.face_markers)[first[np.asarray(new.face_markers) - 1]])
             lv.seconds["refine"] = time.perf_counter() - t2
         lv.seconds["total"] = time.perf_counter() - t0
@@ -403,28 +412,6 @@ def adapt(
             callback(lv)
         log.info("adapt: level %d, %d tets, relative energy error %.3g", len(levels) - 1, lv.n_tets, lv.relative_energy)
     return AdaptResult(levels=levels, mesh=sol.mesh, solution=sol, stopped=stopped, order=order, tol=tol)
-
-
-def _plane_ids(mesh: TetMesh) -> tuple[IntArray, IntArray]:
-    """(f,) int32 ids 1.. of (marker, plane) classes of the faces, and the first face of each class."""
-    t = mesh.points[mesh.faces]
-    nrm = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
-    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-    # one orientation per plane: the largest component positive
-    k = np.abs(nrm).argmax(1)
-    nrm *= np.sign(nrm[np.arange(len(nrm)), k])[:, None]
-    diag = float(np.linalg.norm(np.ptp(mesh.points, axis=0))) or 1.0
-    off = (nrm * t[:, 0]).sum(1) / diag
-    key = np.column_stack([np.asarray(mesh.face_markers, np.float64), np.round(nrm, 8), np.round(off, 8)])
-    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return (inv.reshape(-1) + 1).astype(np.int32), first
-
-
-def _flat_tets(mesh: TetMesh, rel: float = 1e-10) -> int:
-    """Tets whose volume is below `rel` x their longest edge cubed (numerically flat)."""
-    e = mesh.points[mesh.tets[:, TET_EDGES[:, 1]]] - mesh.points[mesh.tets[:, TET_EDGES[:, 0]]]
-    longest = np.sqrt((e**2).sum(-1).max(1))
-    return int(np.count_nonzero(mesh.signed_volumes() < rel * longest**3))
 
 
 # ---------------------------------------------------------------------------------------
