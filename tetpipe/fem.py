@@ -263,7 +263,7 @@ def adapt(
     max_tets: int | None = 1_000_000,
     max_levels: int = 30,
     theta: float = 0.4,
-    volume_factor: float = 8.0,
+    volume_factor: float | None = None,
     backend: str = "tetgen",
     radius_edge: float | None = 1.4,
     min_dihedral: float | None = None,
@@ -303,8 +303,11 @@ def adapt(
         At most this many solves.
     theta : float in (0, 1)
         Dörfler's bulk fraction.
-    volume_factor : float > 1
-        Marked tets get the volume bound ``volume / volume_factor`` (8: half the edge).
+    volume_factor : float > 1, optional
+        Marked tets get the volume bound ``volume / volume_factor``; default 8 (half
+        the edge) for P1, 4 for P2 (measured on the capacitor: P2 with 8 stops at
+        178k tets, +0.107 %, for a 200k budget; with 4 at 186k, +0.087 %; P1 with 4
+        needs more tets than with 8 for the same error).
     backend : str
         The mesher for a PLC (refinement is always TetGen's).
     radius_edge, min_dihedral : float, optional
@@ -335,6 +338,8 @@ def adapt(
         raise OptionError(f"`tol` must be a positive number, got {tol!r}")
     if not 0 < theta < 1:
         raise OptionError(f"`theta` must be in (0, 1), got {theta!r}")
+    if volume_factor is None:
+        volume_factor = 8.0 if order == 1 else 4.0
     if not volume_factor > 1:
         raise OptionError(f"`volume_factor` must be > 1, got {volume_factor!r}")
     if max_tets is not None and int(max_tets) < 1:
