@@ -96,7 +96,7 @@ SIZES: dict[str, DemoSize] = {
     "quick": DemoSize(3, 60_000, 20_000, False, (148, 3_251, 122_842), 250_000, 10**9, timeout=60.0,
                       hausdorff_samples=5_000, crosscheck_max_tets=7_000),
     "tiny": DemoSize(2, 12_000, 4_000, False, (148, 3_251), 100_000, 10**9, (520, 400), timeout=20.0, hausdorff_samples=2_000,
-                    crosscheck_max_tets=7_000, crosscheck_backends=("tetgen", "tetgen-lib"), adapt_tets=6_000),
+                    crosscheck_max_tets=7_000, crosscheck_backends=("tetgen", "tetgen-lib"), adapt_tets=12_000),
 }
 
 
@@ -570,20 +570,21 @@ def _adapt_section(doc: Any, cfg: DemoSize, out: Path, say: Callable[[str], None
     from .report import Figure
 
     doc.heading("The capacitor, adaptive: solve, estimate, mark, refine (issue 21)", level=3)
-    say(f"adaptive capacitor: P1 and P2 up to {cfg.adapt_tets:,} tets")
+    say(f"adaptive capacitor: P1 up to {cfg.adapt_tets:,} tets, P2 up to {cfg.adapt_tets // 2:,}")
     t0 = time.perf_counter()
     uni = tuple(t for t in (3_000, 12_000, 48_000) if t <= cfg.adapt_tets) or (3_000,)
     try:
-        cc = capacitor_convergence(uniform_p1=uni, uniform_p2=uni[:2], adaptive_p1=cfg.adapt_tets,
-                                   adaptive_p2=cfg.adapt_tets)
+        # P2 to half the budget: its solves cost most of the section's time
+        cc = capacitor_convergence(uniform_p1=uni, uniform_p2=uni[:1], adaptive_p1=cfg.adapt_tets,
+                                   adaptive_p2=cfg.adapt_tets // 2)
     except TetpipeError as exc:
         doc.paragraph(f"The adaptive capacitor failed: {str(exc).splitlines()[0]}", kind="err")
         return {"error": str(exc)}
     seconds = time.perf_counter() - t0
     doc.paragraph(
         f"`tp.fem.adapt`: Zienkiewicz-Zhu gradient recovery per tet, Dörfler marking (theta 0.4), the marked tets "
-        f"refined to 1/8 of their volume by TetGen (`tp.refine`), here up to {cfg.adapt_tets:,} tets; uniform meshes "
-        f"beside it. Error against {REFERENCE_PF} pF (NGSolve, adaptive P3); the goals (0.1 % with P2 at 200,000 "
+        f"refined to 1/8 (P1) or 1/4 (P2) of their volume by TetGen (`tp.refine`), here up to {cfg.adapt_tets:,} "
+        f"tets (P2: {cfg.adapt_tets // 2:,}); uniform meshes beside them. Error against {REFERENCE_PF} pF (NGSolve, adaptive P3); the goals (0.1 % with P2 at 200,000 "
         "tets, 0.5 % with P1 at 1.5 M) run in `benchmarks/adapt_capacitor.py`."
     )
     doc.markdown_table(cc.to_markdown(), caption="Capacitor: uniform and adaptive P1/P2")

@@ -357,7 +357,8 @@ def adapt(
     voltage = max(gd) - min(gd) if len(gd) == len(dirichlet) and len(gd) >= 2 else 0.0
     levels: list[AdaptLevel] = []
     stopped = ""
-    per_marked = 3.0 * (math.ceil(volume_factor) - 1)  # tets added per marked tet; measured after each step
+    # tets added per marked tet, measured after each step (58-65 on the capacitor's first, graded by -q1.4)
+    per_marked = max(60.0, 3.0 * (math.ceil(volume_factor) - 1))
     while not stopped:
         t0 = time.perf_counter()
         sol = solve_laplace(mesh, dirichlet, permittivity, order=order, rtol=rtol, solver=solver, maxiter=maxiter)
