@@ -98,7 +98,8 @@ class CapacitorConvergence:
         from . import plot
 
         panels = [(f"{lb}: {s.mesh.n_tets:,} tets", s) for lb, s in self.solutions.items()]
-        return plot.potential_panels(panels, SECTION_X, VOLTAGE, path)
+        return plot.potential_panels(panels, SECTION_X, VOLTAGE, path,
+                                     title=f"Potential on the plane x = {SECTION_X:g} cm, uniform and adapted meshes")
 
     def mesh_cut(self, path: str | Path, label: str | None = None) -> Path:
         """The adapted mesh cut by the plane y = 0: tets coloured by size, refined at the plate edges."""

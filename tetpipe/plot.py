@@ -433,39 +433,23 @@ def capacitor_sections(study: CapacitorStudy, path: str | os.PathLike[str], n_pa
 
     `study` is a :class:`~tetpipe.study.CapacitorStudy`; writes one PNG at `path`.
     """
-    from matplotlib.cm import ScalarMappable
-    from matplotlib.colors import Normalize
-    from matplotlib.ticker import MaxNLocator
-    from matplotlib.tri import Triangulation
-
     levels = [lv for lv in study.levels if lv.solution is not None][:n_panels]
     if not levels:
         raise OptionError("no level of this capacitor study kept its solution (keep_solutions=0)")
-    fig, axes = _new_figure(len(levels), width=5.0, height=3.4)
-    fig.set_size_inches(5.0 * len(levels) + 1.0, 3.4)
-    for ax, lv in zip(axes, levels):
-        sec = lv.solution.section((study.section_x, 0.0, 0.0), (1.0, 0.0, 0.0))
-        # y across, z up: the plates appear as horizontal bands, as in the paper's Fig. 31
-        tri = Triangulation(sec.points[:, 1], sec.points[:, 2], sec.triangles())
-        ax.tricontourf(tri, sec.values, levels=np.linspace(0, study.voltage, 36), cmap="jet", extend="both")
-        ax.tricontour(tri, sec.values, levels=np.linspace(0, study.voltage, 15)[1:-1], colors="k", linewidths=0.5)
-        ax.set_aspect("equal")
-        ax.set_title(f"{lv.n_tets:,} tets ({lv.n_section_tets:,} cross the plane)")
-        ax.set_xlabel("y (cm)")
-        ax.set_ylabel("z (cm)")
-        ax.xaxis.set_major_locator(MaxNLocator(5))
-    sm = ScalarMappable(cmap="jet", norm=Normalize(0, study.voltage))
-    fig.colorbar(sm, ax=axes, label="electric potential (V)", shrink=0.85, pad=0.01)
-    fig.suptitle(f"Parallel-plate capacitor: potential on the plane x = {study.section_x:g} cm (plates end at x = 0.01 cm)")
-    return _save(fig, path)
+    return potential_panels(
+        [(f"{lv.n_tets:,} tets", lv.solution) for lv in levels], study.section_x, study.voltage, path,
+        title=f"Parallel-plate capacitor: potential on the plane x = {study.section_x:g} cm (plates end at x = 0.01 cm)",
+    )
 
 
 def potential_panels(
-    panels: Sequence[tuple[str, LaplaceSolution]], section_x: float, voltage: float, path: str | os.PathLike[str]
+    panels: Sequence[tuple[str, LaplaceSolution]], section_x: float, voltage: float, path: str | os.PathLike[str],
+    title: str | None = None,
 ) -> Path:
     """Equipotentials on the plane x = `section_x`, one panel per (title, solution), one 0-`voltage` scale.
 
-    The layout of the paper's Fig. 31 (y across, z up); writes one PNG at `path`.
+    The layout of the paper's Fig. 31 (y across, z up: the plates are horizontal
+    bands); `title` above all panels; writes one PNG at `path`.
     """
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
@@ -476,19 +460,19 @@ def potential_panels(
         raise OptionError("no solution to draw")
     fig, axes = _new_figure(len(panels), width=5.0, height=3.4)
     fig.set_size_inches(5.0 * len(panels) + 1.0, 3.4)
-    for ax, (title, sol) in zip(axes, panels):
+    for ax, (name, sol) in zip(axes, panels):
         sec = sol.section((section_x, 0.0, 0.0), (1.0, 0.0, 0.0))
         tri = Triangulation(sec.points[:, 1], sec.points[:, 2], sec.triangles())
         ax.tricontourf(tri, sec.values, levels=np.linspace(0, voltage, 36), cmap="jet", extend="both")
         ax.tricontour(tri, sec.values, levels=np.linspace(0, voltage, 15)[1:-1], colors="k", linewidths=0.5)
         ax.set_aspect("equal")
-        ax.set_title(f"{title} ({sec.n_tets:,} cross the plane)", fontsize=9)
+        ax.set_title(f"{name} ({sec.n_tets:,} cross the plane)", fontsize=9)
         ax.set_xlabel("y (cm)")
         ax.set_ylabel("z (cm)")
         ax.xaxis.set_major_locator(MaxNLocator(5))
     sm = ScalarMappable(cmap="jet", norm=Normalize(0, voltage))
     fig.colorbar(sm, ax=axes, label="electric potential (V)", shrink=0.85, pad=0.01)
-    fig.suptitle(f"Potential on the plane x = {section_x:g} cm, uniform and adapted meshes")
+    fig.suptitle(title or f"Potential on the plane x = {section_x:g} cm")
     return _save(fig, path)
 
 
