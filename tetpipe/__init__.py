@@ -72,6 +72,7 @@ __all__ = [
     "check",
     "measure",
     "solve_laplace",
+    "adapt",
 ]
 
 # Submodules with heavier imports load on first attribute access, so that
@@ -79,6 +80,7 @@ __all__ = [
 _LAZY = {
     "geometry", "quality", "fem", "study", "recommendations", "backends", "formats", "io", "plot", "validate",
     "blender", "compare", "optimization", "sizing", "sizefield", "parallel", "cli", "demo", "report", "render",
+    "convergence",
 }
 #: public names that live in a lazily imported submodule: name -> (module, attribute).
 #: A module never shares its name with a public function here: importing
@@ -95,6 +97,7 @@ _LAZY_ATTRS = {
     "check": ("recommendations", "check"),
     "measure": ("quality", "measure"),
     "solve_laplace": ("fem", "solve_laplace"),
+    "adapt": ("fem", "adapt"),
 }
 
 
