@@ -185,3 +185,16 @@ def test_bad_options():
                      ({"max_levels": 0}, "max_levels"), ({"permittivity": np.ones(mesh.n_tets)}, "per-tet")]:
         with pytest.raises(OptionError, match=word):
             fem.adapt(mesh, d, **kw)
+
+
+def test_a_failing_refinement_keeps_the_levels_so_far():
+    """TetGen 1.5 -r aborts (insphere_s assertion) on cube-sphere shells after a level or two:
+    adapt returns the levels it has, with TetGen's message, instead of losing them."""
+    from test_fem import shell_mesh
+
+    r = tp.fem.adapt(shell_mesh(4), dirichlet={1: 1.0, 2: 0.0}, tol=1e-6, max_tets=150_000)
+    assert r.levels and r.solution is not None
+    if r.stopped == "backend_error":
+        assert "TetGen" in r.error
+    else:  # a TetGen that does not abort here: the loop ends for one of the other reasons
+        assert r.stopped in ("tol", "max_tets", "max_levels", "flat_tets") and r.error == ""

@@ -187,3 +187,26 @@ def test_public_and_other_errors():
         refine(mesh.replace(faces=np.zeros((0, 3), np.int64), face_markers=np.zeros(0, np.int32)), max_volume=1.0)
     with pytest.raises(OptionError, match="`max_tets`"):
         refine(mesh, max_volume=1.0, max_tets=0)
+
+
+@pytest.mark.parametrize("n", [3, 4])
+def test_cospherical_boundary_with_one_marker_per_sphere(n):
+    """Two concentric cube-sphere shells (every boundary point on a sphere, one marker per sphere):
+    points, volumes, marker areas and the two markers are kept (refine hands TetGen one marker per
+    plane and maps them back)."""
+    from _shapes import cube_sphere
+
+    pts, tris, mks, off = [], [], [], 0
+    for k, r in enumerate((1.0, 1.5)):
+        p, t = cube_sphere(int(round(n * r)))
+        pts.append(r * p)
+        tris.append(t + off)
+        mks.append(np.full(len(t), k + 1))
+        off += len(p)
+    plc = tp.PLC.from_triangles(np.concatenate(pts), np.concatenate(tris), np.concatenate(mks), holes=[(0.0, 0.0, 0.0)])
+    mesh = tp.tetrahedralize(plc, backend="tetgen", switches="Y")
+    bound = 0.3 * float(mesh.signed_volumes().max())
+    fine = refine(mesh, max_volume=bound, timeout=60)
+    check_kept(mesh, fine, np.full(fine.n_tets, bound))
+    assert sorted(np.unique(fine.face_markers)) == [1, 2]
+    assert fine.info["refine"]["flat_tets"] == 0

@@ -32,7 +32,7 @@ from ._assembly import _barycentric_gradients, _blocks, _grad_coeffs
 from ._kernels.tets import TET_EDGES
 from ._typing import FloatArray, IntArray
 
-__all__ = ["zz_estimate", "dorfler_mark", "budget_mark", "plane_ids", "flat_tets", "mass_table", "AdaptLevel", "AdaptResult"]
+__all__ = ["zz_estimate", "dorfler_mark", "budget_mark", "mass_table", "AdaptLevel", "AdaptResult"]
 
 
 @cache
@@ -168,28 +168,6 @@ def budget_mark(eta2: FloatArray, marked: IntArray, n_tets: int, budget: int, pe
     return np.sort(worst)
 
 
-def plane_ids(mesh: Any) -> tuple[IntArray, IntArray]:
-    """(f,) int32 ids 1.. of (marker, plane) classes of the faces, and the first face of each class."""
-    t = mesh.points[mesh.faces]
-    nrm = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
-    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-    # one orientation per plane: the largest component positive
-    k = np.abs(nrm).argmax(1)
-    nrm *= np.sign(nrm[np.arange(len(nrm)), k])[:, None]
-    diag = float(np.linalg.norm(np.ptp(mesh.points, axis=0))) or 1.0
-    off = (nrm * t[:, 0]).sum(1) / diag
-    key = np.column_stack([np.asarray(mesh.face_markers, np.float64), np.round(nrm, 8), np.round(off, 8)])
-    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return (inv.reshape(-1) + 1).astype(np.int32), first
-
-
-def flat_tets(mesh: Any, rel: float = 1e-10) -> int:
-    """Tets whose volume is below `rel` x their longest edge cubed (numerically flat)."""
-    e = mesh.points[mesh.tets[:, TET_EDGES[:, 1]]] - mesh.points[mesh.tets[:, TET_EDGES[:, 0]]]
-    longest = np.sqrt((e**2).sum(-1).max(1))
-    return int(np.count_nonzero(mesh.signed_volumes() < rel * longest**3))
-
-
 @dataclass
 class AdaptLevel:
     """One step of :func:`tetpipe.fem.adapt`: the mesh solved on, the estimate, the timings."""
@@ -221,7 +199,9 @@ class AdaptResult:
     ``stopped`` says why the loop ended: ``"tol"`` (the estimate reached `tol`),
     ``"max_tets"`` (the next refinement would pass the tet budget),
     ``"max_levels"``, ``"flat_tets"`` (TetGen's refinement left numerically flat
-    tets three times, seen on curved surfaces of many facets).
+    tets three times, seen on curved surfaces of many facets), ``"backend_error"``
+    (TetGen's refinement failed: the levels so far are kept and ``error`` holds
+    TetGen's message; seen on boundaries whose points all lie on one sphere).
     """
 
     levels: list[AdaptLevel]
@@ -230,6 +210,7 @@ class AdaptResult:
     stopped: str
     order: int
     tol: float
+    error: str = ""
 
     def rows(self) -> list[dict[str, Any]]:
         """One flat dict per level."""

@@ -49,11 +49,11 @@ from ._assembly import (
     _permittivity,
     _stiffness_table,
 )
-from ._estimate import AdaptLevel, AdaptResult, budget_mark, dorfler_mark, flat_tets, plane_ids, zz_estimate
+from ._estimate import AdaptLevel, AdaptResult, budget_mark, dorfler_mark, zz_estimate
 from ._kernels.polygons import plane_basis
 from ._kernels.tets import TET_EDGES
 from ._typing import ArrayLike, FloatArray, IntArray
-from .errors import OptionError, SolverError
+from .errors import BackendError, OptionError, SolverError
 from .mesh import TetMesh
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -356,7 +356,7 @@ def adapt(
     gd = [float(v) for v in dirichlet.values() if isinstance(v, (int, float))]
     voltage = max(gd) - min(gd) if len(gd) == len(dirichlet) and len(gd) >= 2 else 0.0
     levels: list[AdaptLevel] = []
-    stopped = ""
+    stopped, error = "", ""
     # tets added per marked tet, measured after each step (58-65 on the capacitor's first, graded by -q1.4)
     per_marked = max(60.0, 3.0 * (math.ceil(volume_factor) - 1))
     while not stopped:
@@ -388,36 +388,25 @@ def adapt(
             if len(marked) == 0 or (max_tets is not None and estimate_tets(mesh, bounds) > int(max_tets)):
                 stopped = "max_tets"
             else:
-                # one marker per plane of each marker for TetGen, mapped back after: with shared
-                # markers TetGen -r merges near-coplanar faces of a curved surface into one facet
-                # and crashes (SIGSEGV, or no end) on the cube-sphere shells
-                ids, first = plane_ids(mesh)
-                own = mesh.replace(face_markers=ids)
-                try:
-                    new = None
-                    # TetGen 1.5 -r leaves, now and then, a numerically flat tet (volume ~1e-17 x edge^3,
-                    # seen on the capacitor and on curved surfaces); its optimizer (-O1) flips it away
-                    for shrink, opt in ((1.0, 0), (1.0, 1), (0.9, 2)):
-                        cand = refine(own, bounds * shrink, radius_edge=radius_edge, min_dihedral=min_dihedral,
-                                      optimize=opt, max_tets=max_tets)
-                        if flat_tets(cand) == 0:
-                            new = cand
-                            break
-                        log.warning("adapt: TetGen's refinement left %d flat tets; retrying", flat_tets(cand))
+                try:  # tp.refine keeps the markers and retries TetGen's rare flat tets itself
+                    new = refine(mesh, bounds, radius_edge=radius_edge, min_dihedral=min_dihedral, max_tets=max_tets)
                 except OptionError:  # the bounds are valid: only the budget can fail here
                     stopped = "max_tets"
+                except BackendError as exc:  # keep the levels so far, say why
+                    stopped, error = "backend_error", str(exc)
+                    log.warning("adapt: stopped at level %d: %s", len(levels) - 1, exc)
                 else:
-                    if new is None:
+                    if new.info["refine"]["flat_tets"]:
                         stopped = "flat_tets"
                     else:
                         per_marked = max(1.0, (new.n_tets - mesh.n_tets) / len(marked))
-                        mesh = new.replace(face_markers=np.asarray(mesh.face_markers)[first[np.asarray(new.face_markers) - 1]])
+                        mesh = new
             lv.seconds["refine"] = time.perf_counter() - t2
         lv.seconds["total"] = time.perf_counter() - t0
         if callback is not None:
             callback(lv)
         log.info("adapt: level %d, %d tets, relative energy error %.3g", len(levels) - 1, lv.n_tets, lv.relative_energy)
-    return AdaptResult(levels=levels, mesh=sol.mesh, solution=sol, stopped=stopped, order=order, tol=tol)
+    return AdaptResult(levels=levels, mesh=sol.mesh, solution=sol, stopped=stopped, order=order, tol=tol, error=error)
 
 
 # ---------------------------------------------------------------------------------------

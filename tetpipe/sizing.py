@@ -30,13 +30,17 @@ round-off, and every input point is kept.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._kernels.tets import face_plane_classes, flat_tet_count
 from .errors import BackendError, OptionError
 from .mesh import TetMesh, signed_volumes
+
+log = logging.getLogger("tetpipe.sizing")
 
 __all__ = ["refine", "volume_bounds", "estimate_tets"]
 
@@ -164,7 +168,12 @@ def refine(
     -------
     TetMesh
         ``info``: ``switches``, ``refine`` (``n_tets_in``, ``estimate``,
-        ``n_points_added``, ``passes``).
+        ``n_points_added``, ``passes``, ``flat_tet_retries``, ``flat_tets``).
+        TetGen 1.5 now and then leaves a numerically flat tet (volume below
+        1e-10 x its longest edge cubed); the run is then repeated with TetGen's
+        optimizer (``-O1``, then ``-O2`` with 0.9 x the bounds), which may move
+        a tet past its bound by a few percent; ``flat_tets`` counts any left
+        (with a logged warning).
 
     Raises
     ------
@@ -210,10 +219,28 @@ def refine(
     if timeout is None:
         # ~2e-5 s per tet on one slow core; TetGen's mesh is a few times the estimate
         timeout = max(120.0, 10 * 2e-5 * 5 * (est + mesh.n_tets))
-    out, passes = mesh, 0
+    # TetGen gets one marker per (marker, plane) class of faces, mapped back after: with one
+    # marker for a whole curved surface TetGen 1.5 -r merges its near-coplanar faces into one
+    # facet, with one marker per face it left flat tets on the capacitor's planes (measured in
+    # fem.adapt); boundaries whose points all lie on one sphere still make TetGen abort after a
+    # few adaptive levels (insphere_s assertion: a BackendError)
+    markers = np.asarray(mesh.face_markers)
+    ids, first = face_plane_classes(mesh.points, mesh.faces, markers)
+    out, passes, retries = mesh.replace(face_markers=ids), 0, 0
     while True:
         vol = np.where(np.isfinite(bounds), bounds, -1.0)
-        out = tg.run_on_mesh(out, sw, float(timeout), volumes=vol, what="TetGen's refinement")
+        # TetGen 1.5 -r -O0 leaves, now and then, a numerically flat tet (volume ~1e-17 x edge^3;
+        # seen on the capacitor): its optimizer flips it away; retry with -O1, then -O2 and 0.9 x
+        # the bounds, and say so in info
+        for shrink, level in ((1.0, int(optimize)), (1.0, max(int(optimize), 1)), (0.9, max(int(optimize), 2))):
+            swk = sw.replace(f"O{int(optimize)}", f"O{level}")
+            cand = tg.run_on_mesh(out, swk, float(timeout), volumes=vol * shrink, what="TetGen's refinement")
+            flat = flat_tet_count(cand.points, cand.tets)
+            if flat == 0:
+                break
+            retries += 1
+            log.warning("refine: TetGen's refinement left %d numerically flat tets; retrying with -O%d", flat, level)
+        out = cand
         passes += 1
         added = out.n_points - mesh.n_points
         if max_tets is not None and (out.n_tets > int(max_tets) or added >= int(max_tets)):
@@ -239,5 +266,8 @@ def refine(
             )
     info = dict(mesh.info)
     info.update(out.info)
-    info["refine"] = {"n_tets_in": mesh.n_tets, "estimate": est, "n_points_added": added, "passes": passes}
-    return out.replace(info=info)
+    info["refine"] = {
+        "n_tets_in": mesh.n_tets, "estimate": est, "n_points_added": added, "passes": passes,
+        "flat_tet_retries": retries, "flat_tets": flat,
+    }
+    return out.replace(face_markers=markers[first[np.asarray(out.face_markers) - 1]], info=info)

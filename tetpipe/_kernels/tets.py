@@ -39,3 +39,31 @@ def kuhn_grid(lo: np.ndarray, hi: np.ndarray, n: int) -> tuple[np.ndarray, np.nd
         [((ci + (b & 1)) * ny + cj + ((b >> 1) & 1)) * nz + ck + ((b >> 2) & 1) for b in range(8)], axis=1
     )
     return pts, corner[:, KUHN].reshape(-1, 4)
+
+
+def flat_tet_count(points: np.ndarray, tets: np.ndarray, rel: float = 1e-10) -> int:
+    """Tets whose signed volume is below `rel` x their longest edge cubed (numerically flat or inverted)."""
+    p = points[tets]
+    e = p[:, TET_EDGES[:, 1]] - p[:, TET_EDGES[:, 0]]
+    longest = np.sqrt((e**2).sum(-1).max(1))
+    vol = np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0])) / 6.0
+    return int(np.count_nonzero(vol < rel * longest**3))
+
+
+def face_plane_classes(points: np.ndarray, faces: np.ndarray, markers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(f,) int32 ids 1.. of the (marker, plane) classes of triangles, and the first triangle of each class.
+
+    Two triangles share a class when they have the same marker and lie in one
+    plane (unit normal and offset over the points' diagonal equal to 8 digits,
+    the normal's largest component made positive).
+    """
+    t = points[faces]
+    nrm = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    k = np.abs(nrm).argmax(1)
+    nrm *= np.sign(nrm[np.arange(len(nrm)), k])[:, None]
+    diag = float(np.linalg.norm(np.ptp(points, axis=0))) or 1.0
+    off = (nrm * t[:, 0]).sum(1) / diag
+    key = np.column_stack([np.asarray(markers, np.float64), np.round(nrm, 8), np.round(off, 8)])
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return (inv.reshape(-1) + 1).astype(np.int32), first
