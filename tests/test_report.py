@@ -79,7 +79,8 @@ def test_demo_writes_everything(report: Path) -> None:
         for kind in ("raw-cut", "refined-cut", "aspect", "dihedral"):
             assert f"figures/{name}-{kind}.png" in md
             assert (report / "figures" / f"{name}-{kind}.png").read_bytes()[:4] == b"\x89PNG"
-    for fig in ("meshing-time", "capacitor-sections"):
+    for fig in ("meshing-time", "capacitor-sections", "capacitor-convergence", "capacitor-adapted-sections",
+                "capacitor-adapted-cut"):
         assert f"figures/{fig}.png" in md
     # each finest mesh optimized: the table, and no angle worse than before
     assert "## Optimization of the finest meshes" in md

@@ -76,8 +76,12 @@ def _models() -> dict[str, Any]:
     return geometry.MODELS
 
 
-def load_source(source: str, *, allow_mesh: bool = False) -> tuple[str, Any]:
-    """(name, PLC or TetMesh) from a model name or a file (.poly/.smesh, .stl/.obj/.ply/.off, mesh files)."""
+def load_source(source: str, *, allow_mesh: bool = False, repair: bool = False, out: Any = None) -> tuple[str, Any]:
+    """(name, PLC or TetMesh) from a model name or a file (.poly/.smesh, .stl/.obj/.ply/.off, mesh files).
+
+    `repair` makes a surface file a closed manifold first (``from_surface(..., repair=True)``);
+    its report goes to ``out.result`` when `out` is given.
+    """
     from . import poly
 
     models = _models()
@@ -99,8 +103,12 @@ def load_source(source: str, *, allow_mesh: bool = False) -> tuple[str, Any]:
     if suffix in SURFACE_SUFFIXES:
         from .geometry import Assembly, from_surface
 
-        part = from_surface(path)
-        return path.stem, Assembly([part], name=path.stem).to_plc()
+        part = from_surface(path, repair=repair)
+        asm = part if isinstance(part, Assembly) else Assembly([part], name=path.stem)
+        report = asm.parts[0].info.get("repair")
+        if report is not None and out is not None:
+            out.result(f"{path.stem}: {report}")
+        return path.stem, asm.to_plc()
     if suffix in MESH_SUFFIXES:
         if not allow_mesh:
             raise UsageError(
@@ -204,7 +212,7 @@ def cmd_mesh(args: argparse.Namespace, out: _Out) -> int:
     from . import poly, quality
     from .backends import tetrahedralize
 
-    name, plc = load_source(args.source)
+    name, plc = load_source(args.source, repair=args.repair, out=out)
     if args.poly:
         poly.write_poly(plc, args.poly)
         out.note(f"wrote {args.poly}")
@@ -252,7 +260,7 @@ def cmd_check(args: argparse.Namespace, out: _Out) -> int:
     """``tetpipe check``: check a model, PLC or mesh against the recommendations."""
     from . import quality, recommendations
 
-    name, obj = load_source(args.source, allow_mesh=True)
+    name, obj = load_source(args.source, allow_mesh=True, repair=args.repair, out=out)
     from .mesh import TetMesh
 
     if isinstance(obj, TetMesh):
@@ -300,11 +308,35 @@ def cmd_capacitor(args: argparse.Namespace, out: _Out) -> int:
     fn = getattr(study, "capacitor_study", None)
     if fn is None:
         raise UsageError("the capacitor study is not part of this build (tetpipe.study.capacitor_study is missing)")
+    if args.adapt:
+        return _capacitor_adapt(args, out)
     cs = fn(targets=tuple(args.targets), order=args.order, progress=out.progress)
     out.result(cs.to_markdown())
     if args.output:
         cs.plot(args.output)
         out.note(f"wrote {args.output}")
+    return 0
+
+
+def _capacitor_adapt(args: argparse.Namespace, out: _Out) -> int:
+    """``tetpipe capacitor --adapt``: uniform and adaptive P1/P2 against the reference capacitance."""
+    from pathlib import Path
+
+    from .convergence import capacitor_convergence
+
+    targets = [t for t in args.targets if t >= 1_000] or [3_000, 12_000]
+    cc = capacitor_convergence(
+        uniform_p1=targets, uniform_p2=[t for t in targets if t <= 50_000], adaptive_p1=args.max_tets,
+        adaptive_p2=args.max_tets, callback=lambda label, row: out.note(f"{label}: {row['n_tets']:,} tets, "
+                                                                         f"C = {row['capacitance_pF']:.6f} pF"),
+    )
+    out.result(cc.to_markdown())
+    if args.output:
+        path = Path(args.output)
+        cc.plot(path)
+        cc.sections(path.with_name(path.stem + "-sections.png"))
+        cc.mesh_cut(path.with_name(path.stem + "-cut.png"))
+        out.note(f"wrote {path}, {path.stem}-sections.png, {path.stem}-cut.png")
     return 0
 
 
@@ -379,6 +411,10 @@ def _positive(kind: type) -> Any:
     return conv
 
 
+REPAIR_HELP = ("surface files: close an open, holed, multi-body or self-intersecting surface first (holes filled, "
+               "fTetWild's winding-number filter where needed) and print what changed")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser of the ``tetpipe`` command."""
     from . import __version__
@@ -424,6 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--poly", metavar="OUT.poly", help="also write the PLC that was meshed")
     s.add_argument("--optimize", action="store_true",
                    help="improve the dihedral angles afterwards (tp.optimize: flips, insertion, smoothing; same boundary)")
+    s.add_argument("--repair", action="store_true", help=REPAIR_HELP)
     s.set_defaults(func=cmd_mesh)
 
     s = sub.add_parser("check", parents=[common], help="check a PLC against the paper's recommendations",
@@ -432,6 +469,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("source", metavar="FILE|MODEL")
     s.add_argument("--min-angle", type=float, default=30.0, help="smallest facet-polygon angle recommended (degrees), default 30")
     s.add_argument("--max-angle", type=float, default=160.0, help="largest facet-polygon angle recommended (degrees), default 160")
+    s.add_argument("--repair", action="store_true", help=REPAIR_HELP)
     s.set_defaults(func=cmd_check)
 
     s = sub.add_parser("study", parents=[common], help="successive refinement study (the paper's Figs. 23-28)",
@@ -452,7 +490,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--targets", type=_positive(int), nargs="+", default=[148, 3_251, 122_842], metavar="N",
                    help="tet counts of the levels, default the paper's 148 3251 122842")
     s.add_argument("--order", type=int, choices=(1, 2), default=1, help="finite-element order, default 1")
-    s.add_argument("-o", "--output", metavar="OUT.png", help="write the equipotential panels (the paper's Fig. 31)")
+    s.add_argument("-o", "--output", metavar="OUT.png", help="write the equipotential panels (the paper's Fig. 31); "
+                   "with --adapt the convergence figure, and OUT-sections.png, OUT-cut.png")
+    s.add_argument("--adapt", action="store_true", help="uniform and adaptive P1/P2 against the reference 0.014067 pF "
+                   "(uniform levels at the --targets of 1,000 tets or more)")
+    s.add_argument("--max-tets", type=_positive(int), default=60_000, metavar="N",
+                   help="tet budget of each adaptive run (--adapt), default 60,000")
     s.set_defaults(func=cmd_capacitor)
 
     s = sub.add_parser("crosscheck", parents=[common, meshopts], help="mesh with every backend, compare with the input",
