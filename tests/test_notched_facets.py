@@ -69,15 +69,26 @@ def _square_loop(notch: bool) -> tuple[np.ndarray, list[np.ndarray]]:
 def test_two_runs_on_one_line_are_found(notch):
     pts, loops = _square_loop(notch)
     assert pb._fragile(pts, [loops], 1e-12).tolist() == [notch]
-    got = pb.split_fragile_facets(pts, [loops], [np.array([0.0, 0.0, 1.0])], 1e-12)[0]
+    new, got = pb.split_fragile_facets(pts, [loops], [np.array([0.0, 0.0, 1.0])], 1e-12)
+    got = got[0]
     if not notch:
-        assert got is None
+        assert got is None and len(new) == 0
         return
-    # triangles covering the face exactly: same area, every vertex used, turning like the face
-    assert len(got) == len(pts) - 2
-    a = [0.5 * np.cross(pts[t[1]] - pts[t[0]], pts[t[2]] - pts[t[0]])[2] for t in got]
+    # triangles covering the face exactly: same area, every vertex used, turning like the face;
+    # added points inside the face, in its plane; no sliver (ear clipping made 11-degree ones)
+    allp = np.vstack([pts, new])
+    assert np.all(new[:, 2] == 0.0)
+    a = [0.5 * np.cross(allp[t[1]] - allp[t[0]], allp[t[2]] - allp[t[0]])[2] for t in got]
     assert min(a) > 0 and sum(a) == pytest.approx(1.0 - 0.5 * 0.4 * 0.2)
-    assert set(np.concatenate(got).tolist()) == set(range(len(pts)))
+    assert set(np.concatenate(got).tolist()) == set(range(len(allp)))
+    tri = allp[np.array(got)]
+    ang = [
+        np.degrees(np.arccos(np.clip(np.dot(u, v) / np.linalg.norm(u) / np.linalg.norm(v), -1, 1)))
+        for t in tri
+        for k in range(3)
+        for u, v in [(t[(k + 1) % 3] - t[k], t[(k + 2) % 3] - t[k])]
+    ]
+    assert min(ang) >= pb.FRAGILE_MIN_ANGLE, min(ang)
 
 
 def test_a_hole_off_the_outer_lines_is_not_fragile():
@@ -119,7 +130,9 @@ def test_notched_facet_next_to_a_box_keeps_both_regions():
 @requires_tetgen
 def test_a_region_lost_by_tetgen_raises(monkeypatch):
     """Without the triangle split TetGen drops the notched part: an error names it."""
-    monkeypatch.setattr(pb, "split_fragile_facets", lambda points, loops, normals, tol: [None] * len(loops))
+    monkeypatch.setattr(
+        pb, "split_fragile_facets", lambda points, loops, normals, tol: (np.zeros((0, 3)), [None] * len(loops))
+    )
     cube = Manifold.cube([0.2, 0.2, 0.2]).translate([0.3, 0.3, -1.2])
     asm = Assembly([Part("notched", _pyramid(NOTCHED), 1, 7), Part("box", cube, 2, 2)], name="pair")
     with pytest.raises(BackendError, match=r"no tets in region 7 \(seed 0 at "):

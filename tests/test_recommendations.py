@@ -323,12 +323,13 @@ def test_triangulate_keeps_area_and_winding():
 # ----------------------------------------------------------------------------- apply
 
 
-def test_apply_merges_triangle_pairs_into_quads():
-    out, log = R.apply(cube_tris(), return_log=True)
+@pytest.mark.parametrize("angles", ["paper", "remesh"])
+def test_apply_merges_triangle_pairs_into_quads(angles):
+    out, log = R.apply(cube_tris(), return_log=True, angles=angles)
     assert isinstance(out, PLC)
     assert out.n_facets == 6 and np.all(out.polygon_sizes == 4)
     assert R.check(out).ok
-    assert "merged 12" in str(log)
+    assert ("merged 12" if angles == "paper" else "12 facets merged; 6 became one polygon") in str(log)
 
 
 def test_apply_does_not_merge_non_coplanar_or_bad_quads():
@@ -347,7 +348,7 @@ def test_apply_does_not_merge_non_coplanar_or_bad_quads():
 def test_apply_subdivides_conformingly_and_keeps_volume():
     w = wedge()
     before = R.check(w)
-    out, log = R.apply(w, return_log=True, max_levels=2)
+    out, log = R.apply(w, return_log=True, max_levels=2, angles="paper")
     after = log.after
     assert after.errors == ()
     assert after.volume == pytest.approx(before.volume, rel=1e-9)

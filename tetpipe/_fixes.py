@@ -1,6 +1,23 @@
 """The edits behind :func:`tetpipe.recommendations.apply`: merging triangle pairs into quads,
 subdividing faces level by level (recommendation 3), points along sharp transitions
-(recommendation 2), and keeping neighbouring facets conforming."""
+(recommendation 2), and keeping neighbouring facets conforming.
+
+``apply(angles="paper")``, in order: recommendation 1 merges pairs of coplanar triangles
+(same facet marker, an edge shared by nothing else) into quads whose four angles lie in
+``[min_angle, max_angle]``; recommendation 3 splits single-polygon faces that still break
+the interval, level by level: quads into four (edge midpoints and centre), triangles into
+four (edge midpoints), except that a triangle whose largest angle exceeds `max_angle` is
+cut in two at the foot of its altitude (two right triangles: a split into four always keeps
+a child similar to the parent, so it can never remove that angle); each new edge point is
+inserted into the neighbouring polygon too, so the PLC stays conforming; recommendation 2
+puts evenly spaced points on sharp transition edges until no segment is longer than
+``transition_ratio x`` the width beside it.  No edge is cut below `min_edge`.  Every new
+point lies on an existing facet's plane, so the volume is unchanged.  A face keeps its
+corner angles under subdivision (its corner child has the same corner), so rec. 3 cannot
+raise a small corner angle; it concentrates faces there (the paper's Fig. 4).
+``apply(angles="remesh")`` uses :func:`_refine_transitions` here and then
+:mod:`tetpipe._facetmesh`.
+"""
 
 from __future__ import annotations
 
@@ -366,5 +383,3 @@ def _refine_transitions(plc: PLC, sharp_angle: float, transition_ratio: float, m
     ins = n0 + np.arange(len(rep))
     out = _insert_on_edges(out, e, ins, np.concatenate([[0], np.cumsum(m)]))
     return out, len(e), len(rep)
-
-

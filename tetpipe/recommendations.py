@@ -38,7 +38,7 @@ from ._kernels.arrays import ids_text, unit
 from ._kernels.polygons import polygon_cycle
 from ._plctopo import _nested_components, _sharp_edges, _surface, corner_angles
 from ._triangulate import triangulate_plc
-from .errors import GeometryError
+from .errors import GeometryError, OptionError
 from .poly import PLC
 from .validate import validate_plc
 
@@ -601,28 +601,24 @@ def apply(
     coplanar_tol: float = 1e-9,
     straight_tol: float = 1e-3,
     conform: Literal["triangulate", "insert"] = "triangulate",
+    angles: Literal["remesh", "paper"] = "remesh",
     return_log: bool = False,
 ) -> Any:
     """Apply the paper's three recommendations to a PLC.
 
-    In order: recommendation 1 merges pairs of coplanar triangles (same facet
-    marker, an edge shared by nothing else) into quads whose four angles lie in
-    ``[min_angle, max_angle]``; recommendation 3 splits single-polygon faces
-    that still break the interval, level by level: quads into four (edge
-    midpoints and centre), triangles into four (edge midpoints), except that a
-    triangle whose largest angle exceeds `max_angle` is cut in two at the foot
-    of its altitude (two right triangles: a split into four always keeps a
-    child similar to the parent, so it can never remove that angle); each new
-    edge point is inserted into the neighbouring polygon too, so the PLC stays
-    conforming; recommendation 2 puts evenly
-    spaced points on sharp transition edges (see :func:`check`) until no
-    segment is longer than ``transition_ratio x`` the width beside it.  No
-    edge is cut below `min_edge`.  Every new point lies on an existing
-    facet's plane, so the volume is unchanged.
-
-    A face keeps its corner angles under subdivision (its corner child has the
-    same corner), so rec. 3 cannot raise a small corner angle; it concentrates
-    faces there (the paper's Fig. 4).  What is left is in ``log.after``.
+    ``angles="remesh"`` (the default) keeps recommendation 1: recommendation 2's points
+    go in first, then coplanar facets (one marker, one plane to `coplanar_tol` x
+    diagonal) are merged and each plane is triangulated anew by constrained Delaunay
+    refinement (:mod:`tetpipe._facetmesh`): afterwards no angle is below `min_angle`
+    (so none above 180 - 2 `min_angle`) except the *forced* ones, a corner of a plane
+    whose wedge between two creases is itself below `min_angle` (fixing it would move
+    the geometry).  A plane that is one facet with no corner above `max_angle` stays.
+    Curved surfaces (a triangle per plane) keep their geometry exactly; near-coplanar
+    ones merge within `coplanar_tol`: the log states the bound on how far the surface
+    moved (twice the largest vertex distance from a merged plane), and counts forced
+    and unfixed angles.  `merge`, `subdivide`, `max_levels` and
+    `conform` belong to ``angles="paper"``, the paper's procedure (:mod:`tetpipe._fixes`),
+    which cannot raise a small corner angle.  What is left is in ``log.after``.
 
     Parameters
     ----------
@@ -634,12 +630,9 @@ def apply(
         Shortest edge a split may create; default ``1e-3 x`` bounding-box
         diagonal (10^5 times the near-coincidence tolerance).
     conform : {'triangulate', 'insert'}
-        What becomes of a neighbouring polygon that received points on its
-        sides (its new vertices are straight, 180 degrees): ``'insert'``
-        keeps it as one polygon with those points; ``'triangulate'`` (the
-        default) replaces it by triangle facets, because TetGen 1.5.0 aborts
-        (assertion in ``sscoutsegment``) on some long facets carrying many
-        collinear points.
+        ``'paper'`` only: a polygon that received points on its sides stays one
+        polygon (``'insert'``) or becomes triangles (TetGen 1.5.0 aborts in
+        ``sscoutsegment`` on some long facets with many collinear points).
     return_log : bool
         Also return an :class:`ApplyLog`.
 
@@ -667,12 +660,25 @@ def apply(
     if min_edge is None:
         min_edge = 1e-3 * diag
     if min_edge <= 10 * coincident_tol * diag:
-        from .errors import OptionError
-
         raise OptionError(
             f"`min_edge` ({min_edge:g}) must be well above the near-coincidence tolerance ({coincident_tol * diag:g})"
         )
     out = plc
+    if angles == "remesh":
+        from ._facetmesh import remesh_planes
+
+        if transitions:  # first: its points are kept (the remesh may split the pieces further)
+            out, ne, npts = _refine_transitions(out, sharp_angle, transition_ratio, min_edge)
+            if ne:
+                L.add("rec. 2", f"inserted {npts} points along {ne} sharp transition edges")
+        out, r = remesh_planes(
+            out, min_angle, max_angle, coplanar_tol=coplanar_tol, min_edge=min_edge, keep_from=plc.n_points
+        )
+        L.add("rec. 1", r.summary())
+        merge = subdivide = transitions = False
+        conform = "insert"
+    elif angles != "paper":
+        raise OptionError(f"`angles` must be 'remesh' or 'paper', got {angles!r}")
     if merge:
         out = _merge_pairs(out, min_angle, max_angle, coplanar_tol, L)
     if subdivide:
@@ -692,8 +698,6 @@ def apply(
                 f"{left} non-complying faces left alone (below min_edge {min_edge:.3g}, non-convex or not a single triangle/quad)",
             )
     if conform not in ("triangulate", "insert"):
-        from .errors import OptionError
-
         raise OptionError(f"`conform` must be 'triangulate' or 'insert', got {conform!r}")
 
     def conformed(p: PLC) -> PLC:

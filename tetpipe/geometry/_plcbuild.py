@@ -30,6 +30,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .._kernels import locate
+from .._kernels.cdt import triangulate_loops
 from .._kernels.polygons import plane_basis
 from .._manifold import even_odd, offset
 from .._typing import FloatArray, IntArray
@@ -541,6 +542,9 @@ def drop_collinear(points: FloatArray, loops: list[IntArray], tol: float) -> lis
     return [new_flat[new_offs[i] : new_offs[i + 1]] for i in range(len(loops))]
 
 
+#: smallest angle (degrees) of the triangles a fragile facet is split into, where its corners allow
+FRAGILE_MIN_ANGLE = 20.0
+
 #: (edge, vertex) pairs handled at once by :func:`_fragile` (memory: about 100 bytes each)
 _PAIRS = 500_000
 
@@ -619,27 +623,62 @@ def _fragile_batch(points: FloatArray, facet_loops: list[list[IntArray]], tol: f
 
 
 def split_fragile_facets(
-    points: FloatArray, facet_loops: list[list[IntArray]], normals: list[FloatArray], tol: float
-) -> list[list[IntArray] | None]:
+    points: FloatArray,
+    facet_loops: list[list[IntArray]],
+    normals: list[FloatArray],
+    tol: float,
+    min_angle: float = FRAGILE_MIN_ANGLE,
+) -> tuple[FloatArray, list[list[IntArray] | None]]:
     """Triangles for each facet whose outline has two straight runs on one line, else None.
 
     Such a facet (see :func:`_fragile`) goes to TetGen as one facet per triangle:
     a three-vertex facet needs no facet triangulation, so no segment can be lost.
+    The triangulation is a quality one (:func:`tetpipe._kernels.cdt.triangulate_loops`:
+    constrained Delaunay, then interior points until no angle is below `min_angle`
+    where the facet's own corners and sides allow; no point on the facet's sides, so
+    the neighbours stay as they are: points on them made TetGen 1.5.0 abort in
+    ``sscoutsegment`` on the motor).  Ear clipping (manifold3d 4.0's ``triangulate``)
+    fanned long slivers across such a facet, each of whose edges TetGen must keep,
+    and its quality refinement filled them with ten times the paper's points.
     The triangles cover the facet exactly (their boundary edges are the loop edges)
     and turn about the facet's normal like its outer loops; a facet whose
     triangulation does not pass that check is left as it is.
+
+    Returns
+    -------
+    new_points : (k, 3) float64
+        Interior points, numbered from ``len(points)``; they lie in their facet's plane.
+    triangles : list
+        Per facet, its triangles (id triples) or None.
     """
     out: list[list[IntArray] | None] = []
+    extra: list[FloatArray] = []
+    n_all = len(points)
     for loops, nrm, frag in zip(facet_loops, normals, _fragile(points, facet_loops, tol)):
         if not frag:
             out.append(None)
             continue
-        e1, e2 = plane_basis(np.asarray(nrm, np.float64))
+        nrm = np.asarray(nrm, np.float64)
+        e1, e2 = plane_basis(nrm)
         ids = np.concatenate(loops)
         uv = [np.ascontiguousarray(np.c_[points[lp] @ e1, points[lp] @ e2]) for lp in loops]
-        tri = ids[np.asarray(_triangulate(uv), np.int64).reshape(-1, 3)]
-        out.append(_checked_triangles(points, tri, loops, e1, e2))
-    return out
+        got = triangulate_loops(uv, min_angle=min_angle)
+        if got is None:
+            out.append(None)
+            continue
+        xy, t = got[0], got[1]
+        k = len(xy) - len(ids)
+        # interior points back in 3-D, on the plane through the facet's vertices
+        un = nrm / np.linalg.norm(nrm)
+        offset = float(np.mean(points[ids] @ un))
+        new = xy[len(ids) :, :1] * e1 + xy[len(ids) :, 1:] * e2 + offset * un
+        tri = np.concatenate([ids, n_all + np.arange(k)])[t]
+        cand = _checked_triangles(np.concatenate([points, *extra, new]), tri, loops, e1, e2)
+        if cand is not None and k:
+            extra.append(new)
+            n_all += k
+        out.append(cand)
+    return (np.concatenate(extra) if extra else np.zeros((0, 3))), out
 
 
 def _checked_triangles(

@@ -370,9 +370,10 @@ class Assembly:
         # a facet with two straight runs on one line (a notch in a straight side) can lose
         # all its triangles in TetGen's facet triangulation: it goes as triangles
         fo = np.cumsum([0] + [len(f.loops) for f in facets])
-        tris_of = _pb.split_fragile_facets(
+        inner_pts, tris_of = _pb.split_fragile_facets(
             allpts, [flat_loops[fo[i] : fo[i + 1]] for i in range(len(facets))], facet_normal, 1e-3 * tol
         )
+        allpts = np.concatenate([allpts, inner_pts])
         if any(t is not None for t in tris_of):
             new_facets: list[_pb.Facet] = []
             new_loops: list[IntArray] = []
