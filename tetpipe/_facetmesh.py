@@ -36,6 +36,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from ._fixes import _replace_facets
 from ._kernels.cdt import triangulate_loops
 from ._kernels.polygons import plane_basis
 from ._plctopo import corner_angles
@@ -414,49 +415,30 @@ def _assemble(
             u, v = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
             ang.append(np.degrees(np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ij,ij->i", u, v))))
         a = np.stack(ang, axis=1)
-        out = (a < min_angle) | (a > max_angle)
+        bad = (a < min_angle) | (a > max_angle)
         # forced: below min_angle between two sides (edges of one triangle only) at a corner
         e = np.sort(tri[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
         _, inv, cnt = np.unique(e, axis=0, return_inverse=True, return_counts=True)
         on_side = (cnt[inv.reshape(-1)] == 1).reshape(-1, 3)  # side k: corners k, k + 1
         both = on_side & np.roll(on_side, 1, axis=1)  # corner k between sides k and k - 1
-        forced = out & both & (a < min_angle)
+        forced = bad & both & (a < min_angle)
         R.forced += int(forced.sum())
-        R.unfixed += int((out & ~forced).sum())
-    keep = np.flatnonzero(~remove)
-    fo, po, pv = plc.facet_offsets, plc.polygon_offsets, plc.polygon_vertices
-    npf = np.diff(fo)[keep]
-    kept_p = np.repeat(fo[keep], npf) + np.arange(int(npf.sum())) - np.repeat(np.cumsum(npf) - npf, npf)
-    ps = np.diff(po)[kept_p]
-    verts = pv[np.repeat(po[kept_p], ps) + np.arange(int(ps.sum())) - np.repeat(np.cumsum(ps) - ps, ps)]
-    tri = np.concatenate(rows) if rows else np.zeros((0, 3), np.int64)
-    poly_v = [np.asarray(lp, np.int64) for lp in polys.values()]
-    sizes = np.concatenate([ps, [len(v) for v in poly_v], np.full(len(tri), 3, np.int64)]).astype(np.int64)
-    n_add = len(poly_v) + len(tri)
-    new_fo = np.concatenate([[0], np.cumsum(np.concatenate([npf, np.ones(n_add, np.int64)]))])
-    remap = np.full(plc.n_facets, -1)
-    remap[keep] = np.arange(len(keep))
-    fh = plc.facet_hole_facets
-    fh_keep = remap[fh] >= 0 if len(fh) else np.zeros(0, bool)
-    changes = dict(
-        points=allp,
-        polygon_vertices=np.concatenate([verts, *poly_v, tri.reshape(-1)]),
-        polygon_offsets=np.concatenate([[0], np.cumsum(sizes)]),
-        facet_offsets=new_fo,
-        facet_markers=np.concatenate([plc.facet_markers[keep], *markers]),
-        facet_holes=plc.facet_holes[fh_keep],
-        facet_hole_facets=remap[fh][fh_keep],
-    )
+        R.unfixed += int((bad & ~forced).sum())
     extra = len(allp) - plc.n_points
+    changes: dict[str, object] = {"points": allp}
     if plc.point_markers is not None:
         changes["point_markers"] = np.concatenate([plc.point_markers, np.zeros(extra, np.int32)])
     if plc.point_attributes is not None:
         changes["point_attributes"] = np.concatenate(
             [plc.point_attributes, np.zeros((extra, plc.point_attributes.shape[1]))]
         )
-    out = plc.replace(**changes)
-    # drop the points nothing uses any more (the inside of merged groups)
+    rows = [np.asarray([lp], np.int64) for lp in polys.values()] + rows
+    out = _replace_facets(plc.replace(**changes), remove, rows, markers)
+    # drop the points no facet uses (inside merged groups, or of an earlier round's triangulation;
+    # the input's free points stay)
     used = np.zeros(out.n_points, bool)
+    used[: plc.n_points] = True
+    used[plc.polygon_vertices] = False
     used[out.polygon_vertices] = True
     if used.all():
         return out
