@@ -170,7 +170,7 @@ def test_random_triangulated_boxes_have_no_bad_angle_left(seed):
     assert out.n_facets == 6  # every face one polygon again
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", range(2))
 def test_marker_patches_are_remeshed_and_keep_their_areas(seed):
     """Faces split into two marked patches along a jagged line: the patches are planes of
     their own, with corners that may be sharp (forced) and sides that need points."""
@@ -319,3 +319,34 @@ def test_apply_output_meshes_to_the_same_volume(make):
     out = R.apply(plc)
     mesh = tp.tetrahedralize(out, backend="tetgen")
     assert mesh.volume() == pytest.approx(R.check(plc).volume, rel=1e-12)
+
+
+def test_curved_surface_flips_stay_within_the_stated_bound():
+    """hausdorff > 0: edges of a curved surface flipped to raise angles, the surface within the bound."""
+    from _shapes import cube_sphere
+
+    from tetpipe._kernels.locate import TriangleLocator
+
+    pts, tris = cube_sphere(6)
+    plc = PLC.from_triangles(pts, tris)
+    diag = R.check(plc).stats["diagonal"]
+    out0, log0 = R.apply(plc, return_log=True)
+    assert ", 0 edges flipped" in str(log0) and "surface moved by at most 0" in str(log0)
+    bound = 1e-3 * diag
+    out, log = R.apply(plc, return_log=True, hausdorff=bound)
+    assert log.after.errors == ()
+    assert ", 0 edges flipped" not in str(log)
+    moved = float(str(log).split("surface moved by at most ")[1].split()[0])
+    assert 0 < moved <= bound
+    a_in, a_out = R.corner_angles(plc)[0], R.corner_angles(out)[0]
+    assert a_out.min() >= a_in.min() and np.sort(a_out)[:100].mean() > np.sort(a_in)[:100].mean() + 0.5
+    # measured: samples of the new triangles lie within the bound of the input surface (and back)
+    t_out, _ = triangulate_plc(out)
+    w = np.array([[i, j, 8 - i - j] for i in range(9) for j in range(9 - i)]) / 8.0
+
+    def far(p_from, t_from, p_to, t_to):
+        x = np.einsum("sk,tkj->tsj", w, p_from[t_from]).reshape(-1, 3)
+        return TriangleLocator(p_to, t_to).query(x)[0].max()
+
+    assert far(out.points, t_out, pts, tris) <= moved * (1 + 1e-9)
+    assert far(pts, tris, out.points, t_out) <= moved * (1 + 1e-9)

@@ -68,6 +68,7 @@ class RemeshResult:
         #: bound on the distance between the surfaces before and after: twice the largest
         #: distance of a changed group's vertex from its plane (0 for exactly planar input)
         self.hausdorff = 0.0
+        self.flips = 0  #: edge flips on curved surfaces (``hausdorff > 0``)
 
     def summary(self) -> str:
         """One line for :class:`tetpipe.recommendations.ApplyLog`."""
@@ -75,7 +76,7 @@ class RemeshResult:
             f"{self.groups} planes ({self.merged_facets} facets merged; {self.polygons} became one polygon), "
             f"{self.remeshed} triangulated anew in "
             f"{self.rounds} rounds (+{self.new_points} points inside, +{self.side_points} on creases, "
-            f"{self.dropped} straight vertices dropped); angles outside the interval: {self.forced} forced by "
+            f"{self.dropped} straight vertices dropped, {self.flips} edges flipped); angles outside the interval: {self.forced} forced by "
             f"the input, {self.unfixed} not fixed; {self.failed} planes failed (kept); "
             f"surface moved by at most {self.hausdorff:.3g}"
         )
@@ -113,6 +114,105 @@ def _groups(points: FloatArray, tris: IntArray, tri_marker: IntArray, tol: float
     tris = tris.copy()
     tris[flip] = tris[flip][:, ::-1]
     return label.astype(np.int64), tris
+
+
+def _tri_min_angle(p: FloatArray, t: IntArray) -> FloatArray:
+    """(k,) smallest angle (degrees) of triangles t (k, 3)."""
+    q = p[t]
+    out = np.full(len(t), 180.0)
+    for k in range(3):
+        u, v = q[:, (k + 1) % 3] - q[:, k], q[:, (k + 2) % 3] - q[:, k]
+        a = np.degrees(np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ij,ij->i", u, v)))
+        out = np.minimum(out, a)
+    return out
+
+
+def _side(p: FloatArray, q: FloatArray, r: FloatArray, n: FloatArray) -> FloatArray:
+    """Signed area of (p, q, r) about the normals n (rows)."""
+    return np.einsum("ij,ij->i", np.cross(q - p, r - p), n)
+
+
+def flip_within(
+    pts: FloatArray, tris: IntArray, single: np.ndarray, marker: IntArray, bound: float, max_passes: int = 50
+) -> tuple[IntArray, np.ndarray, float]:
+    """Edge flips between single-triangle facets (a curved, triangulated surface) that raise the
+    pair's smallest angle, as long as the surface stays within `bound` of the input.
+
+    The two triangles of a pair and of its flip are graphs over their quad (projected on the
+    pair's mean plane, where the quad must be strictly convex); the gap between the two is
+    largest where the two diagonals cross, so that gap bounds the flip's Hausdorff distance.
+    Each triangle carries the sum of the gaps of the flips that made it (a bound on its
+    distance from the input); a flip must keep it at most `bound`.
+
+    Returns the triangles (same count, same order where unflipped), which ones changed, and
+    the largest bound reached.
+    """
+    tris = tris.copy()
+    err = np.zeros(len(tris))
+    changed = np.zeros(len(tris), bool)
+    for _ in range(max_passes):
+        sides = np.sort(tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+        key, inv, cnt = np.unique(sides, axis=0, return_inverse=True, return_counts=True)
+        inv = inv.reshape(-1)
+        owner = np.repeat(np.arange(len(tris)), 3)
+        two = cnt[inv] == 2
+        o = np.argsort(inv[two], kind="stable")
+        pair = owner[two][o].reshape(-1, 2)
+        e = key[inv[two][o][::2]]
+        t1, t2 = pair[:, 0], pair[:, 1]
+        ok = single[t1] & single[t2] & (marker[t1] == marker[t2])
+        t1, t2, e = t1[ok], t2[ok], e[ok]
+        if len(t1) == 0:
+            break
+        # the far vertices c (of t1) and d (of t2); old diagonal e = (a, b)
+        c = tris[t1].sum(axis=1) - e.sum(axis=1)
+        d = tris[t2].sum(axis=1) - e.sum(axis=1)
+        a, b = e[:, 0], e[:, 1]
+        A, B, C, D = pts[a], pts[b], pts[c], pts[d]
+        n = np.cross(B - A, C - A)
+        n2 = np.cross(A - B, D - B)
+        n = (
+            n / np.linalg.norm(n, axis=1)[:, None]
+            + n2 / np.linalg.norm(n2, axis=1)[:, None] * np.sign(np.einsum("ij,ij->i", n, n2))[:, None]
+        )
+        nn = np.linalg.norm(n, axis=1)
+        good = nn > 0
+        n = n / np.maximum(nn, 1e-300)[:, None]
+
+        # 2-D: the quad strictly convex (c, d on opposite sides of ab, a, b on opposite sides of cd)
+        s_c, s_d = _side(A, B, C, n), _side(A, B, D, n)
+        s_a, s_b = _side(C, D, A, n), _side(C, D, B, n)
+        convex = good & (s_c * s_d < 0) & (s_a * s_b < 0)
+        # crossing of the diagonals ab and cd in projection: a + u (b - a) = c + w (d - c)
+        u = s_a / np.where(s_a - s_b == 0, 1, s_a - s_b)  # fraction along c -> d where ab crosses
+        w = s_c / np.where(s_c - s_d == 0, 1, s_c - s_d)  # fraction along a -> b where cd crosses
+        P = A + w[:, None] * (B - A)
+        Q = C + u[:, None] * (D - C)
+        gap = np.abs(np.einsum("ij,ij->i", P - Q, n))
+        new1 = np.c_[c, d, a]
+        new2 = np.c_[d, c, b]
+        old_min = np.minimum(_tri_min_angle(pts, tris[t1]), _tri_min_angle(pts, tris[t2]))
+        new_min = np.minimum(_tri_min_angle(pts, new1), _tri_min_angle(pts, new2))
+        new_err = np.maximum(err[t1], err[t2]) + gap
+        cand = np.flatnonzero(convex & (new_min > old_min + 1e-9) & (new_err <= bound))
+        if len(cand) == 0:
+            break
+        # one flip per triangle per pass, the largest gains first
+        cand = cand[np.argsort(old_min[cand] - new_min[cand])]
+        taken = np.zeros(len(tris), bool)
+        for i in cand.tolist():
+            if taken[t1[i]] or taken[t2[i]]:
+                continue
+            taken[t1[i]] = taken[t2[i]] = True
+            # keep each facet's winding: new triangles wound like t1 (t1 = (a, b, c) in some rotation)
+            r = tris[t1[i]].tolist()
+            k = r.index(c[i])
+            x, y = r[(k + 1) % 3], r[(k + 2) % 3]  # t1 = (c, x, y): its edge x -> y is the diagonal
+            tris[t1[i]] = [c[i], x, d[i]]
+            tris[t2[i]] = [c[i], d[i], y]
+            err[t1[i]] = err[t2[i]] = new_err[i]
+            changed[t1[i]] = changed[t2[i]] = True
+    return tris, changed, float(err.max()) if len(err) else 0.0
 
 
 def _flat_groups(pts: FloatArray, tris: IntArray, label: IntArray, tol: float) -> tuple[IntArray, FloatArray]:
@@ -234,6 +334,7 @@ def remesh_planes(
     straight_tol: float = 1e-3,
     max_points: int = 0,
     keep_from: int | None = None,
+    hausdorff: float = 0.0,
 ) -> tuple[PLC, RemeshResult]:
     """Merge coplanar facets and triangulate each plane to quality (see the module docstring).
 
@@ -254,6 +355,10 @@ def remesh_planes(
         Budget of new points per group (default 20 x its outline's vertices).
     keep_from : int, optional
         Points from this id on are never dropped as straight (recommendation 2's).
+    hausdorff : float
+        With > 0, edges between single-triangle facets (curved surfaces) are first
+        flipped where that raises the smaller angle, the surface staying within this
+        distance of the input (:func:`flip_within`).
 
     Returns
     -------
@@ -263,6 +368,11 @@ def remesh_planes(
     pts = plc.points
     diag = float(np.linalg.norm(np.ptp(pts, axis=0))) if len(pts) else 1.0
     tris, tri_facet = triangulate_plc(plc)
+    flipped = np.zeros(len(tris), bool)
+    if hausdorff > 0:
+        single = np.bincount(tri_facet, minlength=plc.n_facets)[tri_facet] == 1
+        tris, flipped, R.hausdorff = flip_within(pts, tris, single, plc.facet_markers[tri_facet], hausdorff)
+        R.flips = int(flipped.sum()) // 2
     label, tris = _groups(pts, tris, plc.facet_markers[tri_facet], coplanar_tol * diag)
     label, dev = _flat_groups(pts, tris, label, coplanar_tol * diag)
     ng = int(label.max()) + 1 if len(label) else 0
@@ -277,6 +387,7 @@ def remesh_planes(
     bad_facet[plc.polygon_facets[apoly[corner & (ang > max_angle)]]] = True
     facets_of = [np.unique(tri_facet[order[start[g] : start[g + 1]]]) for g in range(ng)]
     todo = np.array([len(f) > 1 or bad_facet[f[0]] for f in facets_of], bool)
+    todo[label[flipped]] = True
     R.merged_facets = int(sum(len(f) for f in facets_of if len(f) > 1))
     loops_of: list[list[list[int]] | None] = [_loops(tris[order[start[g] : start[g + 1]]]) for g in range(ng)]
     _drop_straight(pts, loops_of, todo, straight_tol, R, len(pts) if keep_from is None else keep_from)
@@ -378,7 +489,7 @@ def remesh_planes(
     R.polygons = len(as_polygon)
     changed_groups = list(result) + list(as_polygon)
     if changed_groups and len(dev) == ng:
-        R.hausdorff = 2.0 * float(dev[changed_groups].max())
+        R.hausdorff = max(R.hausdorff, 2.0 * float(dev[changed_groups].max()))
     if not result and not as_polygon:
         return plc, R
     allp = np.concatenate([pts, np.array(new_pts).reshape(-1, 3)])

@@ -602,23 +602,22 @@ def apply(
     straight_tol: float = 1e-3,
     conform: Literal["triangulate", "insert"] = "triangulate",
     angles: Literal["remesh", "paper"] = "remesh",
+    hausdorff: float = 0.0,
     return_log: bool = False,
 ) -> Any:
     """Apply the paper's three recommendations to a PLC.
 
-    ``angles="remesh"`` (the default) keeps recommendation 1: recommendation 2's points
-    go in first, then coplanar facets (one marker, one plane to `coplanar_tol` x
-    diagonal) are merged and each plane is triangulated anew by constrained Delaunay
-    refinement (:mod:`tetpipe._facetmesh`): afterwards no angle is below `min_angle`
-    (so none above 180 - 2 `min_angle`) except the *forced* ones, a corner of a plane
-    whose wedge between two creases is itself below `min_angle` (fixing it would move
-    the geometry).  A plane that is one facet with no corner above `max_angle` stays.
-    Curved surfaces (a triangle per plane) keep their geometry exactly; near-coplanar
-    ones merge within `coplanar_tol`: the log states the bound on how far the surface
-    moved (twice the largest vertex distance from a merged plane), and counts forced
-    and unfixed angles.  `merge`, `subdivide`, `max_levels` and
-    `conform` belong to ``angles="paper"``, the paper's procedure (:mod:`tetpipe._fixes`),
-    which cannot raise a small corner angle.  What is left is in ``log.after``.
+    ``angles="remesh"`` (default) keeps recommendation 1: rec. 2's points go in first,
+    then coplanar facets (one marker, one plane to `coplanar_tol` x diagonal) merge and
+    each plane is triangulated anew by Delaunay refinement (:mod:`tetpipe._facetmesh`):
+    no angle is left below `min_angle` (so none above 180 - 2 `min_angle`) but *forced*
+    ones, a plane's corner whose wedge between two creases is itself below `min_angle`.
+    A facet that is a whole plane and has no corner above `max_angle` stays.  Curved
+    surfaces keep their geometry unless `hausdorff` > 0; the log states how far the
+    surface moved and counts forced and unfixed angles.  `merge`, `subdivide`,
+    `max_levels`, `conform`: ``angles="paper"``, the paper's procedure
+    (:mod:`tetpipe._fixes`), which cannot raise a small corner angle.  What is left is
+    in ``log.after``.
 
     Parameters
     ----------
@@ -629,6 +628,9 @@ def apply(
     min_edge : float, optional
         Shortest edge a split may create; default ``1e-3 x`` bounding-box
         diagonal (10^5 times the near-coincidence tolerance).
+    hausdorff : float
+        ``'remesh'``: edges of curved surfaces are flipped to raise angles while the
+        surface stays within this distance of the input (default 0: never moved).
     conform : {'triangulate', 'insert'}
         ``'paper'`` only: a polygon that received points on its sides stays one
         polygon (``'insert'``) or becomes triangles (TetGen 1.5.0 aborts in
@@ -671,12 +673,10 @@ def apply(
             out, ne, npts = _refine_transitions(out, sharp_angle, transition_ratio, min_edge)
             if ne:
                 L.add("rec. 2", f"inserted {npts} points along {ne} sharp transition edges")
-        out, r = remesh_planes(
-            out, min_angle, max_angle, coplanar_tol=coplanar_tol, min_edge=min_edge, keep_from=plc.n_points
-        )
+        kw = dict(coplanar_tol=coplanar_tol, min_edge=min_edge, keep_from=plc.n_points, hausdorff=hausdorff)
+        out, r = remesh_planes(out, min_angle, max_angle, **kw)  # type: ignore[arg-type]
         L.add("rec. 1", r.summary())
-        merge = subdivide = transitions = False
-        conform = "insert"
+        merge, subdivide, transitions, conform = False, False, False, "insert"
     elif angles != "paper":
         raise OptionError(f"`angles` must be 'remesh' or 'paper', got {angles!r}")
     if merge:
