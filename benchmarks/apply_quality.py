@@ -3,6 +3,7 @@
 Usage::
 
     python benchmarks/apply_quality.py [DIR] [--models a,b] [--files x.obj,y.obj] [--angles remesh|paper]
+                                       [--hausdorff REL]
 
 For each of the paper's models (``tetpipe.geometry.MODELS``) and each closed, valid surface
 of DIR (default ``../shared/corpus``): the PLC as built, and ``apply(plc)``; both meshed by
@@ -11,7 +12,8 @@ with a global volume bound (``max_volume``, three secant steps on log(bound)) un
 count is within 10 % of the other's, so that the minimum dihedrals are compared at the same
 tet count.  One Markdown row per input: facets and corner-angle range before/after, apply()'s
 seconds, the two meshes (tets, min/max dihedral), the difference of the minimum dihedral
-(after - before; negative: apply() made it worse).
+(after - before; negative: apply() made it worse).  ``--hausdorff REL`` passes
+``hausdorff = REL x diagonal`` (edge flips on curved surfaces within that distance).
 """
 
 from __future__ import annotations
@@ -67,12 +69,13 @@ def _angles(plc: tp.PLC) -> str:
     return f"{ang[ok].min():.3g}-{ang[ok].max():.4g} ({int(bad.sum())} out)"
 
 
-def row(name: str, plc: tp.PLC, angles: str) -> str:
+def row(name: str, plc: tp.PLC, angles: str, hausdorff: float = 0.0) -> str:
     t = time.perf_counter()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            out, log = R.apply(plc, return_log=True, angles=angles)
+            h = hausdorff * float(np.linalg.norm(np.ptp(plc.points, axis=0)))
+            out, log = R.apply(plc, return_log=True, angles=angles, hausdorff=h)
     except tp.TetpipeError as exc:
         return f"| {name} | {plc.n_facets} | apply: {type(exc).__name__}: {str(exc).splitlines()[0][:60]} | | | | |"
     dt = time.perf_counter() - t
@@ -96,6 +99,7 @@ def main() -> None:
     ap.add_argument("--models", default=",".join(sorted(MODELS)))
     ap.add_argument("--files", default="", help="only these file names of DIR")
     ap.add_argument("--angles", default="remesh", choices=["remesh", "paper"])
+    ap.add_argument("--hausdorff", type=float, default=0.0, help="relative to the bounding-box diagonal")
     args = ap.parse_args()
     print(
         "| input | facets before -> after | corner angles before -> after | apply s "
@@ -106,7 +110,7 @@ def main() -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             plc = MODELS[name]().to_plc()
-        print(row(name, plc, args.angles), flush=True)
+        print(row(name, plc, args.angles, args.hausdorff), flush=True)
     d = Path(args.dir)
     files = sorted(p for p in d.glob("*") if p.suffix.lower() in SUFFIXES) if d.is_dir() else []
     only = set(filter(None, args.files.split(",")))
@@ -122,7 +126,7 @@ def main() -> None:
         except tp.TetpipeError as exc:
             print(f"| {path.name} | not meshable as is: {type(exc).__name__} | | | | | |", flush=True)
             continue
-        print(row(path.name, plc, args.angles), flush=True)
+        print(row(path.name, plc, args.angles, args.hausdorff), flush=True)
 
 
 if __name__ == "__main__":

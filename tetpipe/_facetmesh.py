@@ -7,8 +7,10 @@ Used by :func:`tetpipe.recommendations.apply` (``angles="remesh"``, the default)
    ``coplanar_tol x diagonal`` of the triangle's plane).  A *side* is an edge between
    two groups (or on an open rim): a crease, a marker change.  Vertices and edges
    inside a group are not geometry: they go.
-2. A group that is one input facet whose corners all lie in ``[min_angle, max_angle]``
-   stays as it is.  Every other group is triangulated anew in its plane by
+2. A group that is one input facet with no corner above ``max_angle`` stays as it is;
+   a group whose outline is one loop with no corner above ``max_angle`` becomes that
+   polygon (its corners below ``min_angle`` are forced).  Every other group (holes,
+   reflex or flat corners) is triangulated anew in its plane by
    :func:`tetpipe._kernels.cdt.triangulate_loops`: the constrained Delaunay
    triangulation of its outline, refined (Ruppert) until no angle is below
    ``min_angle``; sides may be split at the middle of a piece (halves, quarters, ...
@@ -312,7 +314,8 @@ def _drop_straight(
 def _polygon_ok(
     pts: FloatArray, lps: list[list[int]] | None, min_angle: float, max_angle: float, straight_tol: float
 ) -> bool:
-    """One loop whose corners (straight vertices aside) all lie in [min_angle, max_angle]."""
+    """One loop with no corner above `max_angle` (a corner below `min_angle` is forced:
+    triangulating the polygon would keep it, or a smaller one)."""
     if lps is None or len(lps) != 1:
         return False
     q = pts[lps[0]]
@@ -321,7 +324,7 @@ def _polygon_ok(
     turn = np.degrees(np.arctan2(np.cross(e1, e2) @ nrm / np.linalg.norm(nrm), np.einsum("ij,ij->i", e1, e2)))
     ang = 180.0 - turn
     corner = np.abs(ang - 180.0) > straight_tol
-    return bool(np.all((ang[corner] >= min_angle) & (ang[corner] <= max_angle)))
+    return bool(np.all(ang[corner] <= max_angle))
 
 
 def remesh_planes(
@@ -379,7 +382,7 @@ def remesh_planes(
     R.groups = ng
     order = np.argsort(label, kind="stable")
     start = np.searchsorted(label[order], np.arange(ng + 1))
-    # groups that stay: one whole input facet, every corner in range
+    # groups that stay: one whole input facet with no corner above max_angle
     ang, apoly = corner_angles(plc)
     corner = np.isfinite(ang) & (np.abs(ang - 180.0) > straight_tol)
     bad_facet = np.zeros(plc.n_facets, bool)
@@ -404,7 +407,7 @@ def remesh_planes(
         if loops_of[g] is None and todo[g]:
             todo[g] = False
             R.failed += 1
-    # a group whose outline is one loop with every corner in range becomes that one polygon
+    # a group whose outline is one loop with no corner above max_angle becomes that one polygon
     # (rec. 1's merged faces; it is triangulated only if a neighbour puts a point on its side)
     as_polygon = {
         g for g in np.flatnonzero(todo).tolist() if _polygon_ok(pts, loops_of[g], min_angle, max_angle, straight_tol)
