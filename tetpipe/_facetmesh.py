@@ -10,7 +10,7 @@ Used by :func:`tetpipe.recommendations.apply` (``angles="remesh"``, the default)
 2. A group that is one input facet with no corner above ``max_angle`` stays as it is;
    a group whose outline is one loop with no corner above ``max_angle`` becomes that
    polygon (its corners below ``min_angle`` are forced).  Every other group (holes,
-   reflex or flat corners) is triangulated anew in its plane by
+   corners above ``max_angle``) is triangulated anew in its plane by
    :func:`tetpipe._kernels.cdt.triangulate_loops`: the constrained Delaunay
    triangulation of its outline, refined (Ruppert) until no angle is below
    ``min_angle``; sides may be split at the middle of a piece (halves, quarters, ...
@@ -20,7 +20,10 @@ Used by :func:`tetpipe.recommendations.apply` (``angles="remesh"``, the default)
 
 The region each group covers is the input's to round-off (interior points are put
 back on the group's plane, side points on their side), so the enclosed volume and
-every facet's area stay.
+every facet's area stay; a group whose vertices are off its plane by up to
+``coplanar_tol x diagonal`` (near-coplanar input) moves by at most twice that, which
+the log states.  With ``hausdorff > 0``, :func:`flip_within` first flips edges of curved
+surfaces (single-triangle facets) within that distance of the input.
 
 **Forced angles.**  An angle outside ``[min_angle, max_angle]`` is *forced* by the
 input when it is a corner of a group (an input vertex between two consecutive sides
