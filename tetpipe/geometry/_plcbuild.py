@@ -543,7 +543,7 @@ def drop_collinear(points: FloatArray, loops: list[IntArray], tol: float) -> lis
 
 
 #: smallest angle (degrees) of the triangles a fragile facet is split into, where its corners allow
-FRAGILE_MIN_ANGLE = 20.0
+FRAGILE_MIN_ANGLE = 10.0
 
 #: (edge, vertex) pairs handled at once by :func:`_fragile` (memory: about 100 bytes each)
 _PAIRS = 500_000
