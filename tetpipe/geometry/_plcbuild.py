@@ -633,7 +633,8 @@ def split_fragile_facets(
 
     Such a facet (see :func:`_fragile`) goes to TetGen as one facet per triangle:
     a three-vertex facet needs no facet triangulation, so no segment can be lost.
-    The triangulation is a quality one (:func:`tetpipe._kernels.cdt.triangulate_loops`:
+    The triangulation is manifold3d's where its smallest angle is that of the constrained
+    Delaunay triangulation, else a quality one (:func:`tetpipe._kernels.cdt.triangulate_loops`:
     constrained Delaunay, then interior points until no angle is below `min_angle`
     where the facet's own corners and sides allow; no point on the facet's sides, so
     the neighbours stay as they are: points on them made TetGen 1.5.0 abort in
@@ -662,7 +663,15 @@ def split_fragile_facets(
         e1, e2 = plane_basis(nrm)
         ids = np.concatenate(loops)
         uv = [np.ascontiguousarray(np.c_[points[lp] @ e1, points[lp] @ e2]) for lp in loops]
-        got = triangulate_loops(uv, min_angle=min_angle)
+        # manifold3d's ear clipping where it is as good as the constrained Delaunay one (the
+        # max-min-angle triangulation of these points), else the CDT refined to `min_angle`
+        ear = np.asarray(_triangulate(uv), np.int64).reshape(-1, 3)
+        cdt = triangulate_loops(uv)
+        flat_uv = np.concatenate(uv)
+        if cdt is not None and len(ear) and _min_angle(flat_uv, ear) < _min_angle(flat_uv, cdt[1]) - 1e-6:
+            got = triangulate_loops(uv, min_angle=min_angle)
+        else:
+            got = (flat_uv, ear) if len(ear) else cdt
         if got is None:
             out.append(None)
             continue
@@ -679,6 +688,17 @@ def split_fragile_facets(
             n_all += k
         out.append(cand)
     return (np.concatenate(extra) if extra else np.zeros((0, 3))), out
+
+
+def _min_angle(xy: FloatArray, tri: IntArray) -> float:
+    """Smallest angle (degrees) of the 2-D triangles `tri`."""
+    p = xy[tri]
+    out = 180.0
+    for k in range(3):
+        u, v = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
+        a = np.degrees(np.arctan2(np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]), np.einsum("ij,ij->i", u, v)))
+        out = min(out, float(a.min()))
+    return out
 
 
 def _checked_triangles(
