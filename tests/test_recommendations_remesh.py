@@ -350,3 +350,17 @@ def test_curved_surface_flips_stay_within_the_stated_bound():
 
     assert far(out.points, t_out, pts, tris) <= moved * (1 + 1e-9)
     assert far(pts, tris, out.points, t_out) <= moved * (1 + 1e-9)
+
+
+def test_pm_motor_side_points_propagate_until_every_plane_conforms():
+    """The paper's motor: side points travel from the slotted end caps along the slot walls,
+    one wall per round (9 rounds).  A round cap of 8 left 48 corners of 16-20 degrees that
+    the input does not force (the last round may not split sides)."""
+    from tetpipe._facetmesh import remesh_planes
+    from tetpipe.geometry import MODELS
+
+    plc = MODELS["pm-motor"]().to_plc()
+    diag = float(np.linalg.norm(np.ptp(plc.points, axis=0)))
+    out, r = remesh_planes(plc, LO, HI, coplanar_tol=1e-9, min_edge=1e-3 * diag, keep_from=plc.n_points)
+    assert r.failed == 0 and r.unfixed == 0 and r.remeshed > 0
+    assert unforced(plc, out) == []

@@ -51,8 +51,11 @@ from .poly import PLC
 
 __all__ = ["remesh_planes", "RemeshResult"]
 
-#: rounds of "a side point goes to the neighbour, which is remeshed"
-MAX_ROUNDS = 8
+#: rounds of "a side point goes to the neighbour, which is remeshed".  The rounds end by
+#: themselves (no side piece is split below ``min_edge``); this only guards the time.  A wave
+#: of side points travels one plane per round (the motor's slot walls: 9 rounds), and the last
+#: round may not split sides, so a low cap leaves unforced angles (8 left 48 on the motor).
+MAX_ROUNDS = 64
 
 
 class RemeshResult:
