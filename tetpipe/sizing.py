@@ -170,10 +170,11 @@ def refine(
         ``info``: ``switches``, ``refine`` (``n_tets_in``, ``estimate``,
         ``n_points_added``, ``passes``, ``flat_tet_retries``, ``flat_tets``).
         TetGen 1.5 now and then leaves a numerically flat tet (volume below
-        1e-10 x its longest edge cubed); the run is then repeated with TetGen's
-        optimizer (``-O1``, then ``-O2`` with 0.9 x the bounds), which may move
-        a tet past its bound by a few percent; ``flat_tets`` counts any left
-        (with a logged warning).
+        1e-10 x its longest edge cubed); the run is then repeated with 0.9 and
+        0.81 x the bounds (still met), and only then with TetGen's optimizer
+        (``-O1``, ``-O2``), which may move a tet past its bound by a few percent
+        (``optimizer_retry``); ``flat_tets`` counts any left (with a logged
+        warning).
 
     Raises
     ------
@@ -226,20 +227,28 @@ def refine(
     # few adaptive levels (insphere_s assertion: a BackendError)
     markers = np.asarray(mesh.face_markers)
     ids, first = face_plane_classes(mesh.points, mesh.faces, markers)
-    out, passes, retries = mesh.replace(face_markers=ids), 0, 0
+    out, passes, retries, optimized = mesh.replace(face_markers=ids), 0, 0, False
     while True:
-        vol = np.where(np.isfinite(bounds), bounds, -1.0)
         # TetGen 1.5 -r -O0 leaves, now and then, a numerically flat tet (volume ~1e-17 x edge^3;
-        # seen on the capacitor): its optimizer flips it away; retry with -O1, then -O2 and 0.9 x
-        # the bounds, and say so in info
-        for shrink, level in ((1.0, int(optimize)), (1.0, max(int(optimize), 1)), (0.9, max(int(optimize), 2))):
-            swk = sw.replace(f"O{int(optimize)}", f"O{level}")
-            cand = tg.run_on_mesh(out, swk, float(timeout), volumes=vol * shrink, what="TetGen's refinement")
+        # seen on the capacitor, and on the c-magnet under manifold3d 4.0). Retry first with
+        # tighter bounds (0.9, 0.81 x: other Steiner points, the bounds still met), then with
+        # TetGen's optimizer (-O1, -O2), which flips it away but may move tets past their bounds
+        o = int(optimize)
+        attempts = ((1.0, o), (0.9, o), (0.81, o), (1.0, max(o, 1)), (0.9, max(o, 2)))
+        for i, (shrink, level) in enumerate(attempts):
+            swk = sw.replace(f"O{o}", f"O{level}")
+            vol = np.where(np.isfinite(bounds), bounds * shrink, -1.0)  # -1: no bound
+            cand = tg.run_on_mesh(out, swk, float(timeout), volumes=vol, what="TetGen's refinement")
             flat = flat_tet_count(cand.points, cand.tets)
-            if flat == 0:
+            if flat == 0 or i == len(attempts) - 1:
                 break
             retries += 1
-            log.warning("refine: TetGen's refinement left %d numerically flat tets; retrying with -O%d", flat, level)
+            nxt_shrink, nxt_level = attempts[i + 1]
+            log.warning(
+                "refine: TetGen's refinement left %d numerically flat tets; running it again with %g x the bounds "
+                "and -O%d", flat, nxt_shrink, nxt_level,
+            )
+        optimized = optimized or level > o
         out = cand
         passes += 1
         added = out.n_points - mesh.n_points
@@ -268,6 +277,6 @@ def refine(
     info.update(out.info)
     info["refine"] = {
         "n_tets_in": mesh.n_tets, "estimate": est, "n_points_added": added, "passes": passes,
-        "flat_tet_retries": retries, "flat_tets": flat,
+        "flat_tet_retries": retries, "flat_tets": flat, "optimizer_retry": optimized,
     }
     return out.replace(face_markers=markers[first[np.asarray(out.face_markers) - 1]], info=info)
