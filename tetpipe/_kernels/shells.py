@@ -256,3 +256,22 @@ def defects(points: FloatArray, faces: IntArray) -> list[tuple[str, int, str]]:
         e = d[dc > 1]
         out.append(("orientation", len(e), _where(points, e)))
     return out
+
+
+def connected_pieces(points: FloatArray, faces: IntArray) -> list[tuple[FloatArray, IntArray]]:
+    """The connected pieces of a triangle surface (triangles joined through shared vertices), each re-indexed."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(points)
+    e = faces[:, [0, 1, 1, 2]].reshape(-1, 2)
+    _, lab = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+    fl = lab[faces[:, 0]]
+    out = []
+    for c in np.unique(fl):
+        ff = faces[fl == c]
+        keep = np.unique(ff)
+        remap = np.full(n, -1, np.int64)
+        remap[keep] = np.arange(len(keep))
+        out.append((points[keep], remap[ff]))
+    return out

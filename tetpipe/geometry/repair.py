@@ -39,7 +39,7 @@ import numpy as np
 
 from .._kernels.locate import hausdorff
 from .._kernels.predicates import self_intersections
-from .._kernels.shells import defects, winding_number
+from .._kernels.shells import connected_pieces, defects, winding_number
 from .._typing import FloatArray, IntArray
 from ..errors import GeometryError
 
@@ -50,7 +50,6 @@ __all__ = [
     "fill_holes",
     "hausdorff",
     "winding_filter",
-    "split_surface",
 ]
 
 #: loops longer than this are filled by a fan around their centroid (the dynamic program is cubic in time)
@@ -345,28 +344,9 @@ def winding_filter(
 
 
 # ---------------------------------------------------------------------------- bodies
-def split_surface(points: FloatArray, faces: IntArray) -> list[tuple[FloatArray, IntArray]]:
-    """The connected pieces of (points, faces) (triangles joined through vertices), each re-indexed."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    n = len(points)
-    e = faces[:, [0, 1, 1, 2]].reshape(-1, 2)
-    _, lab = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
-    fl = lab[faces[:, 0]]
-    out = []
-    for c in np.unique(fl):
-        ff = faces[fl == c]
-        keep = np.unique(ff)
-        remap = np.full(n, -1, np.int64)
-        remap[keep] = np.arange(len(keep))
-        out.append((points[keep], remap[ff]))
-    return out
-
-
 def _tidy_bodies(points: FloatArray, faces: IntArray, diag: float, rep: RepairReport) -> tuple[FloatArray, IntArray]:
     """Remove zero-volume bodies, flip inward bodies that lie inside no other body."""
-    bodies = split_surface(points, faces)
+    bodies = connected_pieces(points, faces)
     vols = [_signed_volume(p, f) for p, f in bodies]
     keep = []
     for k, ((_, f), vol) in enumerate(zip(bodies, vols)):
@@ -502,7 +482,7 @@ def repair_surface(
     rep = RepairReport(diagonal=diag, n_points_before=len(np.unique(f0)), n_faces_before=len(f0))
     if len(f) < len(f0):
         rep.notes.append(f"{len(f0) - len(f)} degenerate or duplicate triangles dropped")
-    rep.bodies_before = len(split_surface(p0, f))
+    rep.bodies_before = len(connected_pieces(p0, f))
     found = _defects(p0, f)
     hits = self_intersections(p0, f) if not any(k in ("non-manifold",) for k, _ in found) else np.zeros((0, 2))
     if len(hits):
@@ -545,7 +525,7 @@ def repair_surface(
         rep.hausdorff_in_to_out, rep.hausdorff_out_to_in = hausdorff(p0, f0[good], p, fc)
         # inside the result and beyond fTetWild's envelope: on a sheet the union removed
         _swallowed(p0, f0[good], p, fc, min(2 * epsilon, tolerance) * diag, rep)
-    rep.bodies_after = len(split_surface(p, fc))
+    rep.bodies_after = len(connected_pieces(p, fc))
     rep.n_points_after, rep.n_faces_after = len(np.unique(fc)), len(fc)
     rep.seconds = time.perf_counter() - t0
     if rep.hausdorff_kept > tolerance * diag:

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from manifold3d import Error, Manifold, Mesh64
 
-from .._kernels.shells import defects, winding_number
+from .._kernels.shells import connected_pieces, defects, winding_number
 from .._typing import ArrayLike, FloatArray, IntArray
 from ..errors import GeometryError, IntersectionError, OpenSurfaceError
 from ..io import Surface, read_surface
@@ -90,11 +90,11 @@ def from_surface(
         faces = np.asarray(faces_in, np.int64)
         label = name or "surface"
     if repair:
-        from .repair import repair_surface, split_surface
+        from .repair import repair_surface
 
         points, faces, report = repair_surface(points, faces, label=label)
         info["repair"] = report
-        bodies = split_surface(points, faces)
+        bodies = connected_pieces(points, faces)
         if len(bodies) > 1:
             asm = assembly_of_bodies(bodies, label, marker, region_attribute, max_volume)
             for p in asm.parts:
@@ -258,22 +258,7 @@ def check_intersections(surface: Surface, label: str) -> None:
 # ---------------------------------------------------------------------------- several bodies
 def split_bodies(surface: Surface) -> list[tuple[FloatArray, IntArray]]:
     """The surface's connected pieces (triangles joined through shared vertices), each (points, faces)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    f = surface.faces
-    n = len(surface.points)
-    e = f[:, [0, 1, 1, 2]].reshape(-1, 2)
-    k, lab = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
-    face_lab = lab[f[:, 0]]
-    used = np.unique(face_lab)
-    if len(used) <= 1:
-        return [(surface.points, f)]
-    out = []
-    for c in used:
-        ff = f[face_lab == c]
-        keep = np.unique(ff)
-        remap = np.full(n, -1, np.int64)
-        remap[keep] = np.arange(len(keep))
-        out.append((surface.points[keep], remap[ff]))
-    return out
+    if len(surface.faces) == 0:
+        return [(surface.points, surface.faces)]
+    pieces = connected_pieces(surface.points, surface.faces)
+    return [(surface.points, surface.faces)] if len(pieces) <= 1 else pieces
