@@ -199,7 +199,7 @@ class AdaptResult:
     ``stopped`` says why the loop ended: ``"tol"`` (the estimate reached `tol`),
     ``"max_tets"`` (the next refinement would pass the tet budget),
     ``"max_levels"``, ``"flat_tets"`` (TetGen's refinement left numerically flat
-    tets three times, seen on curved surfaces of many facets), ``"backend_error"``
+    tets after every retry of :func:`tetpipe.refine`), ``"backend_error"``
     (TetGen's refinement failed: the levels so far are kept and ``error`` holds
     TetGen's message; seen on boundaries whose points all lie on one sphere).
     """

@@ -332,7 +332,7 @@ def adapt(
         Bad `tol`, `theta`, `volume_factor`, `max_tets`, `max_levels` or a per-tet permittivity.
     """
     from .backends import tetrahedralize
-    from .sizing import estimate_tets, refine
+    from .sizing import refine
 
     if not (np.isfinite(tol) and tol > 0):
         raise OptionError(f"`tol` must be a positive number, got {tol!r}")
@@ -385,12 +385,12 @@ def adapt(
             bounds = np.full(mesh.n_tets, np.inf)
             bounds[marked] = mesh.signed_volumes()[marked] / volume_factor
             lv.n_marked = len(marked)
-            if len(marked) == 0 or (max_tets is not None and estimate_tets(mesh, bounds) > int(max_tets)):
+            if len(marked) == 0:
                 stopped = "max_tets"
             else:
                 try:  # tp.refine keeps the markers and retries TetGen's rare flat tets itself
                     new = refine(mesh, bounds, radius_edge=radius_edge, min_dihedral=min_dihedral, max_tets=max_tets)
-                except OptionError:  # the bounds are valid: only the budget can fail here
+                except OptionError:  # the bounds are valid: only the budget (estimated, or TetGen's count) fails here
                     stopped = "max_tets"
                 except BackendError as exc:  # keep the levels so far, say why
                     stopped, error = "backend_error", str(exc)

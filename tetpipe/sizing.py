@@ -209,14 +209,14 @@ def refine(
                 f"refining to `max_volume` needs at least {est:,} tets, over the budget `max_tets`={int(max_tets):,} "
                 "(raise `max_volume` or `max_tets`)"
             )
-    sw = "r"
-    sw += "q" + ("" if radius_edge is None else tg.switch_number(radius_edge))
+    quality = "q" + ("" if radius_edge is None else tg.switch_number(radius_edge))
     if min_dihedral is not None:
-        sw += "/" + tg.switch_number(min_dihedral)
-    sw += "aA" + f"O{int(optimize)}"
-    if max_tets is not None:
-        sw += f"S{int(max_tets)}"
-    sw += "zQ"
+        quality += "/" + tg.switch_number(min_dihedral)
+    budget = "" if max_tets is None else f"S{int(max_tets)}"
+
+    def switches(level: int) -> str:
+        return f"r{quality}aAO{level}{budget}zQ"
+
     if timeout is None:
         # ~2e-5 s per tet on one slow core; TetGen's mesh is a few times the estimate
         timeout = max(120.0, 10 * 2e-5 * 5 * (est + mesh.n_tets))
@@ -236,10 +236,9 @@ def refine(
         o = int(optimize)
         attempts = ((1.0, o), (0.9, o), (0.81, o), (1.0, max(o, 1)), (0.9, max(o, 2)))
         for i, (shrink, level) in enumerate(attempts):
-            swk = sw.replace(f"O{o}", f"O{level}")
             vol = np.where(np.isfinite(bounds), bounds * shrink, -1.0)  # -1: no bound
-            cand = tg.run_on_mesh(out, swk, float(timeout), volumes=vol, what="TetGen's refinement")
-            flat = flat_tet_count(cand.points, cand.tets)
+            cand = tg.run_on_mesh(out, switches(level), float(timeout), volumes=vol, what="TetGen's refinement")
+            flat = flat_tet_count(cand.points, cand.tets, cand.signed_volumes())
             if flat == 0 or i == len(attempts) - 1:
                 break
             retries += 1

@@ -41,13 +41,11 @@ def kuhn_grid(lo: np.ndarray, hi: np.ndarray, n: int) -> tuple[np.ndarray, np.nd
     return pts, corner[:, KUHN].reshape(-1, 4)
 
 
-def flat_tet_count(points: np.ndarray, tets: np.ndarray, rel: float = 1e-10) -> int:
-    """Tets whose signed volume is below `rel` x their longest edge cubed (numerically flat or inverted)."""
-    p = points[tets]
-    e = p[:, TET_EDGES[:, 1]] - p[:, TET_EDGES[:, 0]]
+def flat_tet_count(points: np.ndarray, tets: np.ndarray, volumes: np.ndarray, rel: float = 1e-10) -> int:
+    """Tets whose signed `volumes` are below `rel` x their longest edge cubed (numerically flat or inverted)."""
+    e = points[tets[:, TET_EDGES[:, 1]]] - points[tets[:, TET_EDGES[:, 0]]]
     longest = np.sqrt((e**2).sum(-1).max(1))
-    vol = np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0])) / 6.0
-    return int(np.count_nonzero(vol < rel * longest**3))
+    return int(np.count_nonzero(volumes < rel * longest**3))
 
 
 def face_plane_classes(points: np.ndarray, faces: np.ndarray, markers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
