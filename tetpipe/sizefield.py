@@ -30,12 +30,13 @@ from typing import Any
 
 import numpy as np
 
+from ._kernels.locate import locate_in_tets
 from ._kernels.tets import kuhn_grid
 from ._typing import FloatArray, IntArray
 from .errors import OptionError
 from .mesh import TetMesh
 
-__all__ = ["SizeField", "Size", "resolve", "evaluate", "GRID_CELLS", "locate"]
+__all__ = ["SizeField", "Size", "resolve", "evaluate", "GRID_CELLS"]
 
 #: cubes along the longest side of the bounding box on which a callable field is sampled
 GRID_CELLS = 24
@@ -151,54 +152,6 @@ def resolve(size: Size, lo: FloatArray, hi: FloatArray) -> SizeField:
     return SizeField(h, pts, tets, np.full(len(pts), h), "float")
 
 
-def locate(points: FloatArray, tets: IntArray, x: FloatArray, k: int = 16) -> tuple[IntArray, FloatArray]:
-    """The tet of the mesh (`points`, `tets`) holding each point `x`, and its barycentric coordinates.
-
-    Among the `k` tets with the nearest centroids, the one whose smallest
-    barycentric coordinate is largest (>= 0: inside).  Outside the mesh (or where
-    none of the `k` holds the point): a tet at the nearest mesh point, with
-    coordinates 1 there and 0 elsewhere (the nearest node's value, not an
-    extrapolation).
-    """
-    from scipy.spatial import cKDTree
-
-    p = np.asarray(points, np.float64)
-    t = np.asarray(tets, np.int64)
-    x = np.asarray(x, np.float64).reshape(-1, 3)
-    k = int(min(k, len(t)))
-    tree = cKDTree(p[t].mean(axis=1))
-    _, cand = tree.query(x, k=k)
-    cand = np.asarray(cand).reshape(len(x), k)
-    best_t = np.zeros(len(x), np.int64)
-    best_b = np.zeros((len(x), 4))
-    best_m = np.full(len(x), -np.inf)
-    for j in range(k):
-        tj = t[cand[:, j]]
-        a = p[tj[:, 0]]
-        m = np.stack([p[tj[:, 1]] - a, p[tj[:, 2]] - a, p[tj[:, 3]] - a], axis=2)  # (n, 3, 3) columns
-        ok = np.abs(np.linalg.det(m)) > 0
-        lam = np.zeros((len(x), 3))
-        if np.any(ok):
-            lam[ok] = np.linalg.solve(m[ok], (x - a)[ok][:, :, None])[:, :, 0]
-        b = np.c_[1.0 - lam.sum(axis=1), lam]
-        mn = np.where(ok, b.min(axis=1), -np.inf)
-        better = mn > best_m
-        best_m[better], best_t[better], best_b[better] = mn[better], cand[better, j], b[better]
-    out = best_m < -1e-12
-    if np.any(out):
-        used = np.unique(t)
-        _, near = cKDTree(p[used]).query(x[out])
-        node = used[np.asarray(near)]
-        # a tet holding that node: the first one in the tet list
-        first = np.full(len(p), -1, np.int64)
-        flat = t.reshape(-1)
-        first[flat[::-1]] = np.repeat(np.arange(len(t)), 4)[::-1]
-        ti = first[node]
-        best_t[out] = ti
-        best_b[out] = (t[ti] == node[:, None]).astype(np.float64)
-    return best_t, best_b
-
-
 def evaluate(size: Size | SizeField, x: FloatArray) -> FloatArray:
     """The target edge length `size` asks for at the (n, 3) points `x` (checked: positive and finite).
 
@@ -218,6 +171,6 @@ def evaluate(size: Size | SizeField, x: FloatArray) -> FloatArray:
         return np.full(len(x), resolve(size, np.zeros(3), np.ones(3)).constant)
     if len(x) == 0:
         return np.zeros(0)
-    ti, b = locate(pts, tets, x)
+    ti, b = locate_in_tets(pts, tets, x)
     return np.einsum("ij,ij->i", b, vals[tets[ti]])
 
