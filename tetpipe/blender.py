@@ -82,6 +82,7 @@ from ._blender_bpy import (
 )
 from ._kernels import locate
 from ._kernels.arrays import ranges
+from ._kernels.shells import enclosed_volume
 from ._typing import FloatArray, Int32Array, IntArray
 from .errors import GeometryError, OptionError
 from .poly import PLC, write_poly
@@ -184,8 +185,7 @@ class BlendObject:
     @property
     def volume(self) -> float:
         """Enclosed volume (Eq. 1 summed over the triangles)."""
-        p = self.points[self.triangles]
-        return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+        return enclosed_volume(self.points, self.triangles)
 
     def planar(self) -> np.ndarray:
         """(p,) bool: faces whose vertices lie in one plane (within :data:`PLANAR_TOL` x diagonal)."""

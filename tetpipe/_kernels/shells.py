@@ -275,3 +275,9 @@ def connected_pieces(points: FloatArray, faces: IntArray) -> list[tuple[FloatArr
         remap[keep] = np.arange(len(keep))
         out.append((points[keep], remap[ff]))
     return out
+
+
+def enclosed_volume(points: FloatArray, tris: IntArray) -> float:
+    """Signed volume a triangle surface encloses, positive when it is wound outwards (Eq. 1: det[a, b, c] / 6)."""
+    p = points[tris]
+    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)

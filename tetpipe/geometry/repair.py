@@ -39,7 +39,7 @@ import numpy as np
 
 from .._kernels.locate import hausdorff
 from .._kernels.predicates import self_intersections
-from .._kernels.shells import connected_pieces, defects, winding_number
+from .._kernels.shells import connected_pieces, defects, enclosed_volume, winding_number
 from .._typing import FloatArray, IntArray
 from ..errors import GeometryError
 
@@ -154,11 +154,6 @@ class RepairReport:
 def _defects(points: FloatArray, faces: IntArray) -> list[tuple[str, int]]:
     """(kind, count) of what keeps the surface from being a closed oriented manifold (the readers' predicate)."""
     return [(k, n) for k, n, _ in defects(points, faces)]
-
-
-def _signed_volume(points: FloatArray, faces: IntArray) -> float:
-    p = points[faces]
-    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
 
 
 # ---------------------------------------------------------------------------- hole filling
@@ -347,7 +342,7 @@ def winding_filter(
 def _tidy_bodies(points: FloatArray, faces: IntArray, diag: float, rep: RepairReport) -> tuple[FloatArray, IntArray]:
     """Remove zero-volume bodies, flip inward bodies that lie inside no other body."""
     bodies = connected_pieces(points, faces)
-    vols = [_signed_volume(p, f) for p, f in bodies]
+    vols = [enclosed_volume(p, f) for p, f in bodies]
     keep = []
     for k, ((_, f), vol) in enumerate(zip(bodies, vols)):
         if abs(vol) <= 1e-9 * diag**3:

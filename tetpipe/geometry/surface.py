@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from manifold3d import Error, Manifold, Mesh64
 
-from .._kernels.shells import connected_pieces, defects, winding_number
+from .._kernels.shells import connected_pieces, defects, enclosed_volume, winding_number
 from .._typing import ArrayLike, FloatArray, IntArray
 from ..errors import GeometryError, IntersectionError, OpenSurfaceError
 from ..io import Surface, read_surface
@@ -170,8 +170,7 @@ def check_surface(points: FloatArray, faces: IntArray, label: str = "surface") -
             f"{label}: inconsistent orientation: faces {fa} and {fb} traverse edge ({e[0]}, {e[1]}) "
             f"in the same direction; {_REPAIR_ADVICE}"
         )
-    p = points[faces]
-    vol = float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+    vol = enclosed_volume(points, faces)
     if vol <= 0:
         raise GeometryError(f"{label}: the surface is oriented inwards (signed volume {vol:.6g}); flip the faces")
 
@@ -186,7 +185,7 @@ def assembly_of_bodies(
     are listed first and the Assembly resolves with ``"csg"`` (outer minus inner),
     so the outer body gets a cavity where the inner one is.
     """
-    vols = [float(np.einsum("ij,ij->i", p[f[:, 0]], np.cross(p[f[:, 1]], p[f[:, 2]])).sum() / 6) for p, f in bodies]
+    vols = [enclosed_volume(p, f) for p, f in bodies]
     depth = np.zeros(len(bodies), np.int64)
     for i, (p, _) in enumerate(bodies):
         for j, (pj, fj) in enumerate(bodies):
