@@ -107,7 +107,10 @@ def row(path: Path, backends: list[str], gmsh_max: int, inexact: bool, repair: b
             )
         except tp.TetpipeError as exc:
             cells.append(f"{type(exc).__name__}: {str(exc).splitlines()[0][:50]}")
-    cells.append(_repair_cell(s, path.stem) if (found or len(hits)) and repair else "not needed")
+    if not (found or len(hits)):
+        cells.append("not needed")
+    else:
+        cells.append(_repair_cell(s, path.stem) if repair else "not run (--no-repair)")
     return "| " + " | ".join(cells) + " |"
 
 
