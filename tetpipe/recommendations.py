@@ -36,6 +36,7 @@ from ._fixes import (
 from ._kernels import predicates
 from ._kernels.arrays import ids_text, unit
 from ._kernels.polygons import polygon_cycle
+from ._kernels.shells import enclosed_volume
 from ._plctopo import _nested_components, _sharp_edges, _surface, corner_angles
 from ._triangulate import triangulate_plc
 from .errors import GeometryError, OptionError
@@ -442,8 +443,7 @@ def check(
                 )
             )
         volume = float(-S.shell_volume[S.outer_shell[~nested]].sum())
-        a, b, c = S.points[S.tris[:, 0]], S.points[S.tris[:, 1]], S.points[S.tris[:, 2]]
-        signed = float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+        signed = enclosed_volume(S.points, S.tris)
     else:
         volume = signed = 0.0
 

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from manifold3d import CrossSection, Error, Manifold, Mesh64
 
+from .._kernels.shells import enclosed_volume
 from .._manifold import even_odd
 from .._typing import FloatArray, IntArray
 from ..errors import GeometryError
@@ -73,8 +74,7 @@ def _ring_mesh(circles: Sequence[FloatArray], ids: Sequence[int]) -> tuple[Float
     pts = np.concatenate(circles)
     t = np.concatenate([_band(b * n, ((b + 1) % 4) * n, n, ids[b] > ids[(b + 1) % 4]) for b in range(4)])
     t = t.astype(np.int64)
-    p = pts[t]
-    if np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() < 0:
+    if enclosed_volume(pts, t) < 0:
         t = t[:, ::-1]
     return pts, t
 
@@ -485,8 +485,7 @@ def _sweep_rod(pieces: Sequence[tuple[Any, Any, float]], radius: float, n: int, 
         ]
     )
     tris = np.concatenate([bands, caps]).astype(np.int64)
-    p = pts[tris]
-    if np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() < 0:
+    if enclosed_volume(pts, tris) < 0:
         tris = tris[:, ::-1]
     return _manifold(pts, tris)
 
