@@ -294,17 +294,19 @@ def test_unknown_option_is_an_error(backend):
 
 @pytest.mark.skipif("pytetwild" not in BACKENDS, reason="pytetwild is not installed")
 def test_pytetwild_region_volume_bounds_through_a_sizing_field():
-    mesh = tp.tetrahedralize(two_boxes(0.0005, 0.005), backend="pytetwild")
+    mesh = tp.tetrahedralize(two_boxes(0.0002, 0.005), backend="pytetwild")
     mesh.validate()
     assert "sizing field" in mesh.info["note"]
     v = mesh.signed_volumes()
     v1, v2 = v[mesh.tet_regions == 1], v[mesh.tet_regions == 2]
-    # a target, not a hard bound (fTetWild sizes edges, and is not deterministic): over 6 runs
-    # the count ratio was 1.4-2.7 and the mean-volume ratio 0.37-0.70 (1.03 and 0.98 with one
-    # uniform edge instead of the field), with no tet of the coarse box over its bound
+    # a target, not a hard bound (fTetWild sizes edges, and is not deterministic, even on one
+    # thread): with bounds 0.0005 / 0.005 the count ratio was 1.2-2.8 over 9 runs (once 1.20,
+    # a failure), so the bounds are 25x apart: count ratio 2.6-3.5, mean-volume ratio
+    # 0.29-0.39 over 3 runs (1.03 and 0.98 with one uniform edge instead of the field), with
+    # no tet of the coarse box over its bound
     assert len(v1) > 1.2 * len(v2)
     assert v1.mean() < 0.85 * v2.mean()
-    assert np.median(v1) < 0.0005 and np.median(v2) < 0.005
+    assert np.median(v1) < 0.0002 and np.median(v2) < 0.005
     assert np.mean(v2 > 0.005) <= 0.02
 
 
