@@ -189,6 +189,47 @@ def _surface_groups(
     return comp.astype(np.int64), int(n)
 
 
+def _group_sizes(
+    size: float,
+    cell_size: np.ndarray,
+    surf_cells: np.ndarray,
+    field: SizeField | None,
+    tri_pts: np.ndarray,
+    tri_surf: np.ndarray,
+) -> np.ndarray:
+    """The mesh size asked for on each group: the smallest of the global one, its cells' own and a
+    varying field's at its triangles' corners and centroids; ``inf`` where nothing asks."""
+    cand = np.where(surf_cells >= 0, cell_size[np.maximum(surf_cells, 0)], 0.0)
+    cand = np.c_[np.full(len(cand), size), cand]
+    cand[cand <= 0] = np.inf
+    surf_size = cand.min(axis=1)
+    if field is not None:
+        t = len(tri_pts)
+        at = evaluate(field, np.concatenate([tri_pts.reshape(-1, 3), tri_pts.mean(axis=1)]))
+        per_tri = np.minimum(at[: 3 * t].reshape(-1, 3).min(axis=1), at[3 * t :])
+        np.minimum.at(surf_size, tri_surf, per_tri)
+    return surf_size
+
+
+def _groups_to_remesh(points: np.ndarray, tris: np.ndarray, tri_surf: np.ndarray, surf_size: np.ndarray) -> np.ndarray:
+    """``surface="remesh"``: the groups Gmsh remeshes; the others keep the input triangles.
+
+    A group of one triangle whose edges are no longer than the size asked for on it
+    (any edge when no size is asked for) has nothing to remesh in its plane: Gmsh
+    would cut each edge once and give the triangle back, after parametrizing it
+    as a surface of its own (the whole cost on a curved scan, where every triangle
+    is such a group).  It is kept, with its edges; the groups of several triangles
+    and the triangles too large for the size are remeshed.
+    """
+    n = len(surf_size)
+    count = np.bincount(tri_surf, minlength=n)
+    p = points[tris]
+    longest = np.sqrt(np.max([((p[:, i] - p[:, (i + 1) % 3]) ** 2).sum(axis=1) for i in range(3)], axis=0))
+    big = np.zeros(n)
+    np.maximum.at(big, tri_surf, longest)
+    return (count > 1) | (big > surf_size)
+
+
 # ============================================================================ the kernel (child side)
 def read_mesh(gmsh: Any, volumes: list[tuple[int, int]], surfaces: list[tuple[int, int]]) -> dict[str, np.ndarray]:
     """Gmsh's current mesh as arrays (0-based node ids, Gmsh may renumber its nodes).
@@ -262,16 +303,15 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         model = f"tetpipe-{id(arrays)}"
         gmsh.model.add(model)
         gmsh.model.setCurrent(model)
-        # a final surface needs no curves or points, and its groups need not be planar: one
-        # entity per marker, cells and shells (`rep`: the first group of each entity)
-        if own_surface:
-            _, rep, ent_of = np.unique(
-                np.asarray(arrays["surf_key"], np.int64), axis=0, return_index=True, return_inverse=True
-            )
-            ent_of = ent_of.reshape(-1)
-        else:
-            ent_of = np.arange(n_surf)
+        # a surface Gmsh does not remesh (tetpipe's own, or input triangles kept) needs no curves or
+        # points, and its groups need not be planar: one entity per marker, cells and shells
+        # (`surf_ent`, made by the caller; `rep`: the first group of each entity)
+        ent_of = np.asarray(arrays["surf_ent"], np.int64)
+        remesh = np.asarray(arrays["surf_remesh"], bool) if not own_surface else np.zeros(n_surf, bool)
+        topology = bool(remesh.any())
         n_ent = int(ent_of.max()) + 1
+        rep = np.zeros(n_ent, np.int64)
+        rep[ent_of[::-1]] = np.arange(n_surf)[::-1]
         tri_ent = ent_of[tri_surf]
         order = np.argsort(tri_ent, kind="stable")
         starts = np.searchsorted(tri_ent[order], np.arange(n_ent + 1))
@@ -283,14 +323,14 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
             ts = tris[order[starts[s] : starts[s + 1]]]
             gmsh.model.mesh.addElementsByType(s + 1, 2, [], (ts + 1).ravel())
         tt = time.perf_counter()
-        if not own_surface:
+        if topology:
             gmsh.model.mesh.createTopology()
         t_topo = time.perf_counter() - tt
         # createTopology may split a surface (pieces joined only at a vertex): map every
-        # surface entity back to its group through one of its triangles
+        # surface entity back to a group of its entity through one of its triangles
         ent_group: dict[int, int] = {}
-        if own_surface:
-            ent_group = {e + 1: int(rep[e]) for e in range(n_ent)}  # a group of each entity: its marker
+        if not topology:
+            ent_group = {e + 1: int(rep[e]) for e in range(n_ent)}
         else:
             tags, firsts = [], []
             for _, tag in gmsh.model.getEntities(2):
@@ -300,14 +340,19 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
                     firsts.append(np.asarray(enodes[:3], np.int64) - 1)
             if tags:
                 ent_group = dict(zip(tags, tri_surf[_find_rows(tris, np.array(firsts))].tolist()))
-        if options["surface"] == "remesh":
-            gmsh.model.mesh.createGeometry()
-        group_ents: dict[int, list[int]] = {}
-        if own_surface:
-            group_ents = {g: [int(ent_of[g]) + 1] for g in range(n_surf)}
-        else:
+            # the exact planar parametrization of the surfaces to remesh, and of the curves between
+            # them only: a curve that bounds a kept surface keeps its input edges (the two conform)
+            faces = [tag for tag, g in ent_group.items() if remesh[g]]
+            curves: dict[int, bool] = {}
             for tag, g in ent_group.items():
-                group_ents.setdefault(g, []).append(tag)
+                for _, c in gmsh.model.getBoundary([(2, tag)], combined=False, oriented=False):
+                    curves[abs(c)] = curves.get(abs(c), True) and bool(remesh[g])
+            gmsh.model.mesh.createGeometry([(1, c) for c, r in curves.items() if r] + [(2, f) for f in faces])
+        group_ents: dict[int, list[int]] = {}
+        for tag, g in ent_group.items():
+            group_ents.setdefault(g, []).append(tag)
+        if not topology:  # every group of an entity: the loops and markers list groups
+            group_ents = {g: [int(ent_of[g]) + 1] for g in range(n_surf)}
         n_cells = len(cell_attr)
         vols: list[int] = []
         for c in range(n_cells):
@@ -550,24 +595,23 @@ def tetrahedralize(
     for c_i, c in enumerate(meshed.tolist()):
         if seeded[c] >= 0 and plc.regions[seeded[c], 4] > 0:
             cell_size[c_i] = edge_length_for_volume(float(plc.regions[seeded[c], 4]))
+    surf_size = _group_sizes(size, cell_size, surf_cells, size_field if varying else None, plc.points[tris_k], tri_surf)
     if surface == "triangle":
-        # each planar group at the smallest size of the global one and its cells' own
-        cand = np.where(surf_cells >= 0, cell_size[np.maximum(surf_cells, 0)], 0.0)
-        cand = np.c_[np.full(len(cand), size), cand]
-        cand[cand <= 0] = np.inf
-        surf_size = cand.min(axis=1)
-        if varying:  # one size per planar group: the smallest the field asks for on it
-            tri_pts = plc.points[tris_k]
-            at = evaluate(size_field, np.concatenate([tri_pts.reshape(-1, 3), tri_pts.mean(axis=1)]))
-            per_tri = np.minimum(at[: 3 * len(tris_k)].reshape(-1, 3).min(axis=1), at[3 * len(tris_k) :])
-            np.minimum.at(surf_size, tri_surf, per_tri)
         if not np.all(np.isfinite(surf_size)):
             raise OptionError(
                 "surface='triangle' needs a mesh size: give `size`, `max_volume` or `mesh_size` "
                 "(or a volume bound on every region)"
             )
         arrays["surf_size"] = surf_size
-        arrays["surf_key"] = np.c_[surf_marker, surf_cells, surf_shells]
+        surf_remesh = np.zeros(n_surf, bool)  # tetpipe remeshes, Gmsh keeps what it gets
+    elif surface == "keep":
+        surf_remesh = np.zeros(n_surf, bool)
+    else:
+        surf_remesh = _groups_to_remesh(plc.points, tris_k, tri_surf, surf_size)
+    # one Gmsh entity per remeshed group; the kept ones merged per marker, cells and shells
+    key = np.c_[surf_marker, surf_cells, surf_shells, np.where(surf_remesh, np.arange(n_surf), -1)]
+    arrays["surf_ent"] = np.unique(key, axis=0, return_inverse=True)[1].reshape(-1)
+    arrays["surf_remesh"] = surf_remesh
     if varying:
         arrays.update(bg_points=size_field.points, bg_tets=size_field.tets, bg_values=size_field.values)
     arrays.update(
