@@ -3,7 +3,8 @@
 Usage::
 
     python benchmarks/real_surfaces.py [DIR] [--backends tetgen,tetgen-lib,gmsh] [--gmsh-max-triangles N]
-                                       [--inexact] [--no-repair] [--only STEM,STEM]
+                                       [--gmsh-surface remesh|keep|triangle] [--inexact] [--no-repair]
+                                       [--only STEM,STEM]
 
 DIR defaults to ``../shared/corpus`` (from the project root) when it is there.
 For every surface file (OBJ, STL, PLY, OFF) in DIR: read it with
@@ -18,10 +19,12 @@ hide intersections: brucewick).  The last column: ``from_surface(...,
 repair=True)`` then tetgen, for every open or self-intersecting file
 (``--no-repair`` skips it).  ``--inexact`` adds
 tetgen with ``exact_boundary=False`` (TetGen's own facet merging, the default
-before issue 19) for comparison.  Gmsh remeshes every facet of a curved
-surface separately, which takes minutes on tens of thousands of triangles:
-it runs on files up to ``--gmsh-max-triangles`` (default 8000) triangles.
-Each backend run is in its own call with a timeout of 600 s.
+before issue 19) for comparison.  Gmsh keeps the triangles of a curved
+scan (one-triangle planar groups, nothing to remesh at the default size) and
+takes seconds on every file; ``--gmsh-max-triangles N`` skips files of more
+than N triangles (default: none), ``--gmsh-surface`` passes gmsh's
+``surface`` option (default: the backend's).  Each backend run is in its own
+call with a timeout of 600 s.
 """
 
 from __future__ import annotations
@@ -56,7 +59,9 @@ def _enclosed(points: np.ndarray, faces: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
 
 
-def row(path: Path, backends: list[str], gmsh_max: int, inexact: bool, repair: bool = True) -> str:
+def row(
+    path: Path, backends: list[str], gmsh_max: int | None, inexact: bool, repair: bool = True, gmsh_kw: dict | None = None
+) -> str:
     cells = [path.name]
     t0 = time.perf_counter()
     try:
@@ -84,14 +89,14 @@ def row(path: Path, backends: list[str], gmsh_max: int, inexact: bool, repair: b
     cells.append(f"{errs} / {len(rep.warnings)}")
     ok = not found and not rep.errors and len(hits) == 0
     vol = _enclosed(s.points, s.faces)
-    runs = [(b, {}) for b in backends]
+    runs = [(b, dict(gmsh_kw or {}) if b == "gmsh" else {}) for b in backends]
     if inexact:
         runs.append(("tetgen", {"exact_boundary": False}))
     for b, kw in runs:
         if not ok:
             cells.append("-")
             continue
-        if b == "gmsh" and len(s.faces) > gmsh_max:
+        if b == "gmsh" and gmsh_max is not None and len(s.faces) > gmsh_max:
             cells.append(f"skipped (> {gmsh_max} tris)")
             continue
         t = time.perf_counter()
@@ -141,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dir", nargs="?", default=str(ROOT / ".." / "shared" / "corpus"))
     ap.add_argument("--backends", default=",".join(b for b in ("tetgen", "tetgen-lib", "gmsh")))
-    ap.add_argument("--gmsh-max-triangles", type=int, default=8000)
+    ap.add_argument("--gmsh-max-triangles", type=int, default=None, help="skip gmsh on larger files")
+    ap.add_argument("--gmsh-surface", choices=("remesh", "keep", "triangle"), help="gmsh's surface option")
     ap.add_argument("--inexact", action="store_true", help="also tetgen with exact_boundary=False")
     ap.add_argument("--no-repair", action="store_true", help="skip the repair column")
     ap.add_argument("--only", metavar="A,B", help="only these file stems")
@@ -164,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     for path in sorted(p for p in folder.iterdir() if p.suffix.lower() in SUFFIXES):
         if only is not None and path.stem not in only:
             continue
-        print(row(path, backends, args.gmsh_max_triangles, args.inexact, not args.no_repair), flush=True)
+        gmsh_kw = {"surface": args.gmsh_surface} if args.gmsh_surface else {}
+        print(row(path, backends, args.gmsh_max_triangles, args.inexact, not args.no_repair, gmsh_kw), flush=True)
     return 0
 
 

@@ -11,19 +11,27 @@ directly:
    a hole, one holding a region seed gets its attribute, other enclosed cells get
    attribute 0 -- TetGen's ``-A`` meaning.
 2. Triangles with the same facet marker, the same cell on each side and the same
-   plane, connected through shared edges, form one discrete surface
-   (``gmsh.model.addDiscreteEntity(2)``, nodes and triangles set directly).
-   ``createTopology`` builds the discrete curves and points; with
-   ``surface="remesh"`` (default) ``createGeometry`` gives every (planar) surface
-   its exact planar parametrization, so Gmsh can remesh it to the requested
-   size: new boundary nodes lie on the input facets' planes to round-off;
+   plane, connected through shared edges, form one planar *group*.  With
+   ``surface="remesh"`` (default) a group of one triangle whose edges are no
+   longer than the mesh size asked for on it (any, when no size is asked for) is
+   kept as it is: there is nothing to remesh in its plane, and on a curved scan
+   every triangle is such a group (parametrizing each as a Gmsh surface took
+   minutes on 30k triangles; kept, seconds).  The kept triangles of one marker,
+   cells and shells form one discrete surface
+   (``gmsh.model.addDiscreteEntity(2)``, nodes and triangles set directly); every
+   other group is a discrete surface of its own.  When some group is remeshed,
+   ``createTopology`` builds the discrete curves and points and ``createGeometry``
+   gives the remeshed surfaces, and the curves between remeshed surfaces only,
+   their exact planar parametrization, so Gmsh remeshes them to the requested
+   size: new boundary nodes lie on the input facets' planes to round-off, and a
+   curve along a kept surface keeps its input edges (the two conform).
    ``surface="triangle"`` remeshes every planar surface in tetpipe, with
    Shewchuk's Triangle (:mod:`tetpipe._surfmesh`), before Gmsh sees it: Gmsh then
    meshes only the volumes, needs no curves (no ``createTopology``), and the
    surface step takes ~1 s where Gmsh's own takes ~5 s (the motor at 2.5M tets).
    Triangle is free for research and non-commercial use only (its own licence),
    which is why it is not the default;
-   ``surface="keep"`` keeps the input triangles as they are.
+   ``surface="keep"`` keeps every input triangle as it is (no curves either).
 3. Every meshed cell becomes one volume: a surface loop per shell, the cell's
    outer shell first (positive enclosed volume), its cavities after.  Hole
    cells and the outside get no volume.  A facet with the same cell on both
@@ -342,12 +350,15 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
                 ent_group = dict(zip(tags, tri_surf[_find_rows(tris, np.array(firsts))].tolist()))
             # the exact planar parametrization of the surfaces to remesh, and of the curves between
             # them only: a curve that bounds a kept surface keeps its input edges (the two conform)
-            faces = [tag for tag, g in ent_group.items() if remesh[g]]
-            curves: dict[int, bool] = {}
-            for tag, g in ent_group.items():
-                for _, c in gmsh.model.getBoundary([(2, tag)], combined=False, oriented=False):
-                    curves[abs(c)] = curves.get(abs(c), True) and bool(remesh[g])
-            gmsh.model.mesh.createGeometry([(1, c) for c, r in curves.items() if r] + [(2, f) for f in faces])
+            if remesh.all():
+                gmsh.model.mesh.createGeometry()
+            else:
+                faces = [tag for tag, g in ent_group.items() if remesh[g]]
+                curves: dict[int, bool] = {}
+                for tag, g in ent_group.items():
+                    for _, c in gmsh.model.getBoundary([(2, tag)], combined=False, oriented=False):
+                        curves[abs(c)] = curves.get(abs(c), True) and bool(remesh[g])
+                gmsh.model.mesh.createGeometry([(1, c) for c, r in curves.items() if r] + [(2, f) for f in faces])
         group_ents: dict[int, list[int]] = {}
         for tag, g in ent_group.items():
             group_ents.setdefault(g, []).append(tag)
@@ -446,6 +457,7 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "n_surfaces": n_surf,
         "n_surface_entities": n_ent,
+        "n_surfaces_remeshed": int(remesh.sum()),
         "n_volumes": len(vols),
     }
     return out, info
@@ -494,7 +506,8 @@ def tetrahedralize(
         Explicit mesh size, instead of the one derived from `max_volume`.
     surface : {"remesh", "triangle", "keep"}
         ``"remesh"``: Gmsh remeshes the facets to the mesh size (its Frontal-Delaunay,
-        new nodes on the facet planes).  ``"triangle"``: tetpipe remeshes them itself,
+        new nodes on the facet planes); a facet triangle alone in its plane and no
+        longer than the size (any, without a size: a curved scan's) is kept as it is.  ``"triangle"``: tetpipe remeshes them itself,
         plane by plane, with Shewchuk's Triangle (:mod:`tetpipe._surfmesh`; needs a
         size), and Gmsh only meshes the volumes: much faster than Gmsh's surface
         step.  ``"keep"``: the input triangles as they are (only sensible for a
@@ -524,7 +537,8 @@ def tetrahedralize(
         Regions and markers with TetGen's meaning; ``info``: backend, version,
         options, ``mesh_size``, ``seconds_backend`` (Gmsh's ``generate`` alone),
         ``seconds_model``, ``seconds_prepare``, ``peak_memory_mb`` (the Gmsh
-        process), ``n_surfaces``, ``n_volumes``.
+        process), ``n_surfaces`` (planar groups), ``n_surfaces_remeshed`` (those Gmsh
+        remeshed), ``n_surface_entities``, ``n_volumes``.
     """
     if unknown:
         raise OptionError(f"unknown option(s) for the gmsh backend: {', '.join(sorted(unknown))}")
