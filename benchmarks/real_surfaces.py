@@ -60,7 +60,12 @@ def _enclosed(points: np.ndarray, faces: np.ndarray) -> float:
 
 
 def row(
-    path: Path, backends: list[str], gmsh_max: int | None, inexact: bool, repair: bool = True, gmsh_kw: dict | None = None
+    path: Path,
+    backends: list[str],
+    gmsh_max: int | None,
+    inexact: bool,
+    repair: bool = True,
+    gmsh_kw: dict | None = None,
 ) -> str:
     cells = [path.name]
     t0 = time.perf_counter()
