@@ -14,9 +14,10 @@ directly:
    plane, connected through shared edges, form one planar *group*.  With
    ``surface="remesh"`` (default) a group of one triangle whose edges are no
    longer than the mesh size asked for on it (any, when no size is asked for) is
-   kept as it is: there is nothing to remesh in its plane, and on a curved scan
-   every triangle is such a group (parametrizing each as a Gmsh surface took
-   minutes on 30k triangles; kept, seconds).  The kept triangles of one marker,
+   kept as it is: there is nothing to remesh in its plane (Gmsh would split it
+   anyway, see :func:`_groups_to_remesh`), and on a curved scan every triangle is
+   such a group (parametrizing each as a Gmsh surface took minutes on 30k
+   triangles; kept, seconds).  The kept triangles of one marker,
    cells and shells form one discrete surface
    (``gmsh.model.addDiscreteEntity(2)``, nodes and triangles set directly); every
    other group is a discrete surface of its own.  When some group is remeshed,
@@ -223,11 +224,13 @@ def _groups_to_remesh(points: np.ndarray, tris: np.ndarray, tri_surf: np.ndarray
     """``surface="remesh"``: the groups Gmsh remeshes; the others keep the input triangles.
 
     A group of one triangle whose edges are no longer than the size asked for on it
-    (any edge when no size is asked for) has nothing to remesh in its plane: Gmsh
-    would cut each edge once and give the triangle back, after parametrizing it
-    as a surface of its own (the whole cost on a curved scan, where every triangle
-    is such a group).  It is kept, with its edges; the groups of several triangles
-    and the triangles too large for the size are remeshed.
+    (any edge when no size is asked for) has nothing to remesh in its plane.  Gmsh
+    would still parametrize it as a surface of its own (the whole cost on a curved
+    scan, where every triangle is such a group) and split it whatever the size
+    (a discrete curve gets at least ``Mesh.MinimumCurvePoints`` = 3 nodes, and
+    the 2D mesher adds inner ones: 432 triangles of a dome became 4238 at 1.01 and
+    at 1.5 times their longest edge).  It is kept, with its edges; the groups of
+    several triangles and the triangles too large for the size are remeshed.
     """
     n = len(surf_size)
     count = np.bincount(tri_surf, minlength=n)
