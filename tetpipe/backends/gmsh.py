@@ -509,12 +509,12 @@ def tetrahedralize(
         Explicit mesh size, instead of the one derived from `max_volume`.
     surface : {"remesh", "triangle", "keep"}
         ``"remesh"``: Gmsh remeshes the facets to the mesh size (its Frontal-Delaunay,
-        new nodes on the facet planes); a facet triangle alone in its plane and no
-        longer than the size (any, without a size: a curved scan's) is kept as it is.  ``"triangle"``: tetpipe remeshes them itself,
-        plane by plane, with Shewchuk's Triangle (:mod:`tetpipe._surfmesh`; needs a
-        size), and Gmsh only meshes the volumes: much faster than Gmsh's surface
-        step.  ``"keep"``: the input triangles as they are (only sensible for a
-        surface already fine).
+        new nodes on the facet planes); a triangle alone in its plane and no longer
+        than the size (any, without a size: a curved scan's) is kept as it is.
+        ``"triangle"``: tetpipe remeshes them itself, plane by plane, with Shewchuk's
+        Triangle (:mod:`tetpipe._surfmesh`; needs a size), and Gmsh only meshes the
+        volumes: much faster than Gmsh's surface step.  ``"keep"``: the input
+        triangles as they are (only sensible for a surface already fine).
     min_angle_2d : float
         ``surface="triangle"``: the smallest angle of the surface triangles (Triangle's ``-q``).
     optimize, optimize_netgen : bool
