@@ -38,12 +38,14 @@ def _areas(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
 
 
-def _check_exact(mesh: tp.TetMesh, plc: tp.PLC) -> None:
-    """Volume to 1e-12; every output face on one input facet with its marker; the faces on each
-    input facet cover its area (the facet is the union of output boundary triangles)."""
+def _check_exact(mesh: tp.TetMesh, plc: tp.PLC, volume: float | None = None) -> None:
+    """Volume to 1e-12 (the facets' enclosed volume unless given); every output face on one input
+    facet with its marker; the faces on each input facet cover its area (the facet is the union of
+    output boundary triangles)."""
     tris, tri_facet = triangulate_plc(plc)
     points = plc.points
-    assert mesh.volume() == pytest.approx(enclosed_volume(points, tris), rel=1e-12, abs=0)
+    volume = enclosed_volume(points, tris) if volume is None else volume
+    assert mesh.volume() == pytest.approx(volume, rel=1e-12, abs=0)
     diag = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
     loc = TriangleLocator(points, tris)
     fp = mesh.points[mesh.faces]
@@ -149,3 +151,20 @@ def test_a_size_below_the_triangles_remeshes_them_in_their_planes():
     assert mesh.info["n_surfaces_remeshed"] > 0.5 * mesh.info["n_surfaces"]
     assert len(mesh.faces) > 2 * len(tris)
     _check_exact(mesh, plc)
+
+
+def test_curved_body_in_remeshed_air_shares_its_kept_surface():
+    """A ball of kept triangles inside an air box whose six faces Gmsh remeshes: two volumes on one
+    kept entity, each region exact."""
+    pts, tris = cube_sphere(6)
+    plc = tp.Assembly((tp.geometry.from_surface((pts, tris), name="ball"),)).with_air(1.0).to_plc()
+    mesh = tp.tetrahedralize(plc, backend="gmsh", num_threads=1)
+    mesh.validate()
+    assert mesh.info["n_surfaces_remeshed"] == 6 and mesh.info["n_volumes"] == 2
+    vols = mesh.region_volumes()
+    ball = enclosed_volume(pts, tris)
+    assert min(vols.values()) == pytest.approx(ball, rel=1e-12, abs=0)
+    assert sum(vols.values()) == pytest.approx(4.0**3, rel=1e-12)
+    _check_exact(mesh, plc, volume=4.0**3)
+    faces_on_ball = mesh.faces[np.abs(np.linalg.norm(mesh.points[mesh.faces].mean(axis=1), axis=1)) < 1.5]
+    assert _same_triangles(mesh.points, faces_on_ball, pts, tris)
