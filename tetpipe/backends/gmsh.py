@@ -11,19 +11,28 @@ directly:
    a hole, one holding a region seed gets its attribute, other enclosed cells get
    attribute 0 -- TetGen's ``-A`` meaning.
 2. Triangles with the same facet marker, the same cell on each side and the same
-   plane, connected through shared edges, form one discrete surface
-   (``gmsh.model.addDiscreteEntity(2)``, nodes and triangles set directly).
-   ``createTopology`` builds the discrete curves and points; with
-   ``surface="remesh"`` (default) ``createGeometry`` gives every (planar) surface
-   its exact planar parametrization, so Gmsh can remesh it to the requested
-   size: new boundary nodes lie on the input facets' planes to round-off;
+   plane, connected through shared edges, form one planar *group*.  With
+   ``surface="remesh"`` (default) a group of one triangle whose edges are no
+   longer than the mesh size asked for on it (any, when no size is asked for) is
+   kept as it is: there is nothing to remesh in its plane (Gmsh would split it
+   anyway, see :func:`_groups_to_remesh`), and on a curved scan every triangle is
+   such a group (parametrizing each as a Gmsh surface took minutes on 30k
+   triangles; kept, seconds).  The kept triangles of one marker,
+   cells and shells form one discrete surface
+   (``gmsh.model.addDiscreteEntity(2)``, nodes and triangles set directly); every
+   other group is a discrete surface of its own.  When some group is remeshed,
+   ``createTopology`` builds the discrete curves and points and ``createGeometry``
+   gives the remeshed surfaces, and the curves between remeshed surfaces only,
+   their exact planar parametrization, so Gmsh remeshes them to the requested
+   size: new boundary nodes lie on the input facets' planes to round-off, and a
+   curve along a kept surface keeps its input edges (the two conform).
    ``surface="triangle"`` remeshes every planar surface in tetpipe, with
    Shewchuk's Triangle (:mod:`tetpipe._surfmesh`), before Gmsh sees it: Gmsh then
    meshes only the volumes, needs no curves (no ``createTopology``), and the
    surface step takes ~1 s where Gmsh's own takes ~5 s (the motor at 2.5M tets).
    Triangle is free for research and non-commercial use only (its own licence),
    which is why it is not the default;
-   ``surface="keep"`` keeps the input triangles as they are.
+   ``surface="keep"`` keeps every input triangle as it is (no curves either).
 3. Every meshed cell becomes one volume: a surface loop per shell, the cell's
    outer shell first (positive enclosed volume), its cavities after.  Hole
    cells and the outside get no volume.  A facet with the same cell on both
@@ -189,6 +198,49 @@ def _surface_groups(
     return comp.astype(np.int64), int(n)
 
 
+def _group_sizes(
+    size: float,
+    cell_size: np.ndarray,
+    surf_cells: np.ndarray,
+    field: SizeField | None,
+    tri_pts: np.ndarray,
+    tri_surf: np.ndarray,
+) -> np.ndarray:
+    """The mesh size asked for on each group: the smallest of the global one, its cells' own and a
+    varying field's at its triangles' corners and centroids; ``inf`` where nothing asks."""
+    cand = np.where(surf_cells >= 0, cell_size[np.maximum(surf_cells, 0)], 0.0)
+    cand = np.c_[np.full(len(cand), size), cand]
+    cand[cand <= 0] = np.inf
+    surf_size = cand.min(axis=1)
+    if field is not None:
+        t = len(tri_pts)
+        at = evaluate(field, np.concatenate([tri_pts.reshape(-1, 3), tri_pts.mean(axis=1)]))
+        per_tri = np.minimum(at[: 3 * t].reshape(-1, 3).min(axis=1), at[3 * t :])
+        np.minimum.at(surf_size, tri_surf, per_tri)
+    return surf_size
+
+
+def _groups_to_remesh(points: np.ndarray, tris: np.ndarray, tri_surf: np.ndarray, surf_size: np.ndarray) -> np.ndarray:
+    """``surface="remesh"``: the groups Gmsh remeshes; the others keep the input triangles.
+
+    A group of one triangle whose edges are no longer than the size asked for on it
+    (any edge when no size is asked for) has nothing to remesh in its plane.  Gmsh
+    would still parametrize it as a surface of its own (the whole cost on a curved
+    scan, where every triangle is such a group) and split it whatever the size
+    (a discrete curve gets at least ``Mesh.MinimumCurvePoints`` = 3 nodes, and
+    the 2D mesher adds inner ones: 432 triangles of a dome became 4238 at 1.01 and
+    at 1.5 times their longest edge).  It is kept, with its edges; the groups of
+    several triangles and the triangles too large for the size are remeshed.
+    """
+    n = len(surf_size)
+    count = np.bincount(tri_surf, minlength=n)
+    p = points[tris]
+    longest = np.sqrt(np.max([((p[:, i] - p[:, (i + 1) % 3]) ** 2).sum(axis=1) for i in range(3)], axis=0))
+    big = np.zeros(n)
+    np.maximum.at(big, tri_surf, longest)
+    return (count > 1) | (big > surf_size)
+
+
 # ============================================================================ the kernel (child side)
 def read_mesh(gmsh: Any, volumes: list[tuple[int, int]], surfaces: list[tuple[int, int]]) -> dict[str, np.ndarray]:
     """Gmsh's current mesh as arrays (0-based node ids, Gmsh may renumber its nodes).
@@ -262,16 +314,15 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         model = f"tetpipe-{id(arrays)}"
         gmsh.model.add(model)
         gmsh.model.setCurrent(model)
-        # a final surface needs no curves or points, and its groups need not be planar: one
-        # entity per marker, cells and shells (`rep`: the first group of each entity)
-        if own_surface:
-            _, rep, ent_of = np.unique(
-                np.asarray(arrays["surf_key"], np.int64), axis=0, return_index=True, return_inverse=True
-            )
-            ent_of = ent_of.reshape(-1)
-        else:
-            ent_of = np.arange(n_surf)
+        # a surface Gmsh does not remesh (tetpipe's own, or input triangles kept) needs no curves or
+        # points, and its groups need not be planar: one entity per marker, cells and shells
+        # (`surf_ent`, made by the caller; `rep`: the first group of each entity)
+        ent_of = np.asarray(arrays["surf_ent"], np.int64)
+        remesh = np.asarray(arrays["surf_remesh"], bool) if not own_surface else np.zeros(n_surf, bool)
+        topology = bool(remesh.any())
         n_ent = int(ent_of.max()) + 1
+        rep = np.zeros(n_ent, np.int64)
+        rep[ent_of[::-1]] = np.arange(n_surf)[::-1]
         tri_ent = ent_of[tri_surf]
         order = np.argsort(tri_ent, kind="stable")
         starts = np.searchsorted(tri_ent[order], np.arange(n_ent + 1))
@@ -283,14 +334,14 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
             ts = tris[order[starts[s] : starts[s + 1]]]
             gmsh.model.mesh.addElementsByType(s + 1, 2, [], (ts + 1).ravel())
         tt = time.perf_counter()
-        if not own_surface:
+        if topology:
             gmsh.model.mesh.createTopology()
         t_topo = time.perf_counter() - tt
         # createTopology may split a surface (pieces joined only at a vertex): map every
-        # surface entity back to its group through one of its triangles
+        # surface entity back to a group of its entity through one of its triangles
         ent_group: dict[int, int] = {}
-        if own_surface:
-            ent_group = {e + 1: int(rep[e]) for e in range(n_ent)}  # a group of each entity: its marker
+        if not topology:
+            ent_group = {e + 1: int(rep[e]) for e in range(n_ent)}
         else:
             tags, firsts = [], []
             for _, tag in gmsh.model.getEntities(2):
@@ -300,14 +351,22 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
                     firsts.append(np.asarray(enodes[:3], np.int64) - 1)
             if tags:
                 ent_group = dict(zip(tags, tri_surf[_find_rows(tris, np.array(firsts))].tolist()))
-        if options["surface"] == "remesh":
-            gmsh.model.mesh.createGeometry()
+            # the exact planar parametrization of the surfaces to remesh, and of the curves between
+            # them only: a curve that bounds a kept surface keeps its input edges (the two conform)
+            if remesh.all():
+                gmsh.model.mesh.createGeometry()
+            else:
+                faces = [tag for tag, g in ent_group.items() if remesh[g]]
+                curves: dict[int, bool] = {}
+                for tag, g in ent_group.items():
+                    for _, c in gmsh.model.getBoundary([(2, tag)], combined=False, oriented=False):
+                        curves[abs(c)] = curves.get(abs(c), True) and bool(remesh[g])
+                gmsh.model.mesh.createGeometry([(1, c) for c, r in curves.items() if r] + [(2, f) for f in faces])
         group_ents: dict[int, list[int]] = {}
-        if own_surface:
+        for tag, g in ent_group.items():
+            group_ents.setdefault(g, []).append(tag)
+        if not topology:  # every group of an entity: the loops and markers list groups
             group_ents = {g: [int(ent_of[g]) + 1] for g in range(n_surf)}
-        else:
-            for tag, g in ent_group.items():
-                group_ents.setdefault(g, []).append(tag)
         n_cells = len(cell_attr)
         vols: list[int] = []
         for c in range(n_cells):
@@ -401,6 +460,7 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "n_surfaces": n_surf,
         "n_surface_entities": n_ent,
+        "n_surfaces_remeshed": int(remesh.sum()),
         "n_volumes": len(vols),
     }
     return out, info
@@ -449,11 +509,12 @@ def tetrahedralize(
         Explicit mesh size, instead of the one derived from `max_volume`.
     surface : {"remesh", "triangle", "keep"}
         ``"remesh"``: Gmsh remeshes the facets to the mesh size (its Frontal-Delaunay,
-        new nodes on the facet planes).  ``"triangle"``: tetpipe remeshes them itself,
-        plane by plane, with Shewchuk's Triangle (:mod:`tetpipe._surfmesh`; needs a
-        size), and Gmsh only meshes the volumes: much faster than Gmsh's surface
-        step.  ``"keep"``: the input triangles as they are (only sensible for a
-        surface already fine).
+        new nodes on the facet planes); a triangle alone in its plane and no longer
+        than the size (any, without a size: a curved scan's) is kept as it is.
+        ``"triangle"``: tetpipe remeshes them itself, plane by plane, with Shewchuk's
+        Triangle (:mod:`tetpipe._surfmesh`; needs a size), and Gmsh only meshes the
+        volumes: much faster than Gmsh's surface step.  ``"keep"``: the input
+        triangles as they are (only sensible for a surface already fine).
     min_angle_2d : float
         ``surface="triangle"``: the smallest angle of the surface triangles (Triangle's ``-q``).
     optimize, optimize_netgen : bool
@@ -479,7 +540,8 @@ def tetrahedralize(
         Regions and markers with TetGen's meaning; ``info``: backend, version,
         options, ``mesh_size``, ``seconds_backend`` (Gmsh's ``generate`` alone),
         ``seconds_model``, ``seconds_prepare``, ``peak_memory_mb`` (the Gmsh
-        process), ``n_surfaces``, ``n_volumes``.
+        process), ``n_surfaces`` (planar groups), ``n_surfaces_remeshed`` (those Gmsh
+        remeshed), ``n_surface_entities``, ``n_volumes``.
     """
     if unknown:
         raise OptionError(f"unknown option(s) for the gmsh backend: {', '.join(sorted(unknown))}")
@@ -550,24 +612,23 @@ def tetrahedralize(
     for c_i, c in enumerate(meshed.tolist()):
         if seeded[c] >= 0 and plc.regions[seeded[c], 4] > 0:
             cell_size[c_i] = edge_length_for_volume(float(plc.regions[seeded[c], 4]))
+    surf_size = _group_sizes(size, cell_size, surf_cells, size_field if varying else None, plc.points[tris_k], tri_surf)
     if surface == "triangle":
-        # each planar group at the smallest size of the global one and its cells' own
-        cand = np.where(surf_cells >= 0, cell_size[np.maximum(surf_cells, 0)], 0.0)
-        cand = np.c_[np.full(len(cand), size), cand]
-        cand[cand <= 0] = np.inf
-        surf_size = cand.min(axis=1)
-        if varying:  # one size per planar group: the smallest the field asks for on it
-            tri_pts = plc.points[tris_k]
-            at = evaluate(size_field, np.concatenate([tri_pts.reshape(-1, 3), tri_pts.mean(axis=1)]))
-            per_tri = np.minimum(at[: 3 * len(tris_k)].reshape(-1, 3).min(axis=1), at[3 * len(tris_k) :])
-            np.minimum.at(surf_size, tri_surf, per_tri)
         if not np.all(np.isfinite(surf_size)):
             raise OptionError(
                 "surface='triangle' needs a mesh size: give `size`, `max_volume` or `mesh_size` "
                 "(or a volume bound on every region)"
             )
         arrays["surf_size"] = surf_size
-        arrays["surf_key"] = np.c_[surf_marker, surf_cells, surf_shells]
+        surf_remesh = np.zeros(n_surf, bool)  # tetpipe remeshes, Gmsh keeps what it gets
+    elif surface == "keep":
+        surf_remesh = np.zeros(n_surf, bool)
+    else:
+        surf_remesh = _groups_to_remesh(plc.points, tris_k, tri_surf, surf_size)
+    # one Gmsh entity per remeshed group; the kept ones merged per marker, cells and shells
+    key = np.c_[surf_marker, surf_cells, surf_shells, np.where(surf_remesh, np.arange(n_surf), -1)]
+    arrays["surf_ent"] = np.unique(key, axis=0, return_inverse=True)[1].reshape(-1)
+    arrays["surf_remesh"] = surf_remesh
     if varying:
         arrays.update(bg_points=size_field.points, bg_tets=size_field.tets, bg_values=size_field.values)
     arrays.update(
