@@ -30,12 +30,13 @@ with a gradient); :class:`Stars` is the vertex-star incidence both smoothers use
 
 from __future__ import annotations
 
+import itertools
 import logging
 import time
 
 import numpy as np
 
-from . import _optkernels, _optstuck
+from . import _optbuf, _optkernels, _optstuck
 from .mesh import TET_FACES
 
 log = logging.getLogger(__name__)
@@ -104,6 +105,24 @@ def _pack3(rows: np.ndarray, n: int) -> np.ndarray:
     return (r[..., 0] * n + r[..., 1]) * n + r[..., 2]
 
 
+def _member(keys: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """``np.isin(keys, table)`` for a sorted, distinct `table`, in chunks (no sort of `keys`)."""
+    out = np.zeros(len(keys), bool)
+    if len(table) == 0:
+        return out
+    for s in range(0, len(keys), _optbuf.CHUNK):
+        k = keys[s : s + _optbuf.CHUNK]
+        pos = np.minimum(np.searchsorted(table, k), len(table) - 1)
+        out[s : s + len(k)] = table[pos] == k
+    return out
+
+
+def _edge_keys(tets: np.ndarray, n: int) -> np.ndarray:
+    """(m, 6) keys ``min * n + max`` of the edges of `tets` in :data:`_EDGES` order."""
+    a, b = tets[:, _EDGES[:, 0]], tets[:, _EDGES[:, 1]]
+    return np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b)
+
+
 class _Local:
     """Adjacency of a tet set: face neighbours and which faces are protected."""
 
@@ -124,12 +143,15 @@ class _Local:
         order = np.argsort(key, kind="stable")
         ks = key[order]
         same = np.flatnonzero(ks[1:] == ks[:-1])
+        del ks
         nbr = np.full(4 * m, -1, np.int64)
         nbr[order[same]] = order[same + 1] // 4
         nbr[order[same + 1]] = order[same] // 4
+        del order, same
         nbr = nbr.reshape(m, 4)
         prot = nbr < 0
-        prot |= np.isin(key, prot_keys).reshape(m, 4)
+        prot |= _member(key, prot_keys).reshape(m, 4)
+        del key
         prot |= (nbr >= 0) & (reg[np.maximum(nbr, 0)] != reg[:, None])
         self.nbr, self.prot = nbr, prot
         self.q = quality_of(pts, tets, target) if q is None else q
@@ -150,73 +172,86 @@ def _flip23(L: _Local, bad: np.ndarray):
     return np.c_[t1, t2], new
 
 
+#: candidate edges of one edge-removal batch (its arrays are (batch, triangles of the ring, 4))
+EDGE_BATCH = 1 << 13
+
+
 def _edge_removal(L: _Local, bad: np.ndarray):
-    """Edge-removal candidates on the edges of the `bad` tets: list of (old tets (c, k), new tets (c, 2k-4, 4))."""
+    """Edge-removal candidates on the edges of the `bad` tets: yields (old tets (c, k), new tets (c, 2k-4, 4)).
+
+    In batches (by ring size k, then :data:`EDGE_BATCH` edges at a time, in the
+    order of the edges' keys), so that only the tets on the candidate edges are
+    gathered and no array spans every edge of the tet set.
+    """
     tt, n = L.tets, L.n
     m = len(tt)
-    a = tt[:, _EDGES[:, 0]].reshape(-1)
-    b = tt[:, _EDGES[:, 1]].reshape(-1)
-    lp = np.tile(_EDGES[:, 2], m)
-    lq = np.tile(_EDGES[:, 3], m)
-    tet = np.repeat(np.arange(m), 6)
+    cand = np.unique(_edge_keys(tt[bad], n).reshape(-1))
+    # every (tet, local edge) of the tet set on a candidate edge, in the order 6 * tet + edge
+    flat = np.concatenate(
+        [6 * s + np.flatnonzero(_member(_edge_keys(tt[s : s + _optbuf.CHUNK], n).reshape(-1), cand))
+         for s in range(0, m, _optbuf.CHUNK)]
+        or [np.zeros(0, np.int64)]
+    )  # fmt: skip
+    tet, e = flat // 6, flat % 6
+    del flat
+    a, b = tt[tet, _EDGES[e, 0]], tt[tet, _EDGES[e, 1]]
+    lp, lq = _EDGES[e, 2], _EDGES[e, 3]
     sw = a > b
     a, b = np.where(sw, b, a), np.where(sw, a, b)
     lp, lq = np.where(sw, lq, lp), np.where(sw, lp, lq)  # swapping a, b flips the orientation: swap p, q
     c, d = tt[tet, lp], tt[tet, lq]
     # protected faces around the edge: (a, b, q) is opposite p, (a, b, p) opposite q
     pr = L.prot[tet, lp] | L.prot[tet, lq]
-    key = a * n + b
+    key = a.astype(np.int64) * n + b
     order = np.argsort(key, kind="stable")
     ks = key[order]
-    cand = np.unique(key.reshape(m, 6)[bad].reshape(-1))
     s0 = np.searchsorted(ks, cand)
     cnt = np.searchsorted(ks, cand, side="right") - s0
-    out = []
     for k in range(3, 8):
-        sel = cnt == k
-        if not np.any(sel):
-            continue
-        occ = order[s0[sel][:, None] + np.arange(k)]  # (ne, k)
-        ok = ~pr[occ].any(axis=1)
-        occ = occ[ok]
-        if len(occ) == 0:
-            continue
-        C, D, T = c[occ], d[occ], tet[occ]
-        A, B = a[occ[:, 0]], b[occ[:, 0]]
-        rows = np.arange(len(occ))
-        ring = np.zeros((len(occ), k), np.int64)
-        ring[:, 0], ring[:, 1] = C[:, 0], D[:, 0]
-        good = np.ones(len(occ), bool)
-        for s in range(1, k):
-            hit = C == ring[:, s][:, None]
-            good &= hit.sum(axis=1) == 1
-            nxt = D[rows, np.argmax(hit, axis=1)]
-            if s < k - 1:
-                ring[:, s + 1] = nxt
-            else:
-                good &= nxt == ring[:, 0]
-        rs = np.sort(ring, axis=1)
-        good &= np.all(rs[:, 1:] != rs[:, :-1], axis=1)
-        if not np.any(good):
-            continue
-        ring, T, A, B = ring[good], T[good], A[good], B[good]
-        tri = _TRIS[k]  # (nt, k-2, 3)
-        # distinct triangles (i < j < l) of the ring and their two tets: (vi, vj, vl, b) and (vi, vl, vj, a)
-        uniq, inv = np.unique(tri.reshape(-1, 3), axis=0, return_inverse=True)
-        inv = inv.reshape(tri.shape[:2])
-        V = ring[:, uniq]  # (ne, u, 3)
-        up = np.concatenate([V, np.broadcast_to(B[:, None, None], V.shape[:2] + (1,))], axis=2)
-        lo = np.concatenate([V[:, :, [0, 2, 1]], np.broadcast_to(A[:, None, None], V.shape[:2] + (1,))], axis=2)
-        qu = quality_of(L.pts, up.reshape(-1, 4), L.target).reshape(V.shape[:2])
-        ql = quality_of(L.pts, lo.reshape(-1, 4), L.target).reshape(V.shape[:2])
-        qt = np.minimum(qu, ql)  # (ne, u)
-        qtri = qt[:, inv].min(axis=2)  # (ne, nt)
-        best = np.argmax(qtri, axis=1)
-        tsel = inv[best]  # (ne, k-2)
-        r2 = np.arange(len(ring))[:, None]
-        new = np.concatenate([up[r2, tsel], lo[r2, tsel]], axis=1)  # (ne, 2k-4, 4)
-        out.append((T, new))
-    return out
+        sel = np.flatnonzero(cnt == k)
+        for s in range(0, len(sel), EDGE_BATCH):
+            occ = order[s0[sel[s : s + EDGE_BATCH]][:, None] + np.arange(k)]  # (ne, k)
+            occ = occ[~pr[occ].any(axis=1)]
+            if len(occ):
+                got = _ring_triangulations(L, k, c[occ], d[occ], tet[occ], a[occ[:, 0]], b[occ[:, 0]])
+                if got is not None:
+                    yield got
+
+
+def _ring_triangulations(L: _Local, k: int, C: np.ndarray, D: np.ndarray, T: np.ndarray, A: np.ndarray, B: np.ndarray):
+    """The best triangulation of each edge's ring of k tets `T` (edge A-B, tet i spanning C[i] -> D[i]), or None."""
+    rows = np.arange(len(T))
+    ring = np.zeros((len(T), k), np.int64)
+    ring[:, 0], ring[:, 1] = C[:, 0], D[:, 0]
+    good = np.ones(len(T), bool)
+    for s in range(1, k):
+        hit = C == ring[:, s][:, None]
+        good &= hit.sum(axis=1) == 1
+        nxt = D[rows, np.argmax(hit, axis=1)]
+        if s < k - 1:
+            ring[:, s + 1] = nxt
+        else:
+            good &= nxt == ring[:, 0]
+    rs = np.sort(ring, axis=1)
+    good &= np.all(rs[:, 1:] != rs[:, :-1], axis=1)
+    if not np.any(good):
+        return None
+    ring, T, A, B = ring[good], T[good], A[good], B[good]
+    tri = _TRIS[k]  # (nt, k-2, 3)
+    # distinct triangles (i < j < l) of the ring and their two tets: (vi, vj, vl, b) and (vi, vl, vj, a)
+    uniq, inv = np.unique(tri.reshape(-1, 3), axis=0, return_inverse=True)
+    inv = inv.reshape(tri.shape[:2])
+    V = ring[:, uniq]  # (ne, u, 3)
+    up = np.concatenate([V, np.broadcast_to(B[:, None, None], V.shape[:2] + (1,))], axis=2)
+    lo = np.concatenate([V[:, :, [0, 2, 1]], np.broadcast_to(A[:, None, None], V.shape[:2] + (1,))], axis=2)
+    qu = quality_of(L.pts, up.reshape(-1, 4), L.target).reshape(V.shape[:2])
+    ql = quality_of(L.pts, lo.reshape(-1, 4), L.target).reshape(V.shape[:2])
+    qt = np.minimum(qu, ql)  # (ne, u)
+    qtri = qt[:, inv].min(axis=2)  # (ne, nt)
+    best = np.argmax(qtri, axis=1)
+    tsel = inv[best]  # (ne, k-2)
+    r2 = np.arange(len(ring))[:, None]
+    return T, np.concatenate([up[r2, tsel], lo[r2, tsel]], axis=1)  # (ne, 2k-4, 4)
 
 
 def flip_pass(L: _Local, bad: np.ndarray, rng: np.random.Generator):
@@ -224,17 +259,11 @@ def flip_pass(L: _Local, bad: np.ndarray, rng: np.random.Generator):
 
     Returns the indices of the removed tets, the new tets (r, 4), their regions and the number of flips.
     """
-    olds, news = [], []
-    o, nw = _flip23(L, bad)
-    olds.append(o)
-    news.append(nw)
-    for o, nw in _edge_removal(L, bad):
-        olds.append(o)
-        news.append(nw)
     q = L.q
     oid, ot, gain, nid, nt = [], [], [], [], []
     base = 0
-    for o, nw in zip(olds, news):
+    # candidates batch by batch, only the improving ones kept (in the order of the batches)
+    for o, nw in itertools.chain([_flip23(L, bad)], _edge_removal(L, bad)):
         if len(o) == 0:
             continue
         qold = q[o].min(axis=1)
@@ -424,6 +453,7 @@ def improve_topology_q(
     seed: int = 0,
     keep_points: bool = False,
     memo: _optstuck.InsertMemo | None = None,
+    inplace: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, int], np.ndarray]:
     """:func:`improve_topology` that takes the tets' quality `q` (if known) and returns that of its output last.
 
@@ -435,6 +465,9 @@ def improve_topology_q(
     targets that failed with the same neighbourhood before and tets forced by a
     boundary wedge (:func:`tetpipe._optstuck.forced`) are not insertion targets,
     and the targets that fail are remembered; ``stats["forced"]`` counts the latter tets.
+    With `inplace`, `points`, `tets`, `regions` and `q` are the caller's scratch
+    arrays: they are overwritten and the returned arrays may share their memory
+    (:func:`tetpipe._optbuf.splice`; the values are the same either way).
     """
     rng = np.random.default_rng(seed)
     if q is None:
@@ -447,8 +480,8 @@ def improve_topology_q(
     vbad[tets[bad].reshape(-1)] = True
     insub = vbad[tets].any(axis=1)
     sub = np.flatnonzero(insub)
-    gids, lt = np.unique(tets[sub], return_inverse=True)
-    lt = lt.reshape(-1, 4)
+    del vbad
+    gids, lt = _optbuf.compact_ids(tets[sub], len(points))
     loc = np.full(len(points), -1, np.int64)
     loc[gids] = np.arange(len(gids))
     lf = loc[faces]
@@ -470,15 +503,17 @@ def improve_topology_q(
         vb = np.zeros(len(lpts), bool)
         vb[lt[lq < 1.0].reshape(-1)] = True
         act = np.flatnonzero(vb[lt].any(axis=1))
+        if len(act) == len(lt):  # all of them (the first pass): no copies; `apply` comes after the last use
+            return _Local(lpts, lt, lreg, prot_keys, target, n_cap, lq), act
         return _Local(lpts, lt[act], lreg[act], prot_keys, target, n_cap, lq[act]), act
 
     def apply(rem: np.ndarray, add: np.ndarray, reg_of: np.ndarray) -> None:
         nonlocal lt, lreg, lq
         keep = np.ones(len(lt), bool)
         keep[rem] = False
-        lt = np.concatenate([lt[keep], add])
-        lreg = np.concatenate([lreg[keep], reg_of])
-        lq = np.concatenate([lq[keep], quality_of(lpts, add, target)])
+        lt = _optbuf.splice(lt, keep, add, True)
+        lreg = _optbuf.splice(lreg, keep, reg_of, True)
+        lq = _optbuf.splice(lq, keep, quality_of(lpts, add, target), True)
         if memo is not None:
             memo.touch(glob_of(add))
 
@@ -532,28 +567,24 @@ def improve_topology_q(
         return points, tets, regions, faces, stats, q
     # splice back: the submesh's tets replace those taken out, the inserted points go at the end
     gids = np.r_[gids, len(points) + np.arange(len(lpts) - n_old)]
-    pts = np.concatenate([points, lpts[n_old:]])
+    if inplace:
+        pts = points if len(lpts) == n_old else _optbuf.append(points, lpts[n_old:], True)
+    else:
+        pts = np.concatenate([points, lpts[n_old:]])
     keep = ~insub
-    tets_out = _splice(tets, keep, gids[lt])
-    reg_out = _splice(regions, keep, lreg.astype(regions.dtype))
-    q_out = _splice(q, keep, lq)
+    del insub
+    tets_out = _optbuf.splice(tets, keep, gids[lt], inplace)
+    reg_out = _optbuf.splice(regions, keep, lreg.astype(regions.dtype), inplace)
+    q_out = _optbuf.splice(q, keep, lq, inplace)
     used = np.zeros(len(pts), bool)
     used[tets_out.reshape(-1)] = True
     faces_out = faces
     if not keep_points and not np.all(used):
         ren = np.cumsum(used) - 1
-        pts, tets_out, faces_out = pts[used], ren[tets_out], ren[faces]
+        pts, faces_out = pts[used], ren[faces]
+        tets_out = _optbuf.remap(ren, tets_out, True)  # tets_out is this function's own here
     stats["removed_points"] = 0 if keep_points else int((~used).sum())
-    return pts, tets_out, reg_out.astype(regions.dtype), faces_out, stats, q_out
-
-
-def _splice(a: np.ndarray, keep: np.ndarray, add: np.ndarray) -> np.ndarray:
-    """``concatenate([a[keep], add])`` without the temporary ``a[keep]`` (the big arrays are the whole mesh's)."""
-    k = int(np.count_nonzero(keep))
-    out = np.empty((k + len(add),) + a.shape[1:], a.dtype)
-    np.compress(keep, a, axis=0, out=out[:k])
-    out[k:] = add
-    return out
+    return pts, tets_out, reg_out.astype(regions.dtype, copy=False), faces_out, stats, q_out
 
 
 def search_smooth(

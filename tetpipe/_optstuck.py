@@ -25,7 +25,7 @@ import numpy as np
 
 from .mesh import TET_FACES
 
-__all__ = ["InsertMemo", "forced", "edge_dihedrals"]
+__all__ = ["InsertMemo", "forced", "edge_dihedrals", "unforced_bad", "left_report"]
 
 # local edges (i, j) of a tet and the two faces (opposite k, l) meeting at it
 _E = np.array([[0, 1, 2, 3], [0, 2, 1, 3], [0, 3, 1, 2], [1, 2, 0, 3], [1, 3, 0, 2], [2, 3, 0, 1]])
@@ -189,3 +189,47 @@ def _on_flat_face(points: np.ndarray, ct: np.ndarray, faces: np.ndarray) -> np.n
     tf = np.sort(ct[:, TET_FACES], axis=2).astype(np.int64)
     tk = (tf[..., 0] * n + tf[..., 1]) * n + tf[..., 2]
     return np.isin(tk, fk).any(axis=1)
+
+
+def _fixed_points(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    fixed = np.zeros(len(points), bool)
+    fixed[faces.reshape(-1)] = True
+    return fixed
+
+
+def unforced_bad(
+    points: np.ndarray, tets: np.ndarray, regions: np.ndarray, faces: np.ndarray, q: np.ndarray, lo: float
+) -> np.ndarray:
+    """(m,) bool: tets below target (``q < 1``) that no boundary wedge forces there (:func:`forced`)."""
+    bad = np.flatnonzero(q < 1.0)
+    fz, _ = forced(points, tets, regions, _fixed_points(points, faces), bad, lo, faces)
+    out = np.zeros(len(q), bool)
+    out[bad[~fz]] = True
+    return out
+
+
+def left_report(
+    points: np.ndarray, tets: np.ndarray, regions: np.ndarray, faces: np.ndarray, q: np.ndarray, lo: float
+) -> dict:
+    """What :func:`tetpipe.optimization.improve` reports of the tets left below target (``q < 1``).
+
+    How many, how many with all corners on the boundary, their worst angles, how
+    many :func:`forced` and theirs, the narrowest forcing wedge.
+    """
+    bad = np.flatnonzero(q < 1.0)
+    fixed = _fixed_points(points, faces)
+    fz, wedge = forced(points, tets, regions, fixed, bad, lo, faces)
+    ang = edge_dihedrals(points[tets[bad]])
+    corners = fixed[tets[bad]].all(axis=1)
+
+    def worst(sel: np.ndarray) -> list[float]:
+        return [float(ang[sel].min()), float(ang[sel].max())] if np.any(sel) else []
+
+    return {
+        "left": len(bad),
+        "left_all_corners_on_boundary": int(corners.sum()),
+        "left_worst": worst(np.ones(len(bad), bool)),
+        "forced": int(fz.sum()),
+        "forced_worst": worst(fz),
+        "forced_narrowest_wedge": float(wedge[fz].min()) if np.any(fz) else None,
+    }

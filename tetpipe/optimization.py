@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _flips, _optstuck
+from . import _flips, _optbuf, _optstuck
 from .errors import BackendError, BackendUnavailable, OptionError
 from .mesh import Handover, TetMesh
 
@@ -240,7 +240,7 @@ def _check_same(before: TetMesh, after: TetMesh, vol0: dict[int, float]) -> dict
     return ch
 
 
-def _region_volumes(mesh: TetMesh, chunk: int = 1 << 18) -> dict[int, float]:
+def _region_volumes(mesh: TetMesh, chunk: int = 1 << 16) -> dict[int, float]:
     """:meth:`TetMesh.region_volumes` in chunks of tets: the same sums without a dozen (m,) temporaries at once."""
     from .mesh import signed_volumes
 
@@ -511,7 +511,7 @@ def improve(
         "widen_rejected": 0,
         "skipped": 0,
     }
-    arrs = _Arrays(mesh.points, mesh.tets, mesh.tet_regions, mesh.faces)
+    arrs = _Arrays(mesh.points, mesh.tets, mesh.tet_regions, mesh.faces, own=False, own_points=False)
     q = _flips.quality_of(arrs.points, arrs.tets, target)
     total["outside_before"] = int(np.count_nonzero(q < 1.0))
     arrs, q = _rounds(arrs, q, target, rounds, sweeps, insert, search, seed, total)
@@ -526,7 +526,7 @@ def improve(
     for rings in (WIDEN_RINGS, 2 * WIDEN_RINGS):
         rejected = 0
         for k in range(1, WIDEN + 1):
-            free = _unforced_bad(arrs, q, lo)
+            free = _optstuck.unforced_bad(arrs.points, arrs.tets, arrs.regions, arrs.faces, q, lo)
             if not np.any(free):
                 break
             st = dict.fromkeys(total, 0)
@@ -546,7 +546,7 @@ def improve(
             total["widened"] += 1
     arrs = arrs.drop_unused()
     total["removed_points"] = mesh.n_points + total["inserted"] - len(arrs.points)
-    total.update(_left(arrs, q, lo))
+    total.update(_optstuck.left_report(arrs.points, arrs.tets, arrs.regions, arrs.faces, q, lo))
     # the arrays are this function's own (or the input's, read-only): no defensive copies
     out = mesh.replace(
         points=Handover(arrs.points),
@@ -572,10 +572,23 @@ WIDEN_RINGS = 3
 
 
 class _Arrays:
-    """The arrays :func:`improve` changes (points, tets, regions, faces), without a TetMesh's copies per step."""
+    """The arrays :func:`improve` changes (points, tets, regions, faces), without a TetMesh's copies per step.
 
-    def __init__(self, points: np.ndarray, tets: np.ndarray, regions: np.ndarray, faces: np.ndarray) -> None:
+    `own` (tets, regions), `own_points`: :func:`improve`'s own scratch arrays (not
+    the input mesh's), so the steps update them in place (:mod:`tetpipe._optbuf`).
+    """
+
+    def __init__(
+        self,
+        points: np.ndarray,
+        tets: np.ndarray,
+        regions: np.ndarray,
+        faces: np.ndarray,
+        own: bool = True,
+        own_points: bool | None = None,
+    ) -> None:
         self.points, self.tets, self.regions, self.faces = points, tets, regions, faces
+        self.own, self.own_points = own, own if own_points is None else own_points
 
     def drop_unused(self) -> _Arrays:
         """Without the points no tet uses (interior points swallowed by an insertion cavity)."""
@@ -584,7 +597,8 @@ class _Arrays:
         if used.all():
             return self
         ren = np.cumsum(used) - 1
-        return _Arrays(self.points[used], ren[self.tets], self.regions, ren[self.faces])
+        tets = _optbuf.remap(ren, self.tets, self.own)
+        return _Arrays(self.points[used], tets, self.regions, ren[self.faces], self.own, True)
 
 
 def _rounds(
@@ -620,8 +634,10 @@ def _rounds(
             seed=seed + r,
             keep_points=True,
             memo=memo,
+            inplace=arrs.own and arrs.own_points,
         )
-        arrs = _Arrays(pts, tets, reg, faces)
+        # new arrays (ours to update in place from now on), or the same ones when nothing changed
+        arrs = _Arrays(pts, tets, reg, faces, arrs.own or tets is not arrs.tets, arrs.own_points or pts is not arrs.points)
         t1 = time.perf_counter()
         arrs, q, mv, moved = _smooth_near_bad(arrs, q, target, sweeps, seed + r + 1, search)
         memo.touch(moved)
@@ -655,41 +671,6 @@ def _near(tets: np.ndarray, n: int, seed_tets: np.ndarray, rings: int) -> np.nda
     return sel
 
 
-def _fixed_points(arrs: _Arrays) -> np.ndarray:
-    fixed = np.zeros(len(arrs.points), bool)
-    fixed[arrs.faces.reshape(-1)] = True
-    return fixed
-
-
-def _unforced_bad(arrs: _Arrays, q: np.ndarray, lo: float) -> np.ndarray:
-    """(m,) bool: tets below target (``q < 1``) that no boundary wedge forces there."""
-    bad = np.flatnonzero(q < 1.0)
-    fz, _ = _optstuck.forced(arrs.points, arrs.tets, arrs.regions, _fixed_points(arrs), bad, lo, arrs.faces)
-    out = np.zeros(len(q), bool)
-    out[bad[~fz]] = True
-    return out
-
-
-def _left(arrs: _Arrays, q: np.ndarray, lo: float) -> dict[str, Any]:
-    """What :func:`improve` reports of the tets left below target: how many, how many forced, their worst angles."""
-    bad = np.flatnonzero(q < 1.0)
-    fz, wedge = _optstuck.forced(arrs.points, arrs.tets, arrs.regions, _fixed_points(arrs), bad, lo, arrs.faces)
-    ang = _optstuck.edge_dihedrals(arrs.points[arrs.tets[bad]])
-    corners = _fixed_points(arrs)[arrs.tets[bad]].all(axis=1)
-
-    def worst(sel: np.ndarray) -> list[float]:
-        return [float(ang[sel].min()), float(ang[sel].max())] if np.any(sel) else []
-
-    return {
-        "left": len(bad),
-        "left_all_corners_on_boundary": int(corners.sum()),
-        "left_worst": worst(np.ones(len(bad), bool)),
-        "forced": int(fz.sum()),
-        "forced_worst": worst(fz),
-        "forced_narrowest_wedge": float(wedge[fz].min()) if np.any(fz) else None,
-    }
-
-
 def _widened(
     arrs: _Arrays,
     q: np.ndarray,
@@ -716,12 +697,12 @@ def _widened(
     bad = q < 1.0
     part = _near(arrs.tets, len(arrs.points), free, rings)
     sub = np.flatnonzero(part)
-    gids, lt = np.unique(arrs.tets[sub], return_inverse=True)
+    gids, lt = _optbuf.compact_ids(arrs.tets[sub], len(arrs.points))
     loc = np.full(len(arrs.points), -1, np.int64)
     loc[gids] = np.arange(len(gids))
     lf = loc[arrs.faces]
     lf = lf[(lf >= 0).all(axis=1)]
-    sa = _Arrays(arrs.points[gids], lt.reshape(-1, 4), arrs.regions[sub], lf)
+    sa = _Arrays(arrs.points[gids], lt, arrs.regions[sub], lf)
     sq = _flips.quality_of(sa.points, sa.tets, raised)
     sa, _ = _rounds(sa, sq, raised, rounds, sweeps, insert, search, seed, total)
     qn = _flips.quality_of(sa.points, sa.tets, target)
@@ -729,13 +710,16 @@ def _widened(
         return None
     # splice back: the part's first len(gids) points are the old ones (moved or not), the rest are new
     n0, ng = len(arrs.points), len(gids)
-    pts = np.concatenate([arrs.points, sa.points[ng:]])
+    if arrs.own_points:
+        pts = _optbuf.append(arrs.points, sa.points[ng:], True)
+    else:
+        pts = np.concatenate([arrs.points, sa.points[ng:]])
     pts[gids] = sa.points[:ng]
     glob = np.r_[gids, n0 + np.arange(len(sa.points) - ng)]
     keep = ~part
-    tets = _flips._splice(arrs.tets, keep, glob[sa.tets])
-    regions = _flips._splice(arrs.regions, keep, sa.regions.astype(arrs.regions.dtype))
-    return _Arrays(pts, tets, regions, arrs.faces), _flips._splice(q, keep, qn)
+    tets = _optbuf.splice(arrs.tets, keep, glob[sa.tets], arrs.own)
+    regions = _optbuf.splice(arrs.regions, keep, sa.regions.astype(arrs.regions.dtype), arrs.own)
+    return _Arrays(pts, tets, regions, arrs.faces), _optbuf.splice(q, keep, qn, True)
 
 
 def _smooth_near_bad(
@@ -753,12 +737,12 @@ def _smooth_near_bad(
         return arrs, q, 0, np.zeros(0, np.int64)
     tets = arrs.tets
     sub = np.flatnonzero(_near(tets, len(arrs.points), bad, 1))
-    gids, lt = np.unique(tets[sub], return_inverse=True)
+    gids, lt = _optbuf.compact_ids(tets[sub], len(arrs.points))
     loc = np.full(len(arrs.points), -1, np.int64)
     loc[gids] = np.arange(len(gids))
     lf = loc[arrs.faces]
     lf = lf[(lf >= 0).all(axis=1)]
-    part = TetMesh(points=arrs.points[gids], tets=lt.reshape(-1, 4), tet_regions=arrs.regions[sub], faces=lf)
+    part = TetMesh(points=arrs.points[gids], tets=Handover(lt), tet_regions=arrs.regions[sub], faces=lf)
     part = smooth(part, sweeps=sweeps, target=target, seed=seed)
     moves = 0
     pts = part.points
@@ -772,11 +756,11 @@ def _smooth_near_bad(
     h = np.zeros(len(gids))
     np.maximum.at(h, part.tets.reshape(-1), np.repeat(el, 4))
     moved = gids[d > MOVED * h]
-    out = arrs.points.copy()
+    out = arrs.points if arrs.own_points else arrs.points.copy()
     out[gids] = pts
-    q = q.copy()
+    # q is improve's own (computed there, spliced in place): updated in place
     q[sub] = _flips.quality_of(out, tets[sub], target)
-    return _Arrays(out, tets, arrs.regions, arrs.faces), q, moves, moved
+    return _Arrays(out, tets, arrs.regions, arrs.faces, arrs.own, True), q, moves, moved
 
 
 def _fixed(mesh: TetMesh) -> np.ndarray:

@@ -1,0 +1,114 @@
+"""Array updates in place for :func:`tetpipe.optimization.improve`: its peak memory is a few whole-mesh arrays.
+
+A round of ``improve`` replaces a few thousand of a mesh's millions of tets.
+Written as ``concatenate([a[keep], new])`` every round holds the old and the new
+whole-mesh arrays at once (tets, regions, qualities); :func:`splice` writes the
+kept rows forward in the array itself and the new rows after them, in the same
+order, so the result is the very same array -- only the memory differs.  The
+arrays are allocated with a little room (:data:`ROOM`) so that a round adding
+tets does not need a new one.  Gathers and remaps run in chunks of
+:data:`CHUNK` rows, so their temporaries stay small too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["CHUNK", "ROOM", "splice", "remap", "compact_ids", "room"]
+
+#: rows per chunk of the gathers in place (their temporaries are this many rows)
+CHUNK = 1 << 16
+#: extra rows allocated when an array must grow: this fraction of its length, at least 4096
+ROOM = 1 / 64
+
+
+def room(a: np.ndarray) -> int:
+    """Rows of the buffer `a` starts (``a`` a prefix view of it), or ``len(a)``."""
+    b = a.base
+    if (
+        isinstance(b, np.ndarray)
+        and b.base is None
+        and b.dtype == a.dtype
+        and b.ndim == a.ndim
+        and b.shape[1:] == a.shape[1:]
+        and b.flags.c_contiguous
+        and a.flags.c_contiguous
+        and b.ctypes.data == a.ctypes.data
+    ):
+        return len(b)
+    return len(a)
+
+
+def _grown(a: np.ndarray, n: int) -> np.ndarray:
+    """The buffer under `a` as a view of `n` rows, if it has them (else None)."""
+    if n <= len(a):
+        return a[:n]
+    if room(a) >= n:
+        return a.base[:n]
+    return None
+
+
+def _compact(a: np.ndarray, keep: np.ndarray) -> int:
+    """Move the rows ``a[keep]`` to the front of `a`, in order; returns their number.
+
+    Row ``i`` of the result comes from row ``idx[i] >= i``: each chunk gathers its
+    rows (a copy) before writing them, and later chunks read rows at or after
+    their own start, so nothing is read after being overwritten.
+    """
+    idx = np.flatnonzero(keep)
+    for s in range(0, len(idx), CHUNK):
+        part = idx[s : s + CHUNK]
+        if part[0] != s or part[-1] != s + len(part) - 1:  # rows already in place need no copy
+            a[s : s + len(part)] = a[part]
+    return len(idx)
+
+
+def splice(a: np.ndarray, keep: np.ndarray, add: np.ndarray, inplace: bool) -> np.ndarray:
+    """``concatenate([a[keep], add])``; with `inplace`, written into `a`'s own memory where it fits.
+
+    `a` must then be the caller's own scratch array (it is overwritten).  Without
+    `inplace`, or when `a`'s buffer has no room, a new array with :data:`ROOM` is
+    allocated.
+    """
+    k = int(np.count_nonzero(keep))
+    n = k + len(add)
+    if inplace and a.flags.writeable:
+        out = _grown(a, n) if n <= room(a) else None
+        if out is not None:
+            _compact(out if len(out) >= len(a) else a, keep)
+            out[k:] = add
+            return out
+    buf = np.empty((n + max(4096, int(n * ROOM)),) + a.shape[1:], a.dtype)
+    out = buf[:n]
+    np.compress(keep, a, axis=0, out=out[:k])
+    out[k:] = add
+    return out
+
+
+def append(a: np.ndarray, add: np.ndarray, inplace: bool) -> np.ndarray:
+    """``concatenate([a, add])``, in `a`'s buffer when `inplace` and it has room."""
+    return splice(a, np.ones(len(a), bool), add, inplace)
+
+
+def remap(ren: np.ndarray, a: np.ndarray, inplace: bool) -> np.ndarray:
+    """``ren[a]``; with `inplace` (and `a` of `ren`'s dtype), written into `a` chunk by chunk."""
+    if not (inplace and a.flags.writeable and a.dtype == ren.dtype):
+        return ren[a]
+    for s in range(0, len(a), CHUNK):
+        a[s : s + CHUNK] = ren[a[s : s + CHUNK]]
+    return a
+
+
+def compact_ids(ids: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(ids, return_inverse=True)`` for vertex ids below `n`, by a lookup table instead of a sort.
+
+    Returns the sorted distinct ids and `ids` renumbered to their positions
+    (same shape as `ids`), the very arrays ``np.unique`` gives.
+    """
+    mark = np.zeros(n, bool)
+    mark[ids.reshape(-1)] = True
+    uniq = np.flatnonzero(mark)
+    del mark
+    loc = np.empty(n, np.int64)
+    loc[uniq] = np.arange(len(uniq))
+    return uniq, loc[ids]
