@@ -339,7 +339,13 @@ def _star_quality(fp: np.ndarray, xs: np.ndarray, target: tuple[float, float]) -
 
 
 def _best_point(fp: np.ndarray, seed: np.ndarray, mid: np.ndarray, target, rng) -> tuple[float, np.ndarray]:
-    """The best apex for the cavity faces `fp`: blends of seed, centroid and mean ideal apex, then a pattern search."""
+    """The best apex for the cavity faces `fp`: blends of seed, centroid and mean ideal apex, then a pattern search.
+
+    Compiled in one call when numba is there (:func:`tetpipe._optkernels.best_point`: the same
+    random directions, drawn here, and the same arithmetic).
+    """
+    if _optkernels.ENABLED and len(fp) <= _optkernels.BEST_POINT_MAX_FACES:
+        return _optkernels.best_point(fp, seed, mid, rng.normal(size=(4, 16, 3)), target)
     cen = fp.mean(axis=1)
     nrm = np.cross(fp[:, 1] - fp[:, 0], fp[:, 2] - fp[:, 0])
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
@@ -375,8 +381,17 @@ def insert_pass(
     """
     tt, pts, q = L.tets, L.pts, L.q
     rng = np.random.default_rng(seed)
-    cc, r2 = _circumcentres(pts[tt])
+    cc, r2 = np.empty((len(tt), 3)), np.empty(len(tt))
+    for s in range(0, len(tt), _optbuf.CHUNK):  # in chunks: the (m, 4, 3) corners of a big tet set are many
+        cc[s : s + _optbuf.CHUNK], r2[s : s + _optbuf.CHUNK] = _circumcentres(pts[tt[s : s + _optbuf.CHUNK]])
     used = np.zeros(len(tt), bool)
+    if _optkernels.ENABLED:
+        cavity = _optkernels.Cavities(L.prot, L.nbr, cc, r2, used)
+    else:
+
+        def cavity(t: int, x: np.ndarray, cap: int) -> np.ndarray | None:
+            return _cavity(L, t, x, cc, r2, used, cap)
+
     rem, new, newp = [], [], []
     for t in targets.tolist():
         if used[t] or len(newp) >= max_new:
@@ -388,7 +403,7 @@ def insert_pass(
             seeds += list(0.5 * (corners[_EDGES[:, 0]] + corners[_EDGES[:, 1]]))
         # Bowyer-Watson cavities of the seeds, then the tet with its face neighbours (one and two layers): a flat
         # tet's circumsphere is meaningless, its neighbours are the cavity an off-plane point can see
-        cavs = [_cavity(L, t, x0, cc, r2, used, max_cavity) for x0 in seeds]
+        cavs = [cavity(t, x0, max_cavity) for x0 in seeds]
         ring = np.array([t])
         for _ in range(2):
             ring = np.unique(np.r_[ring, L.nbr[ring][~L.prot[ring]]])

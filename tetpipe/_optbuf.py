@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CHUNK", "ROOM", "splice", "remap", "compact_ids", "room"]
+__all__ = ["CHUNK", "ROOM", "splice", "append", "remap", "compact_ids", "room"]
 
 #: rows per chunk of the gathers in place (their temporaries are this many rows)
 CHUNK = 1 << 16
@@ -48,19 +48,25 @@ def _grown(a: np.ndarray, n: int) -> np.ndarray:
     return None
 
 
-def _compact(a: np.ndarray, keep: np.ndarray) -> int:
-    """Move the rows ``a[keep]`` to the front of `a`, in order; returns their number.
+def _gather(a: np.ndarray, keep: np.ndarray, out: np.ndarray) -> int:
+    """Write the rows ``a[keep]`` to the front of `out`, in order, chunk by chunk; returns their number.
 
-    Row ``i`` of the result comes from row ``idx[i] >= i``: each chunk gathers its
-    rows (a copy) before writing them, and later chunks read rows at or after
-    their own start, so nothing is read after being overwritten.
+    `out` may be `a` itself (compaction in place): the rows a chunk of `a` keeps are
+    gathered (a copy) before being written at or before the chunk's start, and
+    the writes end before the next chunk, so nothing is read after being
+    overwritten.  (``np.compress(..., out=)`` buffers the whole output and takes an
+    index array of every kept row: twice the memory.)
     """
-    idx = np.flatnonzero(keep)
-    for s in range(0, len(idx), CHUNK):
-        part = idx[s : s + CHUNK]
-        if part[0] != s or part[-1] != s + len(part) - 1:  # rows already in place need no copy
-            a[s : s + len(part)] = a[part]
-    return len(idx)
+    pos = 0
+    for s in range(0, len(a), CHUNK):
+        kk = keep[s : s + CHUNK]
+        c = int(np.count_nonzero(kk))
+        if out is a and pos == s and c == len(kk):  # rows already in place
+            pos += c
+            continue
+        out[pos : pos + c] = a[s : s + CHUNK][kk]
+        pos += c
+    return pos
 
 
 def splice(a: np.ndarray, keep: np.ndarray, add: np.ndarray, inplace: bool) -> np.ndarray:
@@ -72,15 +78,14 @@ def splice(a: np.ndarray, keep: np.ndarray, add: np.ndarray, inplace: bool) -> n
     """
     k = int(np.count_nonzero(keep))
     n = k + len(add)
-    if inplace and a.flags.writeable:
-        out = _grown(a, n) if n <= room(a) else None
-        if out is not None:
-            _compact(out if len(out) >= len(a) else a, keep)
-            out[k:] = add
-            return out
+    if inplace and a.flags.writeable and n <= room(a):
+        _gather(a, keep, a)
+        out = _grown(a, n)
+        out[k:] = add
+        return out
     buf = np.empty((n + max(4096, int(n * ROOM)),) + a.shape[1:], a.dtype)
     out = buf[:n]
-    np.compress(keep, a, axis=0, out=out[:k])
+    _gather(a, keep, out)
     out[k:] = add
     return out
 

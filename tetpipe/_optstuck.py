@@ -178,10 +178,14 @@ def _wedges(
 
 def _on_flat_face(points: np.ndarray, ct: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(c,) bool: tets `ct` with a face that is a collinear triangle of `faces`."""
-    p = points[faces]
-    area = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
-    el = np.linalg.norm(p - p[:, [1, 2, 0]], axis=2).max(axis=1)
-    flat = np.sort(faces[area <= 1e-12 * el * el], axis=1).astype(np.int64)
+    flat = []
+    for s in range(0, len(faces), 1 << 16):  # in chunks: the faces of a big mesh's boundary are many
+        f = faces[s : s + (1 << 16)]
+        p = points[f]
+        area = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+        el = np.linalg.norm(p - p[:, [1, 2, 0]], axis=2).max(axis=1)
+        flat.append(f[area <= 1e-12 * el * el])
+    flat = np.sort(np.concatenate(flat), axis=1).astype(np.int64)
     if len(flat) == 0:
         return np.zeros(len(ct), bool)
     n = np.int64(len(points))

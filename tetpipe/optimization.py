@@ -88,8 +88,15 @@ def boundary_key(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray]:
     markers : (k,) int32
     """
     p = mesh.points[mesh.faces]  # (k, 3, 3)
-    o = np.lexsort((p[:, :, 2], p[:, :, 1], p[:, :, 0]), axis=1)
-    p = np.take_along_axis(p, o[:, :, None], axis=1).reshape(-1, 9)
+    # each triangle's points in lexicographic order: three compare-exchanges in place (a sorting network;
+    # the rows come out as a lexsort of the three points gives them, without its index and gathered copies)
+    for i, j in ((0, 1), (1, 2), (0, 1)):
+        a, b = p[:, i], p[:, j]
+        gt = (a[:, 0] > b[:, 0]) | (a[:, 0] == b[:, 0]) & (
+            (a[:, 1] > b[:, 1]) | (a[:, 1] == b[:, 1]) & (a[:, 2] > b[:, 2])
+        )
+        a[gt], b[gt] = b[gt], a[gt].copy()
+    p = p.reshape(-1, 9)
     r = np.lexsort(p.T[::-1])
     return p[r], mesh.face_markers[r]
 
@@ -183,7 +190,9 @@ def optimize(
     info = dict(mesh.info)
     info["optimize"] = steps
     info["boundary"] = changes
-    return out.replace(info=info)
+    # the arrays are immutable (read-only): the new mesh shares them instead of copying them
+    keep = {f: Handover(getattr(out, f)) for f in ("points", "tets", "tet_regions", "faces", "face_markers")}
+    return out.replace(info=info, **keep)
 
 
 def boundary_changes(before: TetMesh, after: TetMesh) -> dict[str, Any]:
@@ -244,12 +253,12 @@ def _region_volumes(mesh: TetMesh, chunk: int = 1 << 16) -> dict[int, float]:
     """:meth:`TetMesh.region_volumes` in chunks of tets: the same sums without a dozen (m,) temporaries at once."""
     from .mesh import signed_volumes
 
-    regs, inv = np.unique(mesh.tet_regions, return_inverse=True)
-    inv = inv.reshape(-1)
+    regs = np.unique(mesh.tet_regions)
     sums = np.zeros(len(regs))
     for s in range(0, mesh.n_tets, chunk):
         v = signed_volumes(mesh.points, mesh.tets[s : s + chunk])
-        sums += np.bincount(inv[s : s + chunk], weights=v, minlength=len(regs))
+        inv = np.searchsorted(regs, mesh.tet_regions[s : s + chunk])
+        sums += np.bincount(inv, weights=v, minlength=len(regs))
     return {int(r): float(x) for r, x in zip(regs, sums)}
 
 
