@@ -101,7 +101,7 @@ _TRIS = {k: _triangulations(k) for k in range(3, 8)}
 
 def _pack3(rows: np.ndarray, n: int) -> np.ndarray:
     """int64 key of sorted vertex triples (n < 2,097,152 keeps it in int63)."""
-    r = np.sort(rows, axis=-1).astype(np.int64)
+    r = np.sort(rows, axis=-1).astype(np.int64, copy=False)
     return (r[..., 0] * n + r[..., 1]) * n + r[..., 2]
 
 
@@ -139,7 +139,9 @@ class _Local:
         self.pts, self.tets, self.reg, self.target = pts, tets, reg, target
         m = len(tets)
         self.n = n  # the packing base of vertex keys (> every vertex id)
-        key = _pack3(tets[:, TET_FACES], n).reshape(-1)  # (4m,)
+        key = np.empty(4 * m, np.int64)  # face keys, in chunks of tets (their (c, 4, 3) sorted rows are big)
+        for s in range(0, m, _optbuf.CHUNK):
+            key[4 * s : 4 * (s + _optbuf.CHUNK)] = _pack3(tets[s : s + _optbuf.CHUNK, TET_FACES], n).reshape(-1)
         order = np.argsort(key, kind="stable")
         ks = key[order]
         same = np.flatnonzero(ks[1:] == ks[:-1])
@@ -196,17 +198,22 @@ def _edge_removal(L: _Local, bad: np.ndarray):
     del flat
     a, b = tt[tet, _EDGES[e, 0]], tt[tet, _EDGES[e, 1]]
     lp, lq = _EDGES[e, 2], _EDGES[e, 3]
+    del e
     sw = a > b
     a, b = np.where(sw, b, a), np.where(sw, a, b)
     lp, lq = np.where(sw, lq, lp), np.where(sw, lp, lq)  # swapping a, b flips the orientation: swap p, q
+    del sw
     c, d = tt[tet, lp], tt[tet, lq]
     # protected faces around the edge: (a, b, q) is opposite p, (a, b, p) opposite q
     pr = L.prot[tet, lp] | L.prot[tet, lq]
+    del lp, lq
     key = a.astype(np.int64) * n + b
     order = np.argsort(key, kind="stable")
     ks = key[order]
+    del key
     s0 = np.searchsorted(ks, cand)
     cnt = np.searchsorted(ks, cand, side="right") - s0
+    del ks
     for k in range(3, 8):
         sel = np.flatnonzero(cnt == k)
         for s in range(0, len(sel), EDGE_BATCH):
