@@ -1,7 +1,7 @@
 """Issue 22: peak memory and time of ``tp.optimize`` on cached meshes, another tree's code against this one's.
 
 Run: ``git archive main tetpipe | tar -x -C /tmp/old``, then
-``python benchmarks/optimize_memory.py MESH.npz [MESH.npz ...] [--reps 2] [--old /tmp/old]``; a mesh is
+``python benchmarks/optimize_memory.py MESH.npz [MESH.npz ...] [--reps 2] [--old /tmp/old] [--new DIR]``; a mesh is
 an ``.npz`` of a TetMesh's five arrays (points, tets, tet_regions, faces, face_markers).
 
 Every run is a fresh process (``PYTHONPATH`` to either tree), the trees alternating per rep.  In the
@@ -65,8 +65,9 @@ def main() -> None:
     ap.add_argument("meshes", nargs="+")
     ap.add_argument("--reps", type=int, default=2)
     ap.add_argument("--old", default="/tmp/old", help="directory holding the other tree's tetpipe package")
+    ap.add_argument("--new", default=None, help="directory holding this tree's package (default: this checkout)")
     args = ap.parse_args()
-    here = str(Path(__file__).resolve().parents[1])
+    here = args.new or str(Path(__file__).resolve().parents[1])
     trees = (("old", args.old), ("new", here))
     rows: dict[tuple[str, str], list[list]] = {}
     for rep in range(args.reps):
