@@ -5,7 +5,7 @@ Run: ``git archive main tetpipe | tar -x -C /tmp/old``, then
 an ``.npz`` of a TetMesh's five arrays (points, tets, tet_regions, faces, face_markers).
 
 Every run is a fresh process (``PYTHONPATH`` to either tree), the trees alternating per rep.  In the
-child the numba kernels are loaded first (not measured), then the peak resident set is reset
+child the numba kernels (serial and threaded) are loaded first (not measured), then the peak resident set is reset
 (``/proc/self/clear_refs``) and ``optimize(mesh)`` runs; the peak is the growth of ``VmHWM`` above the
 resident set before the call (which holds the input mesh), as in ``benchmarks/optimize_speed.py``.
 Printed per run: seconds, the peak, the input's and the output's array bytes, the ratio
@@ -45,6 +45,8 @@ T = (15.0, 150.0)
 _flips.quality_of(np.eye(4, 3), np.arange(4)[None], T)
 _flips._star_quality(np.eye(3)[None], np.ones((1, 3)), T)
 _flips.tet_quality(np.eye(4, 3)[None], T)
+_flips.quality_of(m.points, m.tets[:100000], T)  # the threaded kernels too (numba loads them on first use)
+_flips.tet_quality(m.points[m.tets[:100000]], T)
 try:  # this tree's other kernels (insertion), when it has them
     from tetpipe import _optkernels as K
     if K.ENABLED:

@@ -553,3 +553,120 @@ def test_a_failed_target_is_tried_again_only_when_its_neighbourhood_changed():
     assert memo.unchanged(tg, m.tets, m.tets, m.n_points).tolist() == [False, True]
     memo.fail(m.tets[tg[:1]])  # failed again, after the change: skipped again
     assert memo.unchanged(tg, m.tets, m.tets, m.n_points).all()
+
+
+# ----------------------------------------------------------------------------- issue 22: memory, compiled insertion
+def test_splice_in_place_is_concatenate(monkeypatch):
+    """_optbuf.splice gives concatenate([a[keep], add]) in place (chunk by chunk) or in a new array, never else."""
+    from tetpipe import _optbuf
+
+    monkeypatch.setattr(_optbuf, "CHUNK", 7)  # many chunks, rows moving across chunk borders
+    rng = np.random.default_rng(4)
+    for trial in range(40):
+        n = int(rng.integers(1, 120))
+        a = rng.integers(0, 1000, size=(n, 4))
+        keep = rng.random(n) < [0.0, 0.5, 0.95, 1.0][trial % 4]
+        add = rng.integers(0, 1000, size=(int(rng.integers(0, 30)), 4))
+        want = np.concatenate([a[keep], add])
+        fresh = _optbuf.splice(a.copy(), keep, add, False)
+        np.testing.assert_array_equal(fresh, want)
+        own = a.copy()
+        got = _optbuf.splice(own, keep, add, True)
+        np.testing.assert_array_equal(got, want)
+        assert len(want) == 0 or np.shares_memory(got, own) == (len(want) <= n)  # in place when it fits
+        # a buffer with room grows in place, and again
+        again = _optbuf.splice(fresh, np.ones(len(fresh), bool), add[:3], True)
+        np.testing.assert_array_equal(again, np.concatenate([want, add[:3]]))
+        assert len(again) == 0 or np.shares_memory(again, fresh) and _optbuf.room(again) == _optbuf.room(fresh)
+    ro = np.arange(10.0)
+    ro.setflags(write=False)
+    np.testing.assert_array_equal(_optbuf.splice(ro, ro > 4, np.ones(2), True), np.r_[ro[5:], 1.0, 1.0])
+    ids = rng.integers(0, 50, size=(30, 4))
+    u, inv = _optbuf.compact_ids(ids, 50)
+    u0, inv0 = np.unique(ids, return_inverse=True)
+    np.testing.assert_array_equal(u, u0)
+    np.testing.assert_array_equal(inv, inv0.reshape(ids.shape))
+    ren = rng.permutation(50)
+    np.testing.assert_array_equal(_optbuf.remap(ren, ids.copy(), True), ren[ids])
+
+
+def test_improve_does_not_depend_on_chunk_and_batch_sizes(monkeypatch):
+    """In-place splices, chunked gathers and face keys, edge removal in batches: the very same output."""
+    from tetpipe import _flips, _optbuf
+
+    m = raw("two")
+    a = optimize(m, "improve")
+    monkeypatch.setattr(_optbuf, "CHUNK", 97)
+    monkeypatch.setattr(_optbuf, "ROOM", 0.0)
+    monkeypatch.setattr(_flips, "EDGE_BATCH", 5)
+    b = optimize(m, "improve")
+    for f in ("points", "tets", "tet_regions", "faces", "face_markers"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+
+
+def test_topology_step_leaves_its_inputs_alone_unless_in_place():
+    from tetpipe import _flips
+
+    m = raw("two")
+    arrs = [m.points.copy(), m.tets.copy(), m.tet_regions.copy(), m.faces.copy()]
+    q = _flips.quality_of(m.points, m.tets, _T)
+    before = [x.copy() for x in arrs] + [q.copy()]
+    out = _flips.improve_topology_q(*arrs, _T, q=q, keep_points=True)
+    assert out[4]["flips"] > 0
+    for x, y in zip(arrs + [q], before):
+        np.testing.assert_array_equal(x, y)
+    got = _flips.improve_topology_q(*[x.copy() for x in arrs], _T, q=q.copy(), keep_points=True, inplace=True)
+    for x, y in zip(got[:4] + (got[5],), out[:4] + (out[5],)):
+        np.testing.assert_array_equal(x, y)
+
+
+def _compiled_only():
+    from tetpipe import _optkernels
+
+    if not _optkernels.ENABLED:
+        pytest.skip("compiled kernels off (numpy run, or numba not installed)")
+
+
+def test_compiled_best_point_is_numpys_bit_for_bit():
+    """The compiled insertion point: the same blends, random directions and sums as numpy's, the same point."""
+    _compiled_only()
+    from tetpipe import _flips
+
+    m = raw("two")
+    rng = np.random.default_rng(7)
+    for trial in range(40):
+        f = int(rng.integers(1, 300)) if trial % 4 == 0 else int(rng.integers(4, 40))
+        t = rng.integers(0, m.n_tets, size=f)
+        fp = m.points[m.tets[t][:, :3]]
+        seed, mid = m.points[m.tets[t[0]]].mean(axis=0), fp.reshape(-1, 3).mean(axis=0)
+        r1, r2 = np.random.default_rng(trial), np.random.default_rng(trial)
+        q1, x1 = _flips._best_point_numpy(fp, seed, mid, _T, r1)
+        q2, x2 = _flips._best_point(fp, seed, mid, _T, r2)
+        assert q1 == q2 and np.array_equal(x1, x2)
+        assert r1.random() == r2.random()  # the same random numbers drawn
+
+
+def test_compiled_cavity_is_pythons():
+    _compiled_only()
+    from tetpipe import _flips, _optkernels
+    from tetpipe.mesh import boundary_faces
+
+    m = raw("two")
+    n = m.n_points + 10
+    faces = np.r_[m.faces, boundary_faces(m.tets)[0]]
+    L = _flips._Local(m.points, m.tets, m.tet_regions, np.unique(_flips._pack3(faces, n)), _T, n)
+    cc, r2 = _flips._circumcentres(m.points[m.tets])
+    used = np.zeros(m.n_tets, bool)
+    used[::7] = True
+    cav = _optkernels.Cavities(L.prot, L.nbr, cc, r2, used)
+    rng = np.random.default_rng(3)
+    grown = 0
+    for t in rng.integers(0, m.n_tets, size=200).tolist():
+        x = m.points[m.tets[t]].mean(axis=0) if t % 2 else cc[t]
+        for cap in (3, 64):
+            a, b = _flips._cavity(L, t, x, cc, r2, used, cap), cav(t, x, cap)
+            assert (a is None) == (b is None)
+            if a is not None:
+                np.testing.assert_array_equal(a, b)
+                grown += len(a) > 1
+    assert grown > 20  # cavities beyond the seed tet were compared

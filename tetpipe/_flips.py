@@ -353,6 +353,11 @@ def _best_point(fp: np.ndarray, seed: np.ndarray, mid: np.ndarray, target, rng) 
     """
     if _optkernels.ENABLED and len(fp) <= _optkernels.BEST_POINT_MAX_FACES:
         return _optkernels.best_point(fp, seed, mid, rng.normal(size=(4, 16, 3)), target)
+    return _best_point_numpy(fp, seed, mid, target, rng)
+
+
+def _best_point_numpy(fp: np.ndarray, seed: np.ndarray, mid: np.ndarray, target, rng) -> tuple[float, np.ndarray]:
+    """:func:`_best_point` in numpy (the compiled one's reference)."""
     cen = fp.mean(axis=1)
     nrm = np.cross(fp[:, 1] - fp[:, 0], fp[:, 2] - fp[:, 0])
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
