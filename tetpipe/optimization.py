@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _flips, _optbuf, _optstuck
+from . import _flips, _optbuf, _optcheck, _optstuck
 from .errors import BackendError, BackendUnavailable, OptionError
 from .mesh import Handover, TetMesh
 
@@ -167,7 +167,7 @@ def optimize(
     if len(mesh.faces) == 0:
         raise OptionError("`mesh` has no boundary faces: optimization needs them to keep the boundary")
     steps = list(mesh.info.get("optimize", []))
-    vol0 = _region_volumes(mesh)
+    vol0 = _optcheck.region_volumes(mesh)
     out = mesh
     for m in methods:
         t0 = time.perf_counter()
@@ -209,8 +209,11 @@ def boundary_changes(before: TetMesh, after: TetMesh) -> dict[str, Any]:
     """
     from ._kernels.locate import TriangleLocator
 
+    if _optcheck.same_face_rows(before, after):  # the very triangles in the very order: all of the below follows
+        return {"same_triangles": True, "same_vertices": True, "max_distance": 0.0, "max_area_change": 0.0}
     k0, k1 = boundary_key(before), boundary_key(after)
     same_tris = k0[0].shape == k1[0].shape and np.array_equal(k0[0], k1[0]) and np.array_equal(k0[1], k1[1])
+    del k0, k1
     v0 = np.unique(before.points[np.unique(before.faces)], axis=0)
     v1 = np.unique(after.points[np.unique(after.faces)], axis=0)
     same_v = v0.shape == v1.shape and np.array_equal(v0, v1)
@@ -242,24 +245,11 @@ def _check_same(before: TetMesh, after: TetMesh, vol0: dict[int, float]) -> dict
     ch = boundary_changes(before, after)
     if not ch["same_vertices"] or ch["max_distance"] > 1e-12 or ch["max_area_change"] > 1e-12:
         raise BackendError(f"the optimizer changed the boundary or interfaces: {ch}", "", "optimize")
-    vol1 = _region_volumes(after)
+    vol1 = _optcheck.region_volumes(after)
     scale = max(abs(v) for v in vol0.values())
     if sorted(vol1) != sorted(vol0) or any(abs(vol1[r] - vol0[r]) > 1e-9 * scale for r in vol0):
         raise BackendError(f"the optimizer changed the region volumes: {vol0} -> {vol1}", "", "optimize")
     return ch
-
-
-def _region_volumes(mesh: TetMesh, chunk: int = 1 << 16) -> dict[int, float]:
-    """:meth:`TetMesh.region_volumes` in chunks of tets: the same sums without a dozen (m,) temporaries at once."""
-    from .mesh import signed_volumes
-
-    regs = np.unique(mesh.tet_regions)
-    sums = np.zeros(len(regs))
-    for s in range(0, mesh.n_tets, chunk):
-        v = signed_volumes(mesh.points, mesh.tets[s : s + chunk])
-        inv = np.searchsorted(regs, mesh.tet_regions[s : s + chunk])
-        sums += np.bincount(inv, weights=v, minlength=len(regs))
-    return {int(r): float(x) for r, x in zip(regs, sums)}
 
 
 # ----------------------------------------------------------------------------- TetGen
