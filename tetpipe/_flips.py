@@ -143,18 +143,26 @@ class _Local:
         for s in range(0, m, _optbuf.CHUNK):
             key[4 * s : 4 * (s + _optbuf.CHUNK)] = _pack3(tets[s : s + _optbuf.CHUNK, TET_FACES], n).reshape(-1)
         order = np.argsort(key, kind="stable")
-        ks = key[order]
-        same = np.flatnonzero(ks[1:] == ks[:-1])
-        del ks
+        # face neighbours: equal keys next to each other in sorted order; in windows of the order (no sorted
+        # copy of every key, no index arrays of every pair), the two writes in two passes as one would do them
+        C = _optbuf.CHUNK
         nbr = np.full(4 * m, -1, np.int64)
-        nbr[order[same]] = order[same + 1] // 4
-        nbr[order[same + 1]] = order[same] // 4
-        del order, same
+        for first in (True, False):
+            for s in range(0, max(4 * m - 1, 0), C):
+                o = order[s : s + C + 1]
+                j = np.flatnonzero(np.diff(key[o]) == 0)
+                if first:
+                    nbr[o[j]] = o[j + 1] // 4
+                else:
+                    nbr[o[j + 1]] = o[j] // 4
+        del order
         nbr = nbr.reshape(m, 4)
         prot = nbr < 0
         prot |= _member(key, prot_keys).reshape(m, 4)
         del key
-        prot |= (nbr >= 0) & (reg[np.maximum(nbr, 0)] != reg[:, None])
+        for s in range(0, m, C):  # faces between two regions
+            nb = nbr[s : s + C]
+            prot[s : s + C] |= (nb >= 0) & (reg[np.maximum(nb, 0)] != reg[s : s + C, None])
         self.nbr, self.prot = nbr, prot
         self.q = quality_of(pts, tets, target) if q is None else q
 
@@ -175,7 +183,7 @@ def _flip23(L: _Local, bad: np.ndarray):
 
 
 #: candidate edges of one edge-removal batch (its arrays are (batch, triangles of the ring, 4))
-EDGE_BATCH = 1 << 13
+EDGE_BATCH = 1 << 11
 
 
 def _edge_removal(L: _Local, bad: np.ndarray):
@@ -600,7 +608,7 @@ def improve_topology_q(
         pts = np.concatenate([points, lpts[n_old:]])
     keep = ~insub
     del insub
-    tets_out = _optbuf.splice(tets, keep, gids[lt], inplace)
+    tets_out = _optbuf.splice(tets, keep, _optbuf.remap(gids, lt, True), inplace)  # lt is ours: renumbered in place
     reg_out = _optbuf.splice(regions, keep, lreg.astype(regions.dtype), inplace)
     q_out = _optbuf.splice(q, keep, lq, inplace)
     used = np.zeros(len(pts), bool)
