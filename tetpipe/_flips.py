@@ -30,7 +30,6 @@ with a gradient); :class:`Stars` is the vertex-star incidence both smoothers use
 
 from __future__ import annotations
 
-import itertools
 import logging
 import time
 
@@ -269,6 +268,12 @@ def _ring_triangulations(L: _Local, k: int, C: np.ndarray, D: np.ndarray, T: np.
     return T, np.concatenate([up[r2, tsel], lo[r2, tsel]], axis=1)  # (ne, 2k-4, 4)
 
 
+def _candidates(L: _Local, bad: np.ndarray):
+    """The 2-3 flip candidates, then the edge-removal batches (a generator: no batch outlives its turn)."""
+    yield _flip23(L, bad)
+    yield from _edge_removal(L, bad)
+
+
 def flip_pass(L: _Local, bad: np.ndarray, rng: np.random.Generator):
     """One pass of 2-3 flips and edge removals around the `bad` tets; an independent set of the improving ones.
 
@@ -278,13 +283,14 @@ def flip_pass(L: _Local, bad: np.ndarray, rng: np.random.Generator):
     oid, ot, gain, nid, nt = [], [], [], [], []
     base = 0
     # candidates batch by batch, only the improving ones kept (in the order of the batches)
-    for o, nw in itertools.chain([_flip23(L, bad)], _edge_removal(L, bad)):
+    for o, nw in _candidates(L, bad):
         if len(o) == 0:
             continue
         qold = q[o].min(axis=1)
         qn = quality_of(L.pts, nw.reshape(-1, 4), L.target).reshape(nw.shape[:2]).min(axis=1)
         acc = qn > qold + _EPS
         o, nw, qn = o[acc], nw[acc], qn[acc]
+        del qold, acc
         ids = base + np.arange(len(o))
         base += len(o)
         oid.append(np.repeat(ids, o.shape[1]))
