@@ -51,7 +51,7 @@ try:  # this tree's other kernels (insertion), when it has them
     from tetpipe import _optkernels as K
     if K.ENABLED:
         K.best_point(np.eye(3)[None], np.ones(3), np.ones(3), np.ones((4, 16, 3)), T)
-        K.Cavities(np.ones((1, 4), bool), np.zeros((1, 4), np.int64), np.zeros((1, 3)), np.ones(1), np.zeros(1, bool))(0, np.zeros(3), 4)
+        K.Cavities(np.ones((1, 4), bool), np.zeros((1, 4), np.int32), np.zeros((1, 3)), np.ones(1), np.zeros(1, bool))(0, np.zeros(3), 4)
 except (ImportError, AttributeError):
     pass
 rss0 = kb("VmRSS")

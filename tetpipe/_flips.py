@@ -145,7 +145,7 @@ class _Local:
         # face neighbours: equal keys next to each other in sorted order; in windows of the order (no sorted
         # copy of every key, no index arrays of every pair), the two writes in two passes as one would do them
         C = _optbuf.CHUNK
-        nbr = np.full(4 * m, -1, np.int64)
+        nbr = np.full(4 * m, -1, np.int32 if m < 2**29 else np.int64)  # tet ids: int32 holds them
         for first in (True, False):
             for s in range(0, max(4 * m - 1, 0), C):
                 o = order[s : s + C + 1]
@@ -522,7 +522,7 @@ def improve_topology_q(
     insub = vbad[tets].any(axis=1)
     sub = np.flatnonzero(insub)
     del vbad
-    gids, lt = _optbuf.compact_ids(tets[sub], len(points))
+    gids, lt = _optbuf.compact_ids(tets[sub], len(points), np.int32)  # local ids < 2**21 (n_cap below)
     loc = np.full(len(points), -1, np.int64)
     loc[gids] = np.arange(len(gids))
     lf = loc[faces]
@@ -614,7 +614,7 @@ def improve_topology_q(
         pts = np.concatenate([points, lpts[n_old:]])
     keep = ~insub
     del insub
-    tets_out = _optbuf.splice(tets, keep, _optbuf.remap(gids, lt, True), inplace)  # lt is ours: renumbered in place
+    tets_out = _optbuf.splice(tets, keep, lt, inplace, ren=gids)
     reg_out = _optbuf.splice(regions, keep, lreg.astype(regions.dtype), inplace)
     q_out = _optbuf.splice(q, keep, lq, inplace)
     used = np.zeros(len(pts), bool)

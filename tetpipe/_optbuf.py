@@ -69,24 +69,26 @@ def _gather(a: np.ndarray, keep: np.ndarray, out: np.ndarray) -> int:
     return pos
 
 
-def splice(a: np.ndarray, keep: np.ndarray, add: np.ndarray, inplace: bool) -> np.ndarray:
-    """``concatenate([a[keep], add])``; with `inplace`, written into `a`'s own memory where it fits.
+def splice(a: np.ndarray, keep: np.ndarray, add: np.ndarray, inplace: bool, ren: np.ndarray | None = None) -> np.ndarray:
+    """``concatenate([a[keep], add])`` (or ``ren[add]`` for `add`); with `inplace`, in `a`'s own memory where it fits.
 
     `a` must then be the caller's own scratch array (it is overwritten).  Without
     `inplace`, or when `a`'s buffer has no room, a new array with :data:`ROOM` is
-    allocated.
+    allocated.  With `ren`, the rows of `add` are renumbered chunk by chunk as they are written.
     """
     k = int(np.count_nonzero(keep))
     n = k + len(add)
     if inplace and a.flags.writeable and n <= room(a):
         _gather(a, keep, a)
         out = _grown(a, n)
+    else:
+        out = np.empty((n + max(4096, int(n * ROOM)),) + a.shape[1:], a.dtype)[:n]
+        _gather(a, keep, out)
+    if ren is None:
         out[k:] = add
-        return out
-    buf = np.empty((n + max(4096, int(n * ROOM)),) + a.shape[1:], a.dtype)
-    out = buf[:n]
-    _gather(a, keep, out)
-    out[k:] = add
+    else:
+        for s in range(0, len(add), CHUNK):
+            out[k + s : k + s + CHUNK] = ren[add[s : s + CHUNK]]
     return out
 
 
@@ -104,16 +106,16 @@ def remap(ren: np.ndarray, a: np.ndarray, inplace: bool) -> np.ndarray:
     return a
 
 
-def compact_ids(ids: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+def compact_ids(ids: np.ndarray, n: int, dtype: type = np.int64) -> tuple[np.ndarray, np.ndarray]:
     """``np.unique(ids, return_inverse=True)`` for vertex ids below `n`, by a lookup table instead of a sort.
 
     Returns the sorted distinct ids and `ids` renumbered to their positions
-    (same shape as `ids`), the very arrays ``np.unique`` gives.
+    (same shape as `ids`, of `dtype`), the values ``np.unique`` gives.
     """
     mark = np.zeros(n, bool)
     mark[ids.reshape(-1)] = True
     uniq = np.flatnonzero(mark)
     del mark
-    loc = np.empty(n, np.int64)
+    loc = np.empty(n, dtype)
     loc[uniq] = np.arange(len(uniq))
     return uniq, loc[ids]

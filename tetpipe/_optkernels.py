@@ -415,7 +415,7 @@ class Cavities:
     """
 
     def __init__(self, prot: np.ndarray, nbr: np.ndarray, cc: np.ndarray, r2: np.ndarray, used: np.ndarray) -> None:
-        self.prot, self.nbr = np.ascontiguousarray(prot), np.ascontiguousarray(nbr, dtype=np.int64)
+        self.prot, self.nbr = np.ascontiguousarray(prot), np.ascontiguousarray(nbr)
         self.cc, self.r2, self.used = np.ascontiguousarray(cc), np.ascontiguousarray(r2), used
         self.seen = np.zeros(len(r2), np.int64)
         self.stamp = 0
