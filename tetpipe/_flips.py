@@ -529,14 +529,14 @@ def improve_topology_q(
     lf = lf[(lf >= 0).all(axis=1)]
     lpts = points[gids]
     lreg = regions[sub]
+    lq = q[sub]
+    del sub, loc
     n_cap = len(gids) + min(len(lt), 200_000)  # room for the inserted points in the packed keys
     if n_cap >= 2_097_152:
         raise ValueError("the submesh of the bad tets has too many vertices for the packed face keys")
     prot_keys = np.unique(_pack3(lf, n_cap))
     fixed = np.zeros(len(gids), bool)
     fixed[lf.reshape(-1)] = True
-
-    lq = q[sub]
     n_old = len(gids)
 
     def local() -> tuple[_Local, np.ndarray]:
