@@ -590,18 +590,32 @@ def test_splice_in_place_is_concatenate(monkeypatch):
     np.testing.assert_array_equal(_optbuf.remap(ren, ids.copy(), True), ren[ids])
 
 
-def test_improve_does_not_depend_on_chunk_and_batch_sizes(monkeypatch):
+def test_improve_does_not_depend_on_chunk_and_batch_sizes_or_in_place_updates(monkeypatch):
     """In-place splices, chunked gathers and face keys, edge removal in batches: the very same output."""
     from tetpipe import _flips, _optbuf
+    from tetpipe.optimization import improve
 
-    m = raw("two")
-    a = optimize(m, "improve")
+    m = raw("nested")
+    target = (22.0, 140.0)  # several rounds that change tets, and a raised-target pass
+    splice, calls = _optbuf.splice, []
+
+    def counted(a, keep, add, inplace, ren=None):
+        calls.append(inplace and a.flags.writeable and len(a) >= m.n_tets // 2)
+        return splice(a, keep, add, inplace, ren)
+
+    monkeypatch.setattr(_optbuf, "splice", counted)
+    a, _ = improve(m, target=target)
+    assert sum(calls) >= 2  # whole-mesh arrays were updated in place
+    monkeypatch.setattr(_optbuf, "splice", lambda a, keep, add, inplace, ren=None: splice(a, keep, add, False, ren))
+    b, _ = improve(m, target=target)  # every splice a new array
+    monkeypatch.setattr(_optbuf, "splice", splice)
     monkeypatch.setattr(_optbuf, "CHUNK", 97)
     monkeypatch.setattr(_optbuf, "ROOM", 0.0)
     monkeypatch.setattr(_flips, "EDGE_BATCH", 5)
-    b = optimize(m, "improve")
+    c, _ = improve(m, target=target)
     for f in ("points", "tets", "tet_regions", "faces", "face_markers"):
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+        np.testing.assert_array_equal(getattr(a, f), getattr(c, f))
 
 
 def test_topology_step_leaves_its_inputs_alone_unless_in_place():
@@ -670,3 +684,19 @@ def test_compiled_cavity_is_pythons():
                 np.testing.assert_array_equal(a, b)
                 grown += len(a) > 1
     assert grown > 20  # cavities beyond the seed tet were compared
+
+
+def test_boundary_check_shortcut_gives_the_full_checks_answer(monkeypatch):
+    """The very faces in the very order: boundary_changes' row-by-row shortcut = its sorts and distances."""
+    from tetpipe import _optcheck
+
+    m = raw("two")
+    o = optimize(m, "improve")
+    assert _optcheck.same_face_rows(m, o)
+    fast = boundary_changes(m, o)
+    monkeypatch.setattr(_optcheck, "same_face_rows", lambda a, b: False)
+    assert boundary_changes(m, o) == fast
+    moved = m.points.copy()
+    moved[m.faces[0, 0]] += 1e-3
+    assert not _optcheck.same_face_rows(m, m.replace(points=moved))
+    assert _optcheck.region_volumes(m, chunk=97) == pytest.approx(m.region_volumes(), rel=1e-13)
