@@ -590,10 +590,13 @@ def test_splice_in_place_is_concatenate(monkeypatch):
     np.testing.assert_array_equal(_optbuf.remap(ren, ids.copy(), True), ren[ids])
 
 
-def test_improve_does_not_depend_on_chunk_and_batch_sizes_or_in_place_updates(monkeypatch):
+def test_improve_does_not_depend_on_chunk_and_batch_sizes_or_in_place_updates(monkeypatch, kernels):
     """In-place splices, chunked gathers and face keys, edge removal in batches: the very same output."""
     from tetpipe import _flips, _optbuf
     from tetpipe.optimization import improve
+
+    if kernels == "numpy":
+        pytest.skip("one run is enough: the splices and batches are the same code on both paths")
 
     m = raw("nested")
     target = (22.0, 140.0)  # several rounds that change tets, and a raised-target pass
