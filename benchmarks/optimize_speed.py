@@ -151,6 +151,11 @@ def main() -> None:
             t0 = time.perf_counter()
             m = mesh_model(name, args.backend, args.tets, sizes.get(name))
             tm = time.perf_counter() - t0
+            q = _flips.quality_of(m.points, m.tets, TARGET)
+            say(
+                f"  rep {rep} {name}: meshed in {tm:.2f} s, {m.n_tets:,} tets, {int((q < 1).sum())} outside; optimizing"
+            )
+            del q
             rss0 = _kb("VmRSS")
             ok = _reset_peak()
             t0 = time.perf_counter()
