@@ -317,3 +317,23 @@ def test_no_scratch_files_left_in_the_working_directory(backend, isolate, tmp_pa
     tp.tetrahedralize(box(), backend=backend, max_volume=0.05, isolate=isolate)
     assert sorted(p.name for p in tmp_path.iterdir()) == []
     assert os.getcwd() == str(tmp_path)
+
+
+def test_tetgen_lib_crash_is_diagnosed_only_when_the_input_intersects_itself():
+    """TetGen 1.6 sometimes aborts on self-intersecting input instead of reporting it: the exact test says why."""
+    from tetpipe._triangulate import triangulate_plc
+    from tetpipe.backends import tetgen_lib
+
+    crash = BackendError("tetgen-lib crashed: the worker process was killed by SIGABRT", "munmap_chunk()", "tetgen-lib")
+    good = box()
+    tris, tri_facet = triangulate_plc(good)
+    assert tetgen_lib._diagnose(crash, good, tris, tri_facet) is None  # a valid box: the crash stands as it is
+    pts = np.vstack([good.points, good.points + 0.5])
+    tris2 = np.vstack([tris, tris + len(good.points)])
+    bad = tp.PLC.from_triangles(pts, tris2, np.repeat([1, 2], len(tris)))
+    tris_b, facet_b = triangulate_plc(bad)
+    with pytest.raises(BackendError, match=r"self-intersections \(exact test\): \d+ pairs of facets") as err:
+        tetgen_lib._diagnose(crash, bad, tris_b, facet_b)
+    assert "munmap_chunk()" in str(err.value)  # TetGen's own output is kept
+    timeout = BackendTimeout("tetgen-lib did not finish within 1 s", "", "tetgen-lib")
+    assert tetgen_lib._diagnose(timeout, bad, tris_b, facet_b) is None

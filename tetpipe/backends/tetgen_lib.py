@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from .. import poly
-from ..errors import BackendError, BackendUnavailable, OptionError
+from ..errors import BackendError, BackendTimeout, BackendUnavailable, OptionError
 from ..mesh import TetMesh
 from ..sizefield import SizeField
 from . import _isolate
@@ -81,6 +81,31 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         "face_markers": np.asarray(tg.return_triface_markers(), dtype=np.int32),
     }
     return out, {"seconds_backend": secs}
+
+
+def _diagnose(exc: BackendError, plc: poly.PLC, tris: np.ndarray, tri_facet: np.ndarray) -> None:
+    """Raise a BackendError naming the intersecting facets when TetGen 1.6 failed on such input.
+
+    On a self-intersecting surface TetGen 1.6 either reports it or aborts in its
+    own clean-up (``munmap_chunk(): invalid pointer``, SIGABRT), which of the two
+    varies from run to run; the exact test then says why, the same every time.
+    """
+    text = str(exc)
+    if isinstance(exc, BackendTimeout) or "self-intersection" in text or not ("crashed" in text or "produced no mesh" in text or "failed" in text):
+        return
+    from .._kernels.arrays import ids_text
+    from .._kernels.predicates import self_intersections
+
+    pairs = self_intersections(plc.points, tris)
+    if len(pairs) == 0:
+        return
+    facets = np.unique(np.sort(tri_facet[pairs], axis=1), axis=0)
+    raise BackendError(
+        f"{text.splitlines()[0]}; the input has self-intersections (exact test): {len(facets)} pairs of facets "
+        f"meet away from shared edges and vertices: {ids_text(facets)}",
+        exc.output,
+        NAME,
+    ) from None
 
 
 def tetrahedralize(
@@ -170,7 +195,11 @@ def tetrahedralize(
     opts: dict[str, Any] = {"switches": sw}
     if timeout is None and isolate:
         timeout = default_timeout(plc, max_volume)
-    out, info = _isolate.call(f"{__name__}:_kernel", arrays, opts, backend=NAME, isolate=isolate, timeout=timeout)
+    try:
+        out, info = _isolate.call(f"{__name__}:_kernel", arrays, opts, backend=NAME, isolate=isolate, timeout=timeout)
+    except BackendError as exc:
+        _diagnose(exc, plc, tris, tri_facet)
+        raise
     attrs = out["attributes"]
     regions = attrs[:, 0].astype(np.int32) if attrs.ndim == 2 and attrs.shape[1] and len(attrs) else None
     mesh = TetMesh(
