@@ -1,4 +1,4 @@
-"""Remesh a closed triangulated PLC surface to a mesh size, plane by plane, with Shewchuk's Triangle.
+"""Remesh a closed triangulated PLC surface to a mesh size, plane by plane, with Triangle or MMG2D.
 
 The input is the PLC's facets already triangulated and grouped into planar
 *groups* (one group lies in one plane; several facets may share a group).  The
@@ -12,12 +12,27 @@ of about the requested size:
 2. Every segment is split into ``round(length / size)`` equal pieces, with
    ``size`` the smallest of its groups' sizes.  The split points are made once,
    in 3-D, for all the groups that share the segment: the groups meet on the very
-   same nodes.
-3. Each group is projected on its plane and meshed by Triangle (``-pq<angle>aYY``:
-   a constrained Delaunay refinement with a minimum angle and a maximum area, no
-   point added on a segment).  A region point in each input triangle marks what is
-   inside the group; what Triangle meshes outside it (a hole of the group) is
-   dropped.  New points are put back on the plane: they lie on it to round-off.
+   same nodes (:func:`split_segments`).
+3. Each group is projected on its plane and meshed in 2-D, no point added on a
+   segment; new points are put back on the plane: they lie on it to round-off.
+   Two meshers (``mesher=``):
+
+   - ``"triangle"``: Shewchuk's Triangle (``-pq<angle>aYY``: a constrained
+     Delaunay refinement with a minimum angle and a maximum area), one call per
+     group.  A region point in each input triangle marks what is inside the
+     group; what Triangle meshes outside it (a hole of the group) is dropped.
+     Triangle's licence allows research and non-commercial use only.
+   - ``"mmg"``: MMG2D (LGPL) through ``mmgpy`` (MIT): commercially usable.  MMG
+     remeshes a mesh rather than a boundary, so each group gets a first mesh that
+     needs no 2-D triangulator: every input triangle is fanned from its centroid
+     over the pieces of its sides (a triangle with points on its sides is convex
+     and its centroid sees every piece: every fan triangle is positive, and holes
+     stay holes).  Every piece is a required edge.  Each group is scaled by
+     ``1 / size`` (one uniform size, ``hsiz = 1``, serves every group) and put at
+     its own place of one 2-D layout, so that one MMG2D call remeshes every group
+     (a call per group would pay MMG's set-up hundreds of times).  The pieces'
+     vertices carry their layout index + 1 as MMG reference and keep their 3-D
+     coordinates.
 
 The result is checked: every edge of the new surface must be shared by as many
 triangles as the segment (or input edge) it lies on had, else
@@ -26,18 +41,23 @@ triangles as the segment (or input edge) it lies on had, else
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ._kernels.polygons import plane_basis
 from ._typing import FloatArray, IntArray
-from .errors import BackendError
+from .errors import BackendError, OptionError
 
-__all__ = ["remesh_groups", "AREA_FACTOR"]
+__all__ = ["remesh_groups", "split_segments", "Split", "AREA_FACTOR", "MESHERS", "LAYOUT_GAP"]
 
 #: Triangle's area bound is ``AREA_FACTOR * sqrt(3)/4 * size**2``: Triangle's
 #: refined triangles are smaller than their bound, this factor makes their mean
 #: edge about `size` (measured on the cube and the motor).
 AREA_FACTOR = 1.6
+
+#: The 2-D meshers of :func:`remesh_groups`.
+MESHERS = ("triangle", "mmg")
 
 
 def _segments(tris: IntArray, group: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray, np.ndarray]:
@@ -64,6 +84,7 @@ def remesh_groups(
     group_size: FloatArray,
     *,
     min_angle: float = 33.0,
+    mesher: str = "triangle",
 ) -> tuple[FloatArray, IntArray, IntArray]:
     """Remesh every planar group of a triangle surface to its size.
 
@@ -77,7 +98,10 @@ def remesh_groups(
     group_size : (g,) float64
         Target edge length of each group (> 0).
     min_angle : float
-        Triangle's minimum angle (``-q``), degrees.
+        Triangle's minimum angle (``-q``), degrees (``mesher="triangle"`` only).
+    mesher : {"triangle", "mmg"}
+        The 2-D mesher: Shewchuk's Triangle (non-commercial licence) or MMG2D through
+        ``mmgpy`` (LGPL / MIT): :func:`_mesh_mmg`.
 
     Returns
     -------
@@ -86,17 +110,73 @@ def remesh_groups(
     tris : (k, 3) int64
     group : (k,) int64
     """
-    import triangle
+    size = np.asarray(group_size, np.float64)
+    bad = np.flatnonzero(~(np.isfinite(size) & (size > 0)))
+    if len(bad):
+        raise OptionError(
+            f"the surface size must be finite and > 0: groups {bad[:10].tolist()} have {size[bad[:10]].tolist()}"
+        )
+    group = np.asarray(group, np.int64)
+    if len(group) and (group.min() < 0 or group.max() >= len(size)):
+        raise OptionError(
+            f"`group` must be in 0..{len(size) - 1} (one size per group), got {group.min()}..{group.max()}"
+        )
+    if mesher not in MESHERS:
+        raise OptionError(f"`mesher` must be one of {', '.join(map(repr, MESHERS))}, got {mesher!r}")
+    sp = split_segments(points, tris, group, size)
+    if mesher == "triangle":
+        new_pts, new_tris, new_group = _mesh_triangle(sp, min_angle)
+    else:
+        new_pts, new_tris, new_group = _mesh_mmg(sp)
+    _check_conforming(new_tris, new_group, sp.pu, sp.pv, sp.count[sp.seg_ids][sp.piece_seg])
+    return new_pts, new_tris, new_group
 
+
+@dataclass(frozen=True)
+class Split:
+    """The input surface with its segments split once in 3-D: what every 2-D mesher starts from."""
+
+    points: FloatArray  #: the input points
+    tris: IntArray  #: the input triangles
+    group: IntArray  #: group of each input triangle
+    group_size: FloatArray  #: target edge length of each group
+    edges: IntArray  #: unique input edges (sorted pairs)
+    inv: IntArray  #: the edge of each triangle side (side ``3 t + k`` is ``tris[t, k] -> tris[t, k + 1]``)
+    count: IntArray  #: triangles on each edge
+    seg_ids: IntArray  #: the edges that are segments
+    seg_row: IntArray  #: row in `seg_ids` of each edge, -1 if none
+    n_sub: IntArray  #: pieces of each segment
+    pieces_of: IntArray  #: (segments + 1,) first piece of each segment
+    pu: IntArray  #: piece ends (global ids), from ``edges[seg, 0]`` to ``edges[seg, 1]``
+    pv: IntArray
+    piece_seg: IntArray  #: segment row of each piece
+    piece_idx: IntArray  #: every group's pieces, in group order ...
+    piece_start: IntArray  #: ... group ``g``'s are ``piece_idx[piece_start[g]:piece_start[g + 1]]``
+    coords: FloatArray  #: the input points, then the split points
+    basis_u: FloatArray  #: (g, 3) in-plane basis of each group, ``(u, v, n)`` right-handed
+    basis_v: FloatArray
+    centroid: FloatArray  #: centroid of each input triangle
+    tri_order: IntArray  #: input triangles sorted by group ...
+    tri_start: IntArray  #: ... group ``g``'s are ``tri_order[tri_start[g]:tri_start[g + 1]]``
+
+    @property
+    def n_groups(self) -> int:
+        """Number of groups."""
+        return len(self.group_size)
+
+
+def split_segments(points: FloatArray, tris: IntArray, group: IntArray, group_size: FloatArray) -> Split:
+    """Find the segments of a grouped surface and split each one in 3-D, once for all its groups."""
     points = np.asarray(points, np.float64)
     tris = np.asarray(tris, np.int64)
     group = np.asarray(group, np.int64)
+    group_size = np.asarray(group_size, np.float64)
     n_groups = len(group_size)
     edges, inv, owner, count, is_seg = _segments(tris, group)
     seg_ids = np.flatnonzero(is_seg)
     # the size of a segment: the smallest of the groups it bounds
     esize = np.full(len(edges), np.inf)
-    np.minimum.at(esize, inv, np.asarray(group_size, np.float64)[group[owner]])
+    np.minimum.at(esize, inv, group_size[group[owner]])
     a, b = points[edges[seg_ids, 0]], points[edges[seg_ids, 1]]
     length = np.linalg.norm(b - a, axis=1)
     n_sub = np.maximum(1, np.rint(length / esize[seg_ids])).astype(np.int64)
@@ -131,28 +211,55 @@ def remesh_groups(
     cr = np.cross(points[tris[:, 1]] - points[tris[:, 0]], points[tris[:, 2]] - points[tris[:, 0]])
     normal = np.stack([np.bincount(group, cr[:, k], minlength=n_groups) for k in range(3)], axis=1)
     basis_u, basis_v = plane_basis(normal)
-    centroid = points[tris].mean(axis=1)
-    area = AREA_FACTOR * np.sqrt(3.0) / 4.0 * np.asarray(group_size, np.float64) ** 2
     tri_order = np.argsort(group, kind="stable")
-    tri_start = np.searchsorted(group[tri_order], np.arange(n_groups + 1))
+    return Split(
+        points=points,
+        tris=tris,
+        group=group,
+        group_size=group_size,
+        edges=edges,
+        inv=inv,
+        count=count,
+        seg_ids=seg_ids,
+        seg_row=seg_row,
+        n_sub=n_sub,
+        pieces_of=pieces_of,
+        pu=pu,
+        pv=pv,
+        piece_seg=piece_seg,
+        piece_idx=piece_idx,
+        piece_start=piece_start,
+        coords=np.concatenate([points, split_pts]),
+        basis_u=basis_u,
+        basis_v=basis_v,
+        centroid=points[tris].mean(axis=1),
+        tri_order=tri_order,
+        tri_start=np.searchsorted(group[tri_order], np.arange(n_groups + 1)),
+    )
 
-    all_pts = [points, split_pts]
-    n_pts = len(points) + len(split_pts)
-    coords = np.concatenate(all_pts)
+
+def _mesh_triangle(sp: Split, min_angle: float) -> tuple[FloatArray, IntArray, IntArray]:
+    """Each group meshed by Triangle inside its pieces, a region point per input triangle."""
+    import triangle
+
+    area = AREA_FACTOR * np.sqrt(3.0) / 4.0 * sp.group_size**2
+    coords = sp.coords
+    all_pts = [coords]
+    n_pts = len(coords)
     out_tris, out_group = [], []
     switches = f"pq{min_angle:g}aAYYzQ"
-    for g in range(n_groups):
-        gtri = tri_order[tri_start[g] : tri_start[g + 1]]
+    for g in range(sp.n_groups):
+        gtri = sp.tri_order[sp.tri_start[g] : sp.tri_start[g + 1]]
         if len(gtri) == 0:
             continue
-        idx = piece_idx[piece_start[g] : piece_start[g + 1]]
-        gverts, local = np.unique(np.r_[pu[idx], pv[idx]], return_inverse=True)
+        idx = sp.piece_idx[sp.piece_start[g] : sp.piece_start[g + 1]]
+        gverts, local = np.unique(np.r_[sp.pu[idx], sp.pv[idx]], return_inverse=True)
         local = local.reshape(2, -1).T
-        u, v = basis_u[g], basis_v[g]
+        u, v = sp.basis_u[g], sp.basis_v[g]
         origin = coords[gverts[0]]
         d = coords[gverts] - origin
         p2 = np.c_[d @ u, d @ v]
-        c2 = centroid[gtri] - origin
+        c2 = sp.centroid[gtri] - origin
         regions = np.c_[c2 @ u, c2 @ v, np.ones(len(gtri)), np.full(len(gtri), area[g])]
         res = triangle.triangulate({"vertices": p2, "segments": local, "regions": regions}, switches)
         rv, rt = res.get("vertices"), res.get("triangles")
@@ -172,8 +279,119 @@ def remesh_groups(
     new_pts = np.concatenate(all_pts)
     new_tris = np.concatenate(out_tris) if out_tris else np.zeros((0, 3), np.int64)
     new_group = np.concatenate(out_group) if out_group else np.zeros(0, np.int64)
-    _check_conforming(new_tris, new_group, pu, pv, count[seg_ids][piece_seg])
     return new_pts, new_tris, new_group
+
+
+#: Empty space between two groups of the layout, in units of their size.
+LAYOUT_GAP = 4.0
+
+
+def _fan(sp: Split) -> tuple[IntArray, IntArray]:
+    """Each input triangle fanned from its centroid (id ``len(coords) + t``) over its sides' pieces."""
+    tris, edges = sp.tris, sp.edges
+    t = len(tris)
+    side_a = tris.reshape(-1)
+    side_b = tris[:, [1, 2, 0]].reshape(-1)
+    row = sp.seg_row[sp.inv]
+    n_pieces = np.where(row >= 0, sp.n_sub[np.maximum(row, 0)], 1)
+    side_of = np.repeat(np.arange(3 * t), n_pieces)
+    j = np.arange(len(side_of)) - np.repeat(np.cumsum(n_pieces) - n_pieces, n_pieces)
+    r = row[side_of]
+    on_seg = r >= 0
+    forward = side_a[side_of] == edges[sp.inv[side_of], 0]
+    k = sp.pieces_of[np.maximum(r, 0)] + np.where(forward, j, n_pieces[side_of] - 1 - j)
+    k = np.where(on_seg, k, 0)
+    u = np.where(on_seg, np.where(forward, sp.pu[k], sp.pv[k]), side_a[side_of])
+    v = np.where(on_seg, np.where(forward, sp.pv[k], sp.pu[k]), side_b[side_of])
+    fan = np.c_[u, v, len(sp.coords) + side_of // 3]
+    return fan, sp.group[side_of // 3]
+
+
+def _layout(lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """Offsets putting boxes ``[lo, hi]`` side by side in rows (tallest first), `LAYOUT_GAP` apart."""
+    ext = hi - lo + LAYOUT_GAP
+    width = max(float(np.sqrt((ext[:, 0] * ext[:, 1]).sum())), float(ext[:, 0].max()))
+    off = np.empty_like(lo)
+    x = y = row_h = 0.0
+    for g in np.argsort(-ext[:, 1], kind="stable").tolist():
+        if x > 0 and x + ext[g, 0] > width:
+            x, y, row_h = 0.0, y + row_h, 0.0
+        off[g] = (x, y)
+        x += ext[g, 0]
+        row_h = max(row_h, ext[g, 1])
+    return off - lo
+
+
+def _mesh_mmg(sp: Split) -> tuple[FloatArray, IntArray, IntArray]:
+    """Remesh every group of `sp` by MMG2D to its size; points, triangles and group as ``remesh_groups``."""
+    import mmgpy
+
+    n_groups = sp.n_groups
+    fan, fan_group = _fan(sp)
+    xyz = np.concatenate([sp.coords, sp.centroid])
+    n_ids = len(xyz)
+    # layout vertices: one per (group, vertex) pair, grouped by group
+    key, local = np.unique(fan_group[:, None] * n_ids + fan, return_inverse=True)
+    local = local.reshape(fan.shape)
+    vg, vid = key // n_ids, key % n_ids
+    first = np.searchsorted(vg, np.arange(n_groups))
+    origin = sp.centroid[sp.tri_order[np.minimum(sp.tri_start[:-1], len(sp.tris) - 1)]]
+    d = xyz[vid] - origin[vg]
+    scale = 1.0 / sp.group_size
+    p2 = np.c_[np.einsum("ij,ij->i", d, sp.basis_u[vg]), np.einsum("ij,ij->i", d, sp.basis_v[vg])] * scale[vg, None]
+    present = np.bincount(vg, minlength=n_groups) > 0
+    lo = np.zeros((n_groups, 2))
+    hi = np.zeros((n_groups, 2))
+    idx = first[present]
+    lo[present] = np.minimum.reduceat(p2, idx, axis=0)
+    hi[present] = np.maximum.reduceat(p2, idx, axis=0)
+    off = _layout(lo, hi)
+    p2 += off[vg]
+    # required edges: every group's pieces, in layout ids
+    pg = np.repeat(np.arange(n_groups), np.diff(sp.piece_start))
+    pk = sp.piece_idx
+    req = np.c_[
+        np.searchsorted(key, pg * n_ids + sp.pu[pk]),
+        np.searchsorted(key, pg * n_ids + sp.pv[pk]),
+    ]
+    on_piece = np.zeros(len(key), bool)
+    on_piece[req.reshape(-1)] = True
+    vref = np.where(on_piece, np.arange(len(key)) + 1, 0)
+
+    mesh = mmgpy.MmgMesh2D()
+    mesh.set_mesh_size(vertices=len(key), triangles=len(fan), edges=len(req))
+    mesh.set_vertices(np.ascontiguousarray(p2), vref.astype(np.int64))
+    mesh.set_triangles(local.astype(np.int32), (fan_group + 1).astype(np.int64))
+    mesh.set_edges(req.astype(np.int32), np.ones(len(req), np.int64))
+    mesh.set_required_edges(np.arange(len(req), dtype=np.int32))
+    try:
+        mesh.remesh(hsiz=1.0, verbose=-1, nosurf=1)
+    except RuntimeError as exc:
+        raise BackendError(f"MMG2D could not remesh the {n_groups} planar groups: {exc}", "", "gmsh") from exc
+    out_xy, out_ref = mesh.get_vertices_with_refs()
+    out_t, out_tref = mesh.get_triangles_with_refs()
+    out_t = np.asarray(out_t, np.int64)
+    out_group = np.asarray(out_tref, np.int64) - 1
+    out_ref = np.asarray(out_ref, np.int64)
+    kept = out_ref > 0
+    if len(out_t) == 0 or out_t.min() < 0 or out_t.max() >= len(out_xy):
+        raise BackendError(f"MMG2D returned no valid triangles for the {n_groups} planar groups", "", "gmsh")
+    if not np.array_equal(np.unique(out_ref[kept]), np.flatnonzero(on_piece) + 1):
+        raise BackendError("MMG2D lost vertices of the segments of the planar groups", "", "gmsh")
+    # each output vertex's group (MMG keeps the groups apart: their layout boxes do not touch)
+    og = np.full(len(out_xy), -1, np.int64)
+    og[out_t.reshape(-1)] = np.repeat(out_group, 3)
+    new = ~kept & (og >= 0)
+    gid = np.full(len(out_xy), -1, np.int64)
+    gid[kept] = vid[out_ref[kept] - 1]
+    n_coords = len(sp.coords)
+    gid[new] = n_coords + np.arange(int(new.sum()))
+    g = og[new]
+    q = (np.asarray(out_xy, np.float64)[new] - off[g]) * sp.group_size[g, None]
+    lifted = origin[g] + q[:, :1] * sp.basis_u[g] + q[:, 1:2] * sp.basis_v[g]
+    if np.any(gid[out_t] < 0):
+        raise BackendError("MMG2D returned a triangle on a vertex it dropped", "", "gmsh")
+    return np.concatenate([sp.coords, lifted]), gid[out_t], out_group
 
 
 def _check_conforming(tris: IntArray, group: IntArray, pu: IntArray, pv: IntArray, want: IntArray) -> None:

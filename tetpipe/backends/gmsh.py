@@ -70,7 +70,7 @@ ALGORITHMS = {"delaunay": 1, "hxt": 10}
 PLANE_RESOLUTION = 1e12
 
 #: ways to make the surface mesh (the ``surface`` option)
-SURFACES = ("remesh", "triangle", "keep")
+SURFACES = ("remesh", "triangle", "mmg", "keep")
 
 
 def available() -> bool:
@@ -243,14 +243,19 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
     cell_attr = np.asarray(arrays["cell_attr"], np.int64)
     n_surf = len(surf_marker)
     # surface="triangle": tetpipe makes the final surface; Gmsh meshes no curve and no surface
-    own_surface = options["surface"] == "triangle"
+    own_surface = options["surface"] in ("triangle", "mmg")
     t_surf = 0.0
     if own_surface:
         from .._surfmesh import remesh_groups
 
         ts0 = time.perf_counter()
         points, tris, tri_surf = remesh_groups(
-            points, tris, tri_surf, np.asarray(arrays["surf_size"], np.float64), min_angle=options["min_angle_2d"]
+            points,
+            tris,
+            tri_surf,
+            np.asarray(arrays["surf_size"], np.float64),
+            min_angle=options["min_angle_2d"],
+            mesher=options["surface"],
         )
         t_surf = time.perf_counter() - ts0
     own = not gmsh.isInitialized()
@@ -447,12 +452,13 @@ def tetrahedralize(
         Threads (``General.NumThreads``, ``Mesh.MaxNumThreads3D``); 0: Gmsh's default.
     mesh_size : float, optional
         Explicit mesh size, instead of the one derived from `max_volume`.
-    surface : {"remesh", "triangle", "keep"}
+    surface : {"remesh", "triangle", "mmg", "keep"}
         ``"remesh"``: Gmsh remeshes the facets to the mesh size (its Frontal-Delaunay,
         new nodes on the facet planes).  ``"triangle"``: tetpipe remeshes them itself,
         plane by plane, with Shewchuk's Triangle (:mod:`tetpipe._surfmesh`; needs a
         size), and Gmsh only meshes the volumes: much faster than Gmsh's surface
-        step.  ``"keep"``: the input triangles as they are (only sensible for a
+        step.  ``"mmg"``: the same with MMG2D (``mmgpy``, LGPL/MIT: commercially usable;
+        slower than Triangle, see ``docs/notes/issue-22-mmgsurf.md``).  ``"keep"``: the input triangles as they are (only sensible for a
         surface already fine).
     min_angle_2d : float
         ``surface="triangle"``: the smallest angle of the surface triangles (Triangle's ``-q``).
@@ -493,6 +499,8 @@ def tetrahedralize(
         raise OptionError(f"`surface` must be one of {', '.join(map(repr, SURFACES))}, got {surface!r}")
     if surface == "triangle" and not package_available("triangle"):
         raise BackendUnavailable("surface='triangle' needs Shewchuk's Triangle: pip install triangle", backend=NAME)
+    if surface == "mmg" and not package_available("mmgpy"):
+        raise BackendUnavailable("surface='mmg' needs MMG's Python bindings: pip install mmgpy", backend=NAME)
     if not 0.0 < float(min_angle_2d) <= 34.0:
         raise OptionError(f"`min_angle_2d` must be in (0, 34] degrees (Triangle's -q), got {min_angle_2d!r}")
     if int(num_threads) < 0:
@@ -550,7 +558,7 @@ def tetrahedralize(
     for c_i, c in enumerate(meshed.tolist()):
         if seeded[c] >= 0 and plc.regions[seeded[c], 4] > 0:
             cell_size[c_i] = edge_length_for_volume(float(plc.regions[seeded[c], 4]))
-    if surface == "triangle":
+    if surface in ("triangle", "mmg"):
         # each planar group at the smallest size of the global one and its cells' own
         cand = np.where(surf_cells >= 0, cell_size[np.maximum(surf_cells, 0)], 0.0)
         cand = np.c_[np.full(len(cand), size), cand]
@@ -563,7 +571,7 @@ def tetrahedralize(
             np.minimum.at(surf_size, tri_surf, per_tri)
         if not np.all(np.isfinite(surf_size)):
             raise OptionError(
-                "surface='triangle' needs a mesh size: give `size`, `max_volume` or `mesh_size` "
+                f"surface={surface!r} needs a mesh size: give `size`, `max_volume` or `mesh_size` "
                 "(or a volume bound on every region)"
             )
         arrays["surf_size"] = surf_size

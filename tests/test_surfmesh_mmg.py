@@ -1,0 +1,183 @@
+"""tetpipe._surfmesh with MMG2D (``mesher="mmg"``) and the gmsh backend's surface="mmg": conforming, planar, sized."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from _shapes import box, nested_boxes, two_boxes
+
+import tetpipe as tp
+from tetpipe._kernels.locate import TriangleLocator
+from tetpipe._kernels.shells import enclosed_volume
+from tetpipe._triangulate import triangulate_plc
+from tetpipe.errors import BackendError, OptionError
+
+mmgpy = pytest.importorskip("mmgpy")
+from tetpipe._surfmesh import _check_conforming, remesh_groups  # noqa: E402
+from tetpipe.backends.gmsh import _surface_groups, surface_cells  # noqa: E402
+
+
+def one_marker_two_boxes() -> tp.PLC:
+    """Two boxes sharing the face x = 1, every outer face marker 1: the outer planes are one group
+    each, and the interface meets the bottom, top, front and back groups inside them (3 triangles an edge)."""
+    plc = two_boxes(-1.0, -1.0)
+    return dataclasses.replace(plc, facet_markers=np.where(plc.facet_markers == 2, 1, plc.facet_markers))
+
+
+def groups_of(plc: tp.PLC) -> tuple[np.ndarray, np.ndarray, int]:
+    tris, tri_facet = triangulate_plc(plc)
+    side_shell = surface_cells(plc, tris)[0]
+    g, n = _surface_groups(plc, tris, tri_facet, side_shell)
+    return tris, g, n
+
+
+def min_angles(p: np.ndarray, t: np.ndarray) -> np.ndarray:
+    a = p[t]
+    out = []
+    for i in range(3):
+        u, v = a[:, (i + 1) % 3] - a[:, i], a[:, (i + 2) % 3] - a[:, i]
+        c = np.einsum("ij,ij->i", u, v) / (np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1))
+        out.append(np.degrees(np.arccos(np.clip(c, -1, 1))))
+    return np.min(out, axis=0)
+
+
+def edges_of(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.unique(np.sort(t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0, return_counts=True)
+
+
+@pytest.mark.parametrize("make", [box, one_marker_two_boxes, lambda: nested_boxes(hole=True, regions=False)])
+def test_mmg_groups_keep_their_plane_area_and_conform(make):
+    plc = make()
+    tris, g, n = groups_of(plc)
+    h = 0.15
+    pts, t, tg = remesh_groups(plc.points, tris, g, np.full(n, h), mesher="mmg")
+    assert np.array_equal(pts[: len(plc.points)], plc.points)  # the input points first, unchanged
+    assert np.array_equal(np.unique(tg), np.arange(n))
+    for k in range(n):
+        old, new = tris[g == k], t[tg == k]
+        a = plc.points[old]
+        nrm = np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]).sum(axis=0)
+        nrm /= np.linalg.norm(nrm)
+        assert np.abs((pts[new] - a[0, 0]) @ nrm).max() <= 1e-14  # on the group's plane
+        b = pts[new]
+        area_new = np.cross(b[:, 1] - b[:, 0], b[:, 2] - b[:, 0]) @ nrm
+        assert np.all(area_new > 0)  # oriented as the input
+        assert area_new.sum() == pytest.approx((np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]) @ nrm).sum(), rel=1e-12)
+    # closed and conforming: as many triangles on every edge as before (2, or 3 on the interface's rim)
+    assert set(edges_of(t)[1].tolist()) == set(edges_of(tris)[1].tolist())
+    # the enclosed volume is the PLC's (the hollow box: 64 - 8)
+    assert enclosed_volume(pts, t[tg >= 0]) == pytest.approx(enclosed_volume(plc.points, tris), rel=1e-12)
+    assert min_angles(pts, t).min() >= 25.0
+    e, _ = edges_of(t)
+    mean_edge = np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1).mean()
+    assert 0.8 * h < mean_edge < 1.2 * h
+
+
+def test_mmg_keeps_a_segment_inside_a_group():
+    """A fin stands on the middle of a square (one group): the line it stands on must survive, unsplit."""
+    pts = np.array(
+        [[0, 0, 0], [0.5, 0, 0], [1, 0, 0], [0, 1, 0], [0.5, 1, 0], [1, 1, 0], [0.5, 0, 0.5], [0.5, 1, 0.5]], float
+    )
+    sq = [[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]]
+    fin = [[1, 4, 7], [1, 7, 6]]
+    tris = np.array(sq + fin)
+    g = np.array([0, 0, 0, 0, 1, 1])
+    p, t, tg = remesh_groups(pts, tris, g, np.array([0.1, 0.1]), mesher="mmg")
+    xs = p[t[tg == 0]][..., 0]
+    assert not np.any((xs.min(axis=1) < 0.5 - 1e-12) & (xs.max(axis=1) > 0.5 + 1e-12))
+    e, cnt = edges_of(t)
+    on_line = np.all(np.abs(p[e][..., 0] - 0.5) < 1e-15, axis=1) & np.all(np.abs(p[e][..., 2]) < 1e-15, axis=1)
+    assert on_line.sum() == 10 and np.all(cnt[on_line] == 3)  # its 10 pieces, each under both halves and the fin
+    assert set(cnt[~on_line].tolist()) == {1, 2}
+
+
+def test_mmg_meshes_each_group_at_its_own_size():
+    plc = two_boxes(-1.0, -1.0)
+    tris, g, n = groups_of(plc)
+    cen = np.array([plc.points[tris[g == k]].reshape(-1, 3).mean(axis=0) for k in range(n)])
+    size = np.where(cen[:, 0] < 1.0, 0.1, 0.4)  # the left box's groups fine, the right box's coarse
+    pts, t, tg = remesh_groups(plc.points, tris, g, size, mesher="mmg")
+    for k in range(n):
+        e, _ = edges_of(t[tg == k])
+        mean = np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1).mean()
+        # the coarse groups share their rim with fine ones (split at 0.1), their mean edge is between
+        assert (0.8 * 0.1 < mean < 1.2 * 0.1) if size[k] == 0.1 else (0.1 < mean < 1.2 * 0.4)
+    right = tg[np.all(pts[t][..., 0] > 1.0 - 1e-15, axis=1) & ~np.all(np.abs(pts[t][..., 0] - 1) < 1e-15, axis=1)]
+    left = tg[np.all(pts[t][..., 0] < 1.0 + 1e-15, axis=1) & ~np.all(np.abs(pts[t][..., 0] - 1) < 1e-15, axis=1)]
+    assert len(left) > 4 * len(right)
+
+
+def test_a_broken_group_fails_the_conformity_check():
+    """A triangle dropped from MMG's cube surface, then a group folded onto itself: both are caught."""
+    plc = box()
+    tris, g, n = groups_of(plc)
+    pts, t, tg = remesh_groups(plc.points, tris, g, np.full(n, 0.25), mesher="mmg")
+    e, cnt = edges_of(t)
+    # the check passes on the whole surface (every edge: 2 triangles) ...
+    _check_conforming(t, tg, e[:, 0], e[:, 1], cnt)
+    # ... and fails without one of its triangles
+    with pytest.raises(BackendError, match="does not conform"):
+        _check_conforming(t[1:], tg[1:], e[:, 0], e[:, 1], cnt)
+    # a group whose two triangles overlap (one flipped over the other): not a planar domain
+    p = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.9, 0.9, 0]], float)
+    bad = np.array([[0, 1, 2], [0, 1, 3]])
+    with pytest.raises(BackendError):
+        remesh_groups(p, bad, np.zeros(2, np.int64), np.array([0.1]), mesher="mmg")
+
+
+def test_bad_sizes_are_option_errors():
+    plc = box()
+    tris, g, n = groups_of(plc)
+    for bad in (0.0, -0.1, np.nan, np.inf):
+        with pytest.raises(OptionError, match="finite and > 0"):
+            remesh_groups(plc.points, tris, g, np.full(n, bad), mesher="mmg")
+    with pytest.raises(OptionError, match="one size per group"):
+        remesh_groups(plc.points, tris, g, np.full(n - 1, 0.1), mesher="mmg")
+    with pytest.raises(OptionError, match="mesher"):
+        remesh_groups(plc.points, tris, g, np.full(n, 0.1), mesher="frontal")
+
+
+gmsh = pytest.importorskip("gmsh")
+
+
+def on_input_facets(plc: tp.PLC, m: tp.TetMesh) -> None:
+    """Every boundary / interface triangle of `m` lies on an input facet and carries its marker."""
+    tris, tri_facet = triangulate_plc(plc)
+    lo, hi = plc.bounding_box
+    diag = float(np.linalg.norm(hi - lo))
+    loc = TriangleLocator(plc.points, tris)
+    d_v, _, _ = loc.query(m.points[m.faces].reshape(-1, 3))
+    d_c, tri, _ = loc.query(m.points[m.faces].mean(axis=1))
+    assert d_v.max() <= 1e-12 * diag and d_c.max() <= 1e-12 * diag
+    assert np.array_equal(plc.facet_markers[tri_facet[tri]], m.face_markers)
+
+
+@pytest.mark.parametrize(
+    "make, volumes",
+    [
+        (box, {0: 1.0}),
+        (lambda: nested_boxes(hole=True, regions=False), {0: 56.0}),
+        (lambda: nested_boxes(hole=False, regions=True), {1: 56.0, 2: 8.0}),
+    ],
+)
+def test_gmsh_mmg_surface_conforms(make, volumes):
+    plc = make()
+    m = tp.tetrahedralize(plc, backend="gmsh", surface="mmg", mesh_size=0.3, algorithm="hxt", num_threads=1)
+    m.validate()
+    assert m.info["seconds_surface"] > 0 and m.info["options"]["surface"] == "mmg"
+    on_input_facets(plc, m)
+    assert set(np.unique(m.face_markers).tolist()) == set(np.unique(plc.facet_markers).tolist())
+    got = m.region_volumes()
+    assert sorted(got) == sorted(volumes)
+    for r, v in volumes.items():
+        assert got[r] == pytest.approx(v, rel=1e-12)
+    assert m.volume() == pytest.approx(sum(volumes.values()), rel=1e-12)
+
+
+def test_gmsh_mmg_surface_options_are_checked():
+    with pytest.raises(OptionError, match="needs a mesh size"):
+        tp.tetrahedralize(box(), backend="gmsh", surface="mmg")
+    with pytest.raises(OptionError, match="mesh_size"):
+        tp.tetrahedralize(box(), backend="gmsh", surface="mmg", mesh_size=-0.2)
