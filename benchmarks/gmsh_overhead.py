@@ -5,39 +5,66 @@ Run: ``python benchmarks/gmsh_overhead.py [--model pm-motor] [--size 0.131] [--r
 Alternates, `--reps` times: ``tp.tetrahedralize(plc, backend="gmsh")`` (PLC to
 discrete entities, child process, HXT on 2 threads, extraction, TetMesh), the
 same with ``isolate=False``, the same two with ``surface="triangle"`` (tetpipe
-remeshes the planar surfaces with Triangle, Gmsh meshes the volumes only), and
+remeshes the planar surfaces with Triangle, Gmsh meshes the volumes only) and with
+``surface="mmg"`` (the same with MMG2D through ``mmgpy``: commercially usable), and
 Gmsh alone: the discrete model built and meshed through Gmsh's Python API in this
 process and the nodes and tets taken out (what a Gmsh user's script does; the
 arrays are prepared before the clock starts).  The default size gives about 2.6
-million tets on the motor (the issue's 2.75M).  Triangle's surface is coarser than
-Gmsh's at one size, so before the clock starts its size is fitted (two untimed
-runs) to give Gmsh alone's tet count: the rows compare equal counts (within 3 %).
+million tets on the motor (the issue's 2.75M).  Triangle's and MMG's surfaces are
+coarser than Gmsh's at one size, so before the clock starts their sizes are fitted
+(untimed runs) to give Gmsh alone's tet count: the rows compare equal counts (within
+3 %).  Quality, of each row's first run: the smallest angle of the boundary
+triangles, the min / max dihedral and the tets under 15 deg / over 150 deg.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import statistics
 import time
 import warnings
 
+import numpy as np
 from peers import _gmsh_arrays  # benchmarks/ is on sys.path when run as a script
 
 import tetpipe as tp
 from tetpipe.backends import _isolate
 
 
-def triangle_size_for(plc: tp.PLC, n_ref: int, size: float, kw: dict, tries: int = 3, tol: float = 0.03) -> float:
-    """The mesh size at which ``surface="triangle"`` gives `n_ref` tets (within `tol`), from the guess `size`
-    (untimed runs, in process; Triangle's surface is coarser than Gmsh's at one size)."""
+def surface_size_for(
+    plc: tp.PLC, n_ref: int, size: float, kw: dict, surface: str = "triangle", tries: int = 3, tol: float = 0.03
+) -> float:
+    """The mesh size at which `surface` (``"triangle"``, ``"mmg"``) gives `n_ref` tets (within `tol`), from the
+    guess `size` (untimed runs, in process; these surfaces are coarser than Gmsh's at one size)."""
     for _ in range(tries):
-        n = tp.tetrahedralize(plc, isolate=False, surface="triangle", mesh_size=size, **kw).n_tets
-        print(f"  fit: surface='triangle' at {size:.5f}: {n:,} tets (Gmsh alone {n_ref:,})", flush=True)
+        n = tp.tetrahedralize(plc, isolate=False, surface=surface, mesh_size=size, **kw).n_tets
+        print(f"  fit: surface={surface!r} at {size:.5f}: {n:,} tets (Gmsh alone {n_ref:,})", flush=True)
         if abs(n / n_ref - 1) < tol:
             break
         size *= (n / n_ref) ** (1 / 3)
     return size
+
+
+triangle_size_for = surface_size_for  # its first name (bench_peers.py)
+
+
+def quality_of(mesh: tp.TetMesh) -> str:
+    """Smallest boundary-triangle angle; min / max dihedral; tets < 15 deg and > 150 deg."""
+    q = tp.quality.tet_metrics(mesh.points, mesh.tets)
+    faces = mesh.faces if mesh.faces is not None and len(mesh.faces) else mesh.boundary_faces()[0]
+    f = mesh.points[faces]
+    ang = []
+    for i in range(3):
+        u, v = f[:, (i + 1) % 3] - f[:, i], f[:, (i + 2) % 3] - f[:, i]
+        c = np.einsum("ij,ij->i", u, v) / (np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1))
+        ang.append(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+    lo, hi = q["min_dihedral"], q["max_dihedral"]
+    return (
+        f"surface min angle {np.min(ang):.2f}; dihedral {lo.min():.2f} / {hi.max():.2f}, "
+        f"{int((lo < 15).sum()):,} < 15, {int((hi > 150).sum()):,} > 150"
+    )
 
 
 def main() -> None:
@@ -46,6 +73,7 @@ def main() -> None:
     ap.add_argument("--size", type=float, default=0.131)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--surfaces", default="triangle,mmg", help="own surfaces to time beside Gmsh's (comma list)")
     args = ap.parse_args()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -55,13 +83,16 @@ def main() -> None:
     # untimed: Gmsh alone's count, and the Triangle surface's size that gives it
     out, _ = _isolate.run_kernel("tetpipe.backends.gmsh:_kernel", arrays, options)
     n_ref = len(out["tets"])
-    tri_size = triangle_size_for(plc, n_ref, args.size * 0.73, kw)
     calls = {
         "tetpipe gmsh": dict(isolate=True, mesh_size=args.size),
         "tetpipe gmsh (in process)": dict(isolate=False, mesh_size=args.size),
-        "tetpipe gmsh, triangle surface": dict(isolate=True, surface="triangle", mesh_size=tri_size),
-        "tetpipe gmsh, triangle surface (in process)": dict(isolate=False, surface="triangle", mesh_size=tri_size),
     }
+    for surface, guess in (("triangle", 0.73), ("mmg", 0.73)):
+        if surface not in args.surfaces or importlib.util.find_spec("mmgpy" if surface == "mmg" else surface) is None:
+            continue
+        size = surface_size_for(plc, n_ref, args.size * guess, kw, surface)
+        calls[f"tetpipe gmsh, {surface} surface"] = dict(isolate=True, surface=surface, mesh_size=size)
+        calls[f"tetpipe gmsh, {surface} surface (in process)"] = dict(isolate=False, surface=surface, mesh_size=size)
     rows: dict[str, list[tuple[float, int]]] = {name: [] for name in [*calls, "Gmsh HXT alone"]}
     quality: dict[str, str] = {}
     for _ in range(args.reps):
@@ -76,8 +107,7 @@ def main() -> None:
                 dt = time.perf_counter() - t0
             n = mesh.n_tets
             if name not in quality:  # the first run's
-                q = tp.quality.measure(mesh).summary()
-                quality[name] = f"{q['min_dihedral']:.2f} / {q['max_dihedral']:.2f}"
+                quality[name] = quality_of(mesh)
             rows[name].append((dt, n))
             print(f"  {name:<44} {rows[name][-1][0]:7.2f} s  {n:,} tets", flush=True)
             out = mesh = None  # type: ignore[assignment]
@@ -88,7 +118,7 @@ def main() -> None:
         print(
             f"{args.model} {k:<44} median {med[k]:.2f} s, {statistics.median(n for _, n in rows[k]):,.0f} tets; "
             f"/ Gmsh HXT alone {med[k] / med[ref]:.3f} in time, {per[k] / per[ref]:.3f} per tet; "
-            f"min / max dihedral {quality[k]}"
+            f"{quality[k]}"
         )
     print(f"{args.reps} alternating runs each, {args.threads} threads; load average {os.getloadavg()[0]:.2f}")
 
