@@ -285,6 +285,9 @@ def _mesh_triangle(sp: Split, min_angle: float) -> tuple[FloatArray, IntArray, I
 #: Empty space between two groups of the layout, in units of their size.
 LAYOUT_GAP = 4.0
 
+#: MMG2D calls the groups are dealt into (one thread each: MMG releases the GIL).
+MMG_PARTS = 2
+
 
 def _fan(sp: Split) -> tuple[IntArray, IntArray]:
     """Each input triangle fanned from its centroid (id ``len(coords) + t``) over its sides' pieces."""
@@ -322,38 +325,80 @@ def _layout(lo: FloatArray, hi: FloatArray) -> FloatArray:
     return off - lo
 
 
+def _parts(weight: FloatArray, n_parts: int) -> IntArray:
+    """Part of each group: the heaviest first, each to the lightest part so far (deterministic)."""
+    part = np.zeros(len(weight), np.int64)
+    load = np.zeros(n_parts)
+    for g in np.argsort(-weight, kind="stable").tolist():
+        k = int(np.argmin(load))
+        part[g] = k
+        load[k] += weight[g]
+    return part
+
+
 def _mesh_mmg(sp: Split) -> tuple[FloatArray, IntArray, IntArray]:
-    """Remesh every group of `sp` by MMG2D to its size; points, triangles and group as ``remesh_groups``."""
+    """Remesh every group of `sp` by MMG2D to its size; points, triangles and group as ``remesh_groups``.
+
+    The groups are dealt into `MMG_PARTS` parts of about equal work (area / size^2), one MMG2D
+    call each, run on as many threads (MMG releases the GIL); the parts do not depend on the
+    machine, so neither does the result.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    fan, fan_group = _fan(sp)
+    xyz = np.concatenate([sp.coords, sp.centroid])
+    origin = sp.centroid[sp.tri_order[np.minimum(sp.tri_start[:-1], len(sp.tris) - 1)]]
+    a = sp.points[sp.tris]
+    area = 0.5 * np.linalg.norm(np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]), axis=1)
+    weight = np.bincount(sp.group, area, minlength=sp.n_groups) / sp.group_size**2
+    part = _parts(weight, min(MMG_PARTS, sp.n_groups))
+    jobs = [np.flatnonzero(part[fan_group] == k) for k in range(int(part.max()) + 1)]
+    with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+        results = list(pool.map(lambda sel: _mmg_call(sp, xyz, origin, fan[sel], fan_group[sel]), jobs))
+    pts, out_tris, out_group = [sp.coords], [], []
+    n_pts = len(sp.coords)
+    for gid, lifted, t, g in results:
+        new = gid == -1
+        gid[new] = n_pts + np.arange(int(new.sum()))
+        n_pts += len(lifted)
+        pts.append(lifted)
+        out_tris.append(gid[t])
+        out_group.append(g)
+    return np.concatenate(pts), np.concatenate(out_tris), np.concatenate(out_group)
+
+
+def _mmg_call(
+    sp: Split, xyz: FloatArray, origin: FloatArray, fan: IntArray, fan_group: IntArray
+) -> tuple[IntArray, FloatArray, IntArray, IntArray]:
+    """One MMG2D call on the fans of some groups, laid out side by side.
+
+    Returns the global id of each output vertex (-1: new, -2: unused), the new ones' 3-D points (in
+    order), the triangles (output vertex ids) and their groups.
+    """
     import mmgpy
 
     n_groups = sp.n_groups
-    fan, fan_group = _fan(sp)
-    xyz = np.concatenate([sp.coords, sp.centroid])
     n_ids = len(xyz)
     # layout vertices: one per (group, vertex) pair, grouped by group
     key, local = np.unique(fan_group[:, None] * n_ids + fan, return_inverse=True)
     local = local.reshape(fan.shape)
     vg, vid = key // n_ids, key % n_ids
     first = np.searchsorted(vg, np.arange(n_groups))
-    origin = sp.centroid[sp.tri_order[np.minimum(sp.tri_start[:-1], len(sp.tris) - 1)]]
     d = xyz[vid] - origin[vg]
     scale = 1.0 / sp.group_size
     p2 = np.c_[np.einsum("ij,ij->i", d, sp.basis_u[vg]), np.einsum("ij,ij->i", d, sp.basis_v[vg])] * scale[vg, None]
     present = np.bincount(vg, minlength=n_groups) > 0
     lo = np.zeros((n_groups, 2))
     hi = np.zeros((n_groups, 2))
-    idx = first[present]
-    lo[present] = np.minimum.reduceat(p2, idx, axis=0)
-    hi[present] = np.maximum.reduceat(p2, idx, axis=0)
+    lo[present] = np.minimum.reduceat(p2, first[present], axis=0)
+    hi[present] = np.maximum.reduceat(p2, first[present], axis=0)
     off = _layout(lo, hi)
     p2 += off[vg]
-    # required edges: every group's pieces, in layout ids
+    # required edges: the pieces of these groups, in layout ids
     pg = np.repeat(np.arange(n_groups), np.diff(sp.piece_start))
-    pk = sp.piece_idx
-    req = np.c_[
-        np.searchsorted(key, pg * n_ids + sp.pu[pk]),
-        np.searchsorted(key, pg * n_ids + sp.pv[pk]),
-    ]
+    mine = present[pg]
+    pg, pk = pg[mine], sp.piece_idx[mine]
+    req = np.c_[np.searchsorted(key, pg * n_ids + sp.pu[pk]), np.searchsorted(key, pg * n_ids + sp.pv[pk])]
     on_piece = np.zeros(len(key), bool)
     on_piece[req.reshape(-1)] = True
     vref = np.where(on_piece, np.arange(len(key)) + 1, 0)
@@ -364,10 +409,11 @@ def _mesh_mmg(sp: Split) -> tuple[FloatArray, IntArray, IntArray]:
     mesh.set_triangles(local.astype(np.int32), (fan_group + 1).astype(np.int64))
     mesh.set_edges(req.astype(np.int32), np.ones(len(req), np.int64))
     mesh.set_required_edges(np.arange(len(req), dtype=np.int32))
+    groups = np.flatnonzero(present)
     try:
         mesh.remesh(hsiz=1.0, verbose=-1, nosurf=1)
     except RuntimeError as exc:
-        raise BackendError(f"MMG2D could not remesh the {n_groups} planar groups: {exc}", "", "gmsh") from exc
+        raise BackendError(f"MMG2D could not remesh planar groups {groups[:10].tolist()}: {exc}", "", "gmsh") from exc
     out_xy, out_ref = mesh.get_vertices_with_refs()
     out_t, out_tref = mesh.get_triangles_with_refs()
     out_t = np.asarray(out_t, np.int64)
@@ -375,23 +421,20 @@ def _mesh_mmg(sp: Split) -> tuple[FloatArray, IntArray, IntArray]:
     out_ref = np.asarray(out_ref, np.int64)
     kept = out_ref > 0
     if len(out_t) == 0 or out_t.min() < 0 or out_t.max() >= len(out_xy):
-        raise BackendError(f"MMG2D returned no valid triangles for the {n_groups} planar groups", "", "gmsh")
+        raise BackendError(f"MMG2D returned no valid triangles for planar groups {groups[:10].tolist()}", "", "gmsh")
     if not np.array_equal(np.unique(out_ref[kept]), np.flatnonzero(on_piece) + 1):
-        raise BackendError("MMG2D lost vertices of the segments of the planar groups", "", "gmsh")
+        raise BackendError(f"MMG2D lost vertices of the segments of planar groups {groups[:10].tolist()}", "", "gmsh")
     # each output vertex's group (MMG keeps the groups apart: their layout boxes do not touch)
     og = np.full(len(out_xy), -1, np.int64)
     og[out_t.reshape(-1)] = np.repeat(out_group, 3)
     new = ~kept & (og >= 0)
-    gid = np.full(len(out_xy), -1, np.int64)
+    gid = np.full(len(out_xy), -2, np.int64)  # -2: a vertex of no triangle (never used)
     gid[kept] = vid[out_ref[kept] - 1]
-    n_coords = len(sp.coords)
-    gid[new] = n_coords + np.arange(int(new.sum()))
+    gid[new] = -1
     g = og[new]
     q = (np.asarray(out_xy, np.float64)[new] - off[g]) * sp.group_size[g, None]
     lifted = origin[g] + q[:, :1] * sp.basis_u[g] + q[:, 1:2] * sp.basis_v[g]
-    if np.any(gid[out_t] < 0):
-        raise BackendError("MMG2D returned a triangle on a vertex it dropped", "", "gmsh")
-    return np.concatenate([sp.coords, lifted]), gid[out_t], out_group
+    return gid, lifted, out_t, out_group
 
 
 def _check_conforming(tris: IntArray, group: IntArray, pu: IntArray, pv: IntArray, want: IntArray) -> None:
