@@ -14,7 +14,8 @@ million tets on the motor (the issue's 2.75M).  Triangle's and MMG's surfaces ar
 coarser than Gmsh's at one size, so before the clock starts their sizes are fitted
 (untimed runs) to give Gmsh alone's tet count: the rows compare equal counts (within
 3 %).  Quality, of each row's first run: the smallest angle of the boundary
-triangles, the min / max dihedral and the tets under 15 deg / over 150 deg.
+triangles, the min / max dihedral and the tets under 15 deg / over 150 deg.  Beside
+the wall seconds, each row's CPU seconds (this process and its workers, every thread).
 """
 
 from __future__ import annotations
@@ -48,6 +49,13 @@ def surface_size_for(
 
 
 triangle_size_for = surface_size_for  # its first name (bench_peers.py)
+
+
+def cpu_seconds() -> float:
+    """CPU seconds of this process and its finished children (the isolated workers), all threads: the
+    work a run costs, which a loaded machine inflates far less than its wall seconds."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def quality_of(mesh: tp.TetMesh) -> str:
@@ -94,9 +102,11 @@ def main() -> None:
         calls[f"tetpipe gmsh, {surface} surface"] = dict(isolate=True, surface=surface, mesh_size=size)
         calls[f"tetpipe gmsh, {surface} surface (in process)"] = dict(isolate=False, surface=surface, mesh_size=size)
     rows: dict[str, list[tuple[float, int]]] = {name: [] for name in [*calls, "Gmsh HXT alone"]}
+    cpu: dict[str, list[float]] = {name: [] for name in rows}
     quality: dict[str, str] = {}
     for _ in range(args.reps):
         for name in rows:
+            c0 = cpu_seconds()
             t0 = time.perf_counter()
             if name == "Gmsh HXT alone":
                 out, _ = _isolate.run_kernel("tetpipe.backends.gmsh:_kernel", arrays, options)
@@ -106,18 +116,21 @@ def main() -> None:
                 mesh = tp.tetrahedralize(plc, **calls[name], **kw)
                 dt = time.perf_counter() - t0
             n = mesh.n_tets
+            cpu[name].append(cpu_seconds() - c0)
             if name not in quality:  # the first run's
                 quality[name] = quality_of(mesh)
             rows[name].append((dt, n))
-            print(f"  {name:<44} {rows[name][-1][0]:7.2f} s  {n:,} tets", flush=True)
+            print(f"  {name:<44} {rows[name][-1][0]:7.2f} s  {cpu[name][-1]:7.2f} CPU s  {n:,} tets", flush=True)
             out = mesh = None  # type: ignore[assignment]
     med = {k: statistics.median(t for t, _ in v) for k, v in rows.items()}
     per = {k: statistics.median(t / n for t, n in v) for k, v in rows.items()}
+    med_cpu = {k: statistics.median(v) for k, v in cpu.items()}
     ref = "Gmsh HXT alone"
     for k in rows:
         print(
             f"{args.model} {k:<44} median {med[k]:.2f} s, {statistics.median(n for _, n in rows[k]):,.0f} tets; "
-            f"/ Gmsh HXT alone {med[k] / med[ref]:.3f} in time, {per[k] / per[ref]:.3f} per tet; "
+            f"/ Gmsh HXT alone {med[k] / med[ref]:.3f} in time, {per[k] / per[ref]:.3f} per tet, "
+            f"{med_cpu[k] / med_cpu[ref]:.3f} in CPU seconds; "
             f"{quality[k]}"
         )
     print(f"{args.reps} alternating runs each, {args.threads} threads; load average {os.getloadavg()[0]:.2f}")
