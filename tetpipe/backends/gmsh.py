@@ -457,9 +457,10 @@ def tetrahedralize(
         new nodes on the facet planes).  ``"triangle"``: tetpipe remeshes them itself,
         plane by plane, with Shewchuk's Triangle (:mod:`tetpipe._surfmesh`; needs a
         size), and Gmsh only meshes the volumes: much faster than Gmsh's surface
-        step.  ``"mmg"``: the same with MMG2D (``mmgpy``, LGPL/MIT: commercially usable;
-        slower than Triangle, see ``docs/notes/issue-22-mmgsurf.md``).  ``"keep"``: the input triangles as they are (only sensible for a
-        surface already fine).
+        step.  ``"mmg"``: the same with MMG2D (``mmgpy``; LGPL/MIT, commercially
+        usable; slower than Triangle: ``docs/notes/issue-22-mmgsurf.md``).
+        ``"keep"``: the input triangles as they are (only sensible for a surface
+        already fine).
     min_angle_2d : float
         ``surface="triangle"``: the smallest angle of the surface triangles (Triangle's ``-q``).
     optimize, optimize_netgen : bool
