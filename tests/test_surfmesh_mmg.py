@@ -109,6 +109,16 @@ def test_mmg_meshes_each_group_at_its_own_size():
     assert len(left) > 4 * len(right)
 
 
+def test_mmg_is_deterministic():
+    """Two MMG calls on two threads: the same input gives the very same surface."""
+    plc = one_marker_two_boxes()
+    tris, g, n = groups_of(plc)
+    first = remesh_groups(plc.points, tris, g, np.full(n, 0.2), mesher="mmg")
+    again = remesh_groups(plc.points, tris, g, np.full(n, 0.2), mesher="mmg")
+    for x, y in zip(first, again):
+        assert np.array_equal(x, y)
+
+
 def test_a_broken_group_fails_the_conformity_check():
     """A triangle dropped from MMG's cube surface, then a group folded onto itself: both are caught."""
     plc = box()
