@@ -79,7 +79,7 @@ ALGORITHMS = {"delaunay": 1, "hxt": 10}
 PLANE_RESOLUTION = 1e12
 
 #: ways to make the surface mesh (the ``surface`` option)
-SURFACES = ("remesh", "triangle", "keep")
+SURFACES = ("remesh", "triangle", "mmg", "keep")
 
 
 def available() -> bool:
@@ -295,14 +295,19 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
     cell_attr = np.asarray(arrays["cell_attr"], np.int64)
     n_surf = len(surf_marker)
     # surface="triangle": tetpipe makes the final surface; Gmsh meshes no curve and no surface
-    own_surface = options["surface"] == "triangle"
+    own_surface = options["surface"] in ("triangle", "mmg")
     t_surf = 0.0
     if own_surface:
         from .._surfmesh import remesh_groups
 
         ts0 = time.perf_counter()
         points, tris, tri_surf = remesh_groups(
-            points, tris, tri_surf, np.asarray(arrays["surf_size"], np.float64), min_angle=options["min_angle_2d"]
+            points,
+            tris,
+            tri_surf,
+            np.asarray(arrays["surf_size"], np.float64),
+            min_angle=options["min_angle_2d"],
+            mesher=options["surface"],
         )
         t_surf = time.perf_counter() - ts0
     own = not gmsh.isInitialized()
@@ -507,14 +512,16 @@ def tetrahedralize(
         Threads (``General.NumThreads``, ``Mesh.MaxNumThreads3D``); 0: Gmsh's default.
     mesh_size : float, optional
         Explicit mesh size, instead of the one derived from `max_volume`.
-    surface : {"remesh", "triangle", "keep"}
+    surface : {"remesh", "triangle", "mmg", "keep"}
         ``"remesh"``: Gmsh remeshes the facets to the mesh size (its Frontal-Delaunay,
         new nodes on the facet planes); a triangle alone in its plane and no longer
         than the size (any, without a size: a curved scan's) is kept as it is.
         ``"triangle"``: tetpipe remeshes them itself, plane by plane, with Shewchuk's
         Triangle (:mod:`tetpipe._surfmesh`; needs a size), and Gmsh only meshes the
-        volumes: much faster than Gmsh's surface step.  ``"keep"``: the input
-        triangles as they are (only sensible for a surface already fine).
+        volumes: much faster than Gmsh's surface step.  ``"mmg"``: the same with
+        MMG2D (``mmgpy``; LGPL/MIT, commercially usable; slower than Triangle:
+        ``docs/notes/issue-22-mmgsurf.md``).  ``"keep"``: the input triangles as
+        they are (only sensible for a surface already fine).
     min_angle_2d : float
         ``surface="triangle"``: the smallest angle of the surface triangles (Triangle's ``-q``).
     optimize, optimize_netgen : bool
@@ -555,6 +562,8 @@ def tetrahedralize(
         raise OptionError(f"`surface` must be one of {', '.join(map(repr, SURFACES))}, got {surface!r}")
     if surface == "triangle" and not package_available("triangle"):
         raise BackendUnavailable("surface='triangle' needs Shewchuk's Triangle: pip install triangle", backend=NAME)
+    if surface == "mmg" and not package_available("mmgpy"):
+        raise BackendUnavailable("surface='mmg' needs MMG's Python bindings: pip install mmgpy", backend=NAME)
     if not 0.0 < float(min_angle_2d) <= 34.0:
         raise OptionError(f"`min_angle_2d` must be in (0, 34] degrees (Triangle's -q), got {min_angle_2d!r}")
     if int(num_threads) < 0:
@@ -613,10 +622,10 @@ def tetrahedralize(
         if seeded[c] >= 0 and plc.regions[seeded[c], 4] > 0:
             cell_size[c_i] = edge_length_for_volume(float(plc.regions[seeded[c], 4]))
     surf_size = _group_sizes(size, cell_size, surf_cells, size_field if varying else None, plc.points[tris_k], tri_surf)
-    if surface == "triangle":
+    if surface in ("triangle", "mmg"):
         if not np.all(np.isfinite(surf_size)):
             raise OptionError(
-                "surface='triangle' needs a mesh size: give `size`, `max_volume` or `mesh_size` "
+                f"surface={surface!r} needs a mesh size: give `size`, `max_volume` or `mesh_size` "
                 "(or a volume bound on every region)"
             )
         arrays["surf_size"] = surf_size
