@@ -500,9 +500,12 @@ def _order(r: dict[str, Any]) -> tuple[int, int, int]:
 def _optimizers() -> str:
     """The optimizers side by side (``benchmarks/optimize_peers.py --write``), when that file exists."""
     f = ROOT / "benchmarks" / "results" / "optimize-peers.md"
-    if not f.exists():
-        return ""
-    return "\n## Optimizers on the same mesh (issue 22)\n\n" + f.read_text()
+    text = "\n## Optimizers on the same mesh (issue 22)\n\n" + f.read_text() if f.exists() else ""
+    # the 2.75M rows of benchmarks/optimize_speed.py, summarized by hand from optimize-275M.md
+    rows = ROOT / "benchmarks" / "results" / "optimize-275M-summary.md"
+    if rows.exists():
+        text += "\n" + rows.read_text()
+    return text
 
 
 def _legend() -> str:
