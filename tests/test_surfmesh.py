@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pytest
 from _shapes import box, nested_boxes, two_boxes
+from _surfgroups import angles, groups_of, one_marker_two_boxes
 
 import tetpipe as tp
 from tetpipe._triangulate import triangulate_plc
@@ -16,31 +17,6 @@ from tetpipe.errors import BackendError, OptionError
 triangle = pytest.importorskip("triangle")
 from tetpipe._surfmesh import _check_conforming, remesh_groups  # noqa: E402
 from tetpipe.backends import gmsh as gb  # noqa: E402
-from tetpipe.backends.gmsh import _surface_groups, surface_cells  # noqa: E402
-
-
-def one_marker_two_boxes() -> tp.PLC:
-    """Two boxes sharing the face x = 1, every outer face marker 1: the outer planes are one
-    group each, and the interface meets the bottom, top, front and back groups inside them."""
-    plc = two_boxes(-1.0, -1.0)
-    return dataclasses.replace(plc, facet_markers=np.where(plc.facet_markers == 2, 1, plc.facet_markers))
-
-
-def groups_of(plc: tp.PLC) -> tuple[np.ndarray, np.ndarray, int]:
-    tris, tri_facet = triangulate_plc(plc)
-    side_shell = surface_cells(plc, tris)[0]
-    g, n = _surface_groups(plc, tris, tri_facet, side_shell)
-    return tris, g, n
-
-
-def angles(p: np.ndarray, t: np.ndarray) -> np.ndarray:
-    a = p[t]
-    out = []
-    for i in range(3):
-        u, v = a[:, (i + 1) % 3] - a[:, i], a[:, (i + 2) % 3] - a[:, i]
-        c = np.einsum("ij,ij->i", u, v) / (np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1))
-        out.append(np.degrees(np.arccos(np.clip(c, -1, 1))))
-    return np.stack(out, axis=1)
 
 
 def edge_counts(t: np.ndarray) -> np.ndarray:

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from _shapes import box, nested_boxes, two_boxes
+from _surfgroups import angles, groups_of, one_marker_two_boxes
 
 import tetpipe as tp
 from tetpipe._kernels.locate import TriangleLocator
@@ -16,31 +15,6 @@ from tetpipe.errors import BackendError, OptionError
 
 mmgpy = pytest.importorskip("mmgpy")
 from tetpipe._surfmesh import _check_conforming, remesh_groups  # noqa: E402
-from tetpipe.backends.gmsh import _surface_groups, surface_cells  # noqa: E402
-
-
-def one_marker_two_boxes() -> tp.PLC:
-    """Two boxes sharing the face x = 1, every outer face marker 1: the outer planes are one group
-    each, and the interface meets the bottom, top, front and back groups inside them (3 triangles an edge)."""
-    plc = two_boxes(-1.0, -1.0)
-    return dataclasses.replace(plc, facet_markers=np.where(plc.facet_markers == 2, 1, plc.facet_markers))
-
-
-def groups_of(plc: tp.PLC) -> tuple[np.ndarray, np.ndarray, int]:
-    tris, tri_facet = triangulate_plc(plc)
-    side_shell = surface_cells(plc, tris)[0]
-    g, n = _surface_groups(plc, tris, tri_facet, side_shell)
-    return tris, g, n
-
-
-def min_angles(p: np.ndarray, t: np.ndarray) -> np.ndarray:
-    a = p[t]
-    out = []
-    for i in range(3):
-        u, v = a[:, (i + 1) % 3] - a[:, i], a[:, (i + 2) % 3] - a[:, i]
-        c = np.einsum("ij,ij->i", u, v) / (np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1))
-        out.append(np.degrees(np.arccos(np.clip(c, -1, 1))))
-    return np.min(out, axis=0)
 
 
 def edges_of(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -69,7 +43,7 @@ def test_mmg_groups_keep_their_plane_area_and_conform(make):
     assert set(edges_of(t)[1].tolist()) == set(edges_of(tris)[1].tolist())
     # the enclosed volume is the PLC's (the hollow box: 64 - 8)
     assert enclosed_volume(pts, t[tg >= 0]) == pytest.approx(enclosed_volume(plc.points, tris), rel=1e-12)
-    assert min_angles(pts, t).min() >= 25.0
+    assert angles(pts, t).min() >= 25.0
     e, _ = edges_of(t)
     mean_edge = np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1).mean()
     assert 0.8 * h < mean_edge < 1.2 * h
