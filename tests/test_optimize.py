@@ -582,7 +582,7 @@ def test_splice_in_place_is_concatenate(monkeypatch):
     ro.setflags(write=False)
     np.testing.assert_array_equal(_optbuf.splice(ro, ro > 4, np.ones(2), True), np.r_[ro[5:], 1.0, 1.0])
     ids = rng.integers(0, 50, size=(30, 4))
-    u, inv = _optbuf.compact_ids(ids, 50)
+    u, inv, _ = _optbuf.part_ids(ids, ids[:, :3], 50)
     u0, inv0 = np.unique(ids, return_inverse=True)
     np.testing.assert_array_equal(u, u0)
     np.testing.assert_array_equal(inv, inv0.reshape(ids.shape))

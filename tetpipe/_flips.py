@@ -522,15 +522,11 @@ def improve_topology_q(
     insub = vbad[tets].any(axis=1)
     sub = np.flatnonzero(insub)
     del vbad
-    gids, lt = _optbuf.compact_ids(tets[sub], len(points), np.int32)  # local ids < 2**21 (n_cap below)
-    loc = np.full(len(points), -1, np.int64)
-    loc[gids] = np.arange(len(gids))
-    lf = loc[faces]
-    lf = lf[(lf >= 0).all(axis=1)]
+    gids, lt, lf = _optbuf.part_ids(tets[sub], faces, len(points), np.int32)  # local ids < 2**21 (n_cap below)
     lpts = points[gids]
     lreg = regions[sub]
     lq = q[sub]
-    del sub, loc
+    del sub
     n_cap = len(gids) + min(len(lt), 200_000)  # room for the inserted points in the packed keys
     if n_cap >= 2_097_152:
         raise ValueError("the submesh of the bad tets has too many vertices for the packed face keys")

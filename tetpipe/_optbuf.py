@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CHUNK", "ROOM", "splice", "append", "remap", "compact_ids", "room"]
+__all__ = ["CHUNK", "ROOM", "splice", "append", "remap", "part_ids", "room"]
 
 #: rows per chunk of the gathers in place (their temporaries are this many rows)
 CHUNK = 1 << 16
@@ -106,16 +106,19 @@ def remap(ren: np.ndarray, a: np.ndarray, inplace: bool) -> np.ndarray:
     return a
 
 
-def compact_ids(ids: np.ndarray, n: int, dtype: type = np.int64) -> tuple[np.ndarray, np.ndarray]:
-    """``np.unique(ids, return_inverse=True)`` for vertex ids below `n`, by a lookup table instead of a sort.
+def part_ids(ids: np.ndarray, faces: np.ndarray, n: int, dtype: type = np.int64) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A submesh's ids: its tets' vertex ids `ids` (below `n`) compacted, and the faces wholly inside it.
 
-    Returns the sorted distinct ids and `ids` renumbered to their positions
-    (same shape as `ids`, of `dtype`), the values ``np.unique`` gives.
+    Returns the sorted distinct ids and `ids` renumbered to their positions (same
+    shape as `ids`, of `dtype`): the values ``np.unique(ids, return_inverse=True)``
+    gives, by a lookup table instead of a sort; and the rows of `faces` whose three
+    vertices are all among them, in the new ids (int64).
     """
     mark = np.zeros(n, bool)
     mark[ids.reshape(-1)] = True
     uniq = np.flatnonzero(mark)
     del mark
-    loc = np.empty(n, dtype)
+    loc = np.full(n, -1, dtype)
     loc[uniq] = np.arange(len(uniq))
-    return uniq, loc[ids]
+    lf = loc[faces].astype(np.int64, copy=False)
+    return uniq, loc[ids], lf[(lf >= 0).all(axis=1)]

@@ -696,11 +696,7 @@ def _widened(
     bad = q < 1.0
     part = _near(arrs.tets, len(arrs.points), free, rings)
     sub = np.flatnonzero(part)
-    gids, lt = _optbuf.compact_ids(arrs.tets[sub], len(arrs.points))
-    loc = np.full(len(arrs.points), -1, np.int64)
-    loc[gids] = np.arange(len(gids))
-    lf = loc[arrs.faces]
-    lf = lf[(lf >= 0).all(axis=1)]
+    gids, lt, lf = _optbuf.part_ids(arrs.tets[sub], arrs.faces, len(arrs.points))
     sa = _Arrays(arrs.points[gids], lt, arrs.regions[sub], lf)
     sq = _flips.quality_of(sa.points, sa.tets, raised)
     sa, _ = _rounds(sa, sq, raised, rounds, sweeps, insert, search, seed, total)
@@ -736,11 +732,7 @@ def _smooth_near_bad(
         return arrs, q, 0, np.zeros(0, np.int64)
     tets = arrs.tets
     sub = np.flatnonzero(_near(tets, len(arrs.points), bad, 1))
-    gids, lt = _optbuf.compact_ids(tets[sub], len(arrs.points))
-    loc = np.full(len(arrs.points), -1, np.int64)
-    loc[gids] = np.arange(len(gids))
-    lf = loc[arrs.faces]
-    lf = lf[(lf >= 0).all(axis=1)]
+    gids, lt, lf = _optbuf.part_ids(tets[sub], arrs.faces, len(arrs.points))
     part = TetMesh(points=arrs.points[gids], tets=Handover(lt), tet_regions=arrs.regions[sub], faces=lf)
     part = smooth(part, sweeps=sweeps, target=target, seed=seed)
     moves = 0
