@@ -80,6 +80,8 @@ PLANE_RESOLUTION = 1e12
 
 #: ways to make the surface mesh (the ``surface`` option)
 SURFACES = ("remesh", "triangle", "mmg", "keep")
+#: the surfaces tetpipe remeshes itself (:mod:`tetpipe._surfmesh`) before Gmsh meshes the volumes
+OWN_SURFACES = ("triangle", "mmg")
 
 
 def available() -> bool:
@@ -295,7 +297,7 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
     cell_attr = np.asarray(arrays["cell_attr"], np.int64)
     n_surf = len(surf_marker)
     # surface="triangle": tetpipe makes the final surface; Gmsh meshes no curve and no surface
-    own_surface = options["surface"] in ("triangle", "mmg")
+    own_surface = options["surface"] in OWN_SURFACES
     t_surf = 0.0
     if own_surface:
         from .._surfmesh import remesh_groups
@@ -323,7 +325,7 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         # points, and its groups need not be planar: one entity per marker, cells and shells
         # (`surf_ent`, made by the caller; `rep`: the first group of each entity)
         ent_of = np.asarray(arrays["surf_ent"], np.int64)
-        remesh = np.asarray(arrays["surf_remesh"], bool) if not own_surface else np.zeros(n_surf, bool)
+        remesh = np.asarray(arrays["surf_remesh"], bool)  # none when tetpipe made the surface
         topology = bool(remesh.any())
         n_ent = int(ent_of.max()) + 1
         rep = np.zeros(n_ent, np.int64)
@@ -368,10 +370,11 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
                         curves[abs(c)] = curves.get(abs(c), True) and bool(remesh[g])
                 gmsh.model.mesh.createGeometry([(1, c) for c, r in curves.items() if r] + [(2, f) for f in faces])
         group_ents: dict[int, list[int]] = {}
-        for tag, g in ent_group.items():
-            group_ents.setdefault(g, []).append(tag)
         if not topology:  # every group of an entity: the loops and markers list groups
             group_ents = {g: [int(ent_of[g]) + 1] for g in range(n_surf)}
+        else:
+            for tag, g in ent_group.items():
+                group_ents.setdefault(g, []).append(tag)
         n_cells = len(cell_attr)
         vols: list[int] = []
         for c in range(n_cells):
@@ -622,7 +625,7 @@ def tetrahedralize(
         if seeded[c] >= 0 and plc.regions[seeded[c], 4] > 0:
             cell_size[c_i] = edge_length_for_volume(float(plc.regions[seeded[c], 4]))
     surf_size = _group_sizes(size, cell_size, surf_cells, size_field if varying else None, plc.points[tris_k], tri_surf)
-    if surface in ("triangle", "mmg"):
+    if surface in OWN_SURFACES:
         if not np.all(np.isfinite(surf_size)):
             raise OptionError(
                 f"surface={surface!r} needs a mesh size: give `size`, `max_volume` or `mesh_size` "
