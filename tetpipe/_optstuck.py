@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._optbuf import CHUNK
 from .mesh import TET_FACES
 
 __all__ = ["InsertMemo", "forced", "edge_dihedrals", "unforced_bad", "left_report"]
@@ -179,8 +180,8 @@ def _wedges(
 def _on_flat_face(points: np.ndarray, ct: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(c,) bool: tets `ct` with a face that is a collinear triangle of `faces`."""
     flat = []
-    for s in range(0, len(faces), 1 << 16):  # in chunks: the faces of a big mesh's boundary are many
-        f = faces[s : s + (1 << 16)]
+    for s in range(0, len(faces), CHUNK):  # in chunks: the faces of a big mesh's boundary are many
+        f = faces[s : s + CHUNK]
         p = points[f]
         area = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
         el = np.linalg.norm(p - p[:, [1, 2, 0]], axis=2).max(axis=1)

@@ -705,10 +705,7 @@ def _widened(
         return None
     # splice back: the part's first len(gids) points are the old ones (moved or not), the rest are new
     n0, ng = len(arrs.points), len(gids)
-    if arrs.own_points:
-        pts = _optbuf.append(arrs.points, sa.points[ng:], True)
-    else:
-        pts = np.concatenate([arrs.points, sa.points[ng:]])
+    pts = _optbuf.append(arrs.points, sa.points[ng:], arrs.own_points)  # a new array unless ours
     pts[gids] = sa.points[:ng]
     glob = np.r_[gids, n0 + np.arange(len(sa.points) - ng)]
     keep = ~part
