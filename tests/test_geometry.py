@@ -340,3 +340,24 @@ def test_touching_pairs_conform(case):
     faces, ra, rb = tet_face_pairs(mesh)
     common = 0.5 * (a.solid.surface_area() + b.solid.surface_area() - (a.solid + b.solid).surface_area())
     assert tri_area(mesh.points, faces[ra != rb]).sum() == pytest.approx(common, rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("case", ["stacked", "cylinder-on-box", "side-by-side"])
+@pytest.mark.parametrize("reverse", [False, True], ids=["box-first", "box-second"])
+def test_touching_pairs_keep_every_face_outward(case, reverse):
+    # where two parts share part of a plane, the piece of that plane that only one part
+    # has must stay wound outward whichever part's face the overlay started from
+    from tetpipe import recommendations
+
+    parts = [Part("a", Manifold.cube([2, 2, 2]), 1, 1), Part("b", _pair_cases()[case][0], 2, 2)]
+    plc = Assembly(parts[::-1] if reverse else parts).to_plc()
+    rep = recommendations.check(plc, self_intersections=False)
+    assert "inconsistent-orientation" not in {f.kind for f in rep.findings}
+    # the faces of one part (not the interface) bound the union, outward: its volume is positive
+    outer = np.isin(plc.facet_markers, [1, 2])
+    vol = 0.0
+    for p in range(plc.n_polygons):
+        if outer[plc.polygon_facets[p]]:
+            q = plc.points[plc.polygon(p)]
+            vol += np.cross(q, np.roll(q, -1, axis=0)).sum(axis=0) @ q[0] / 6.0
+    assert vol == pytest.approx(sum(p.solid.volume() for p in parts), rel=1e-12)

@@ -317,8 +317,13 @@ def overlay_bucket(
     tol: float,
     scale: float,
     newv: _NewVertices,
-) -> list[Facet]:
-    """Overlay the coplanar groups `members` of several parts; return the pieces as facets."""
+) -> list[tuple[Facet, FloatArray]]:
+    """Overlay the coplanar groups `members` of several parts; return the pieces as facets.
+
+    Each piece comes with the normal its loops turn about: a piece of two parts (an
+    interface) turns about the first group's normal, a piece of one part as that part's
+    face (outward).
+    """
     nrm = normals[members[0]]
     e1, e2 = plane_basis(nrm)
     o = origins[members[0]]
@@ -393,8 +398,14 @@ def overlay_bucket(
                     h = _hole_point(poly) / s
                     holes.append(o + h[0] * e1 + h[1] * e2)
                 vloops.append(vid_a)
-            if vloops:
-                out.append(Facet(vloops, holes, tuple(parts)))
+            if not vloops:
+                continue
+            if len(own) == 1 and normals[next(iter(own))] @ nrm < 0:
+                # a piece of one part's face alone is wound as that face (the pieces come out
+                # counter-clockwise about the bucket's first normal)
+                out.append((Facet([lp[::-1].copy() for lp in vloops], holes, tuple(parts)), -nrm))
+            else:
+                out.append((Facet(vloops, holes, tuple(parts)), nrm))
     return out
 
 

@@ -379,9 +379,9 @@ class Assembly:
         for members in _pb.plane_buckets(upts, loops, normals, origins, group_part, diag, 10 * tol):
             in_bucket[members] = True
             got = _pb.overlay_bucket(upts, members, loops, normals, origins, group_part, names, tol, diag, newv)
-            facets.extend(got)
+            facets.extend(f for f, _ in got)
             facet_group.extend([-1] * len(got))
-            facet_normal.extend([normals[members[0]]] * len(got))
+            facet_normal.extend(n for _, n in got)
         for g in np.flatnonzero(~in_bucket):
             facets.append(_pb.Facet(loops[g], [], (int(group_part[g]),)))
             facet_group.append(int(g))
