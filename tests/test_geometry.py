@@ -181,6 +181,15 @@ def test_klein_bottle_neck_passes_through_the_body_wall():
     assert inside(s, (0.6, 0.0, zp)) == 0.0  # inside the bottle, outside the neck wall
 
 
+def test_klein_bottle_cut_leaves_no_sliver_strip():
+    # the neck's cut centred on an edge of the body's rings left a 0.007-wide strip of the next
+    # face: its triangles had 0.55-degree corners, and TetGen's refined meshes flat tets on them
+    from tetpipe._plctopo import corner_angles
+
+    ang, _ = corner_angles(MODELS["klein-bottle"]().to_plc())
+    assert np.nanmin(ang) > 1.5
+
+
 @requires_tetgen
 def test_capacitor_plates_are_marked_holes():
     asm, plc, mesh = built("capacitor")

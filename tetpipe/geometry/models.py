@@ -401,7 +401,10 @@ def klein_bottle(
         ds,
     )
     N = np.c_[T[:, 1], -T[:, 0]]  # meridian normal (outward on the bulb)
-    ang = 2 * np.pi * np.arange(n) / n
+    # half a step off the xz plane: the neck's cut is centred on a face of each ring, not
+    # on an edge (centred on an edge, the hole nearly reached the far side of the next face,
+    # leaving a 0.007-wide strip there whose triangles had 0.55-degree corners)
+    ang = 2 * np.pi * (np.arange(n) + 0.5) / n
     cos, sin = np.cos(ang), np.sin(ang)
 
     def hring(r: float, z: float) -> FloatArray:
@@ -441,7 +444,7 @@ def klein_bottle(
     Ro = [sring(i, rn + t / 2) for i in range(len(Q))]
     # the end rings are the body's rings, vertex for vertex (the last one seen from below)
     Ri[0], Ro[0] = A[-1], B[-1]
-    perm = (n // 2 - np.arange(n)) % n
+    perm = (n // 2 - 1 - np.arange(n)) % n
     Ri[-1], Ro[-1] = B[0][perm], A[0][perm]
     nq = len(Q)
     iid = [2 * m + 2 * i for i in range(nq)]
