@@ -10,6 +10,7 @@ must equal that triangle's area).
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -70,17 +71,21 @@ CORPUS_EXACT = ["bunny", "penguin", "spot_low_resolution", "torus"]
 
 
 @pytest.mark.skipif(not CORPUS.is_dir(), reason=f"the shared corpus is not at {CORPUS} (a user's own clone)")
-@pytest.mark.parametrize(
-    "backend", [b for b in EXACT if b != "gmsh"]
-)  # gmsh: minutes per file (every facet its own surface)
+@pytest.mark.parametrize("backend", EXACT)
 @pytest.mark.parametrize("name", CORPUS_EXACT)
 def test_corpus_surfaces_mesh_to_their_enclosed_volume(backend, name):
-    path = CORPUS / f"{name}.obj"
-    s = read_surface(path)
-    volume = enclosed_volume(s.points, s.faces)
-    plc = tp.Assembly((tp.geometry.from_surface(path),)).to_plc()
+    plc, volume, area = _corpus_plc(name)
     mesh = tp.tetrahedralize(plc, backend=backend)
     assert mesh.volume() == pytest.approx(volume, rel=1e-12, abs=0)
+    assert sum(mesh.marker_areas().values()) == pytest.approx(area, rel=1e-12)
+
+
+@functools.cache
+def _corpus_plc(name: str) -> tuple[tp.PLC, float, float]:
+    """The user's PLC of a corpus file (read, checked, through an Assembly: seconds), its enclosed
+    volume and area; made once for every backend."""
+    path = CORPUS / f"{name}.obj"
+    s = read_surface(path)
     p = s.points[s.faces]
     area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum()
-    assert sum(mesh.marker_areas().values()) == pytest.approx(area, rel=1e-12)
+    return tp.Assembly((tp.geometry.from_surface(path),)).to_plc(), enclosed_volume(s.points, s.faces), float(area)

@@ -11,6 +11,7 @@ four quadrants, two triangles along a diagonal, and one whole face.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -96,7 +97,15 @@ def split_box_triangles() -> tp.PLC:
     return tp.PLC.from_triangles(plc.points, tris, plc.facet_markers[tri_facet], name="split-box-triangles")
 
 
-INPUTS = {"facets": split_box, "triangles": split_box_triangles}
+@functools.cache
+def split_box_markers() -> tp.PLC:
+    """The same box with a marker per facet: coplanar neighbours in different groups (Gmsh's curve
+    between two of them is bent at the L's inner corner and around the ring's hole)."""
+    plc = split_box()
+    return dataclasses.replace(plc, facet_markers=np.arange(1, plc.n_facets + 1, dtype=np.int32))
+
+
+INPUTS = {"facets": split_box, "triangles": split_box_triangles, "markers": split_box_markers}
 
 
 def _areas(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
@@ -104,19 +113,16 @@ def _areas(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
 
 
-def check_facets_kept(mesh: tp.TetMesh, plc: tp.PLC) -> None:
-    """The mesh volume is the input's to 1e-12; every output boundary triangle lies in the closure of
-    one input facet (none straddles a facet's edge) and carries its marker; the triangles in each
-    facet cover its area to 1e-12."""
+def _facet_of_faces(mesh: tp.TetMesh, plc: tp.PLC) -> tuple[np.ndarray, dict[int, int]]:
+    """The input facet under each output boundary triangle's centroid, and the triangles that
+    straddle a facet's edge (a corner off the closure of that facet), counted per facet."""
     tris, tri_facet = triangulate_plc(plc)
     points = plc.points
-    assert mesh.volume() == pytest.approx(enclosed_volume(points, tris), rel=1e-12, abs=0)
     tol = 1e-12 * float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
     fp = mesh.points[mesh.faces]
     d, under, _ = TriangleLocator(points, tris).query(fp.mean(axis=1))
     assert d.max() <= tol
     facet = tri_facet[under]
-    np.testing.assert_array_equal(mesh.face_markers, plc.facet_markers[facet])
     straddle = {}
     for f in range(plc.n_facets):
         sel = facet == f
@@ -124,9 +130,20 @@ def check_facets_kept(mesh: tp.TetMesh, plc: tp.PLC) -> None:
             dv, _, _ = TriangleLocator(points, tris[tri_facet == f]).query(fp[sel].reshape(-1, 3))
             if dv.max() > tol:
                 straddle[f] = int((dv.reshape(-1, 3).max(axis=1) > tol).sum())
+    return facet, straddle
+
+
+def check_facets_kept(mesh: tp.TetMesh, plc: tp.PLC) -> None:
+    """The mesh volume is the input's to 1e-12; every output boundary triangle lies in the closure of
+    one input facet (none straddles a facet's edge) and carries its marker; the triangles in each
+    facet cover its area to 1e-12."""
+    tris, tri_facet = triangulate_plc(plc)
+    assert mesh.volume() == pytest.approx(enclosed_volume(plc.points, tris), rel=1e-12, abs=0)
+    facet, straddle = _facet_of_faces(mesh, plc)
+    np.testing.assert_array_equal(mesh.face_markers, plc.facet_markers[facet])
     assert not straddle, f"output triangles cross input facet edges (facet: triangles): {straddle}"
     covered = np.bincount(facet, weights=_areas(mesh.points, mesh.faces), minlength=plc.n_facets)
-    wanted = np.bincount(tri_facet, weights=_areas(points, tris), minlength=plc.n_facets)
+    wanted = np.bincount(tri_facet, weights=_areas(plc.points, tris), minlength=plc.n_facets)
     np.testing.assert_allclose(covered, wanted, rtol=1e-12, atol=0)
 
 
@@ -156,12 +173,26 @@ def test_gmsh_keeps_every_facet(surface, size, name):
     if surface in gb.OWN_SURFACES:
         pytest.importorskip({"triangle": "triangle", "mmg": "mmgpy"}[surface])
     plc = INPUTS[name]()
-    mesh = tp.tetrahedralize(
-        plc, backend="gmsh", surface=surface, mesh_size=SIZES[size], num_threads=1, isolate=False
-    )
+    mesh = tp.tetrahedralize(plc, backend="gmsh", surface=surface, mesh_size=SIZES[size], num_threads=1, isolate=False)
     mesh.validate()
     check_facets_kept(mesh, plc)
     if surface == "remesh" and size == "coarse" and name == "triangles":
         assert mesh.info["n_surfaces_remeshed"] == 0  # every facet one triangle below the size: kept
     if size == "fine" and surface != "keep":
         assert len(mesh.faces) > 4 * len(triangulate_plc(plc)[0])  # remeshed, not kept
+
+
+@pytest.mark.parametrize("surface", ["remesh", "triangle"])
+def test_exact_boundary_false_remeshes_a_group_across_its_facets(surface):
+    if surface == "triangle":
+        pytest.importorskip("triangle")
+    plc = split_box()
+    kw = dict(backend="gmsh", surface=surface, mesh_size=SIZES["fine"], num_threads=1, isolate=False)
+    mesh = tp.tetrahedralize(plc, exact_boundary=False, **kw)
+    tris, _ = triangulate_plc(plc)
+    assert mesh.volume() == pytest.approx(enclosed_volume(plc.points, tris), rel=1e-12, abs=0)
+    assert mesh.info["options"]["exact_boundary"] is False
+    facet, straddle = _facet_of_faces(mesh, plc)
+    np.testing.assert_array_equal(mesh.face_markers, plc.facet_markers[facet])  # one marker per group
+    assert straddle  # the facets' common edges are not kept
+    assert tp.tetrahedralize(plc, **kw).info["options"]["exact_boundary"] is True

@@ -6,9 +6,11 @@ output is a surface mesh of the same groups, conforming across them, with edges
 of about the requested size:
 
 1. An edge of the input is a *segment* unless exactly two triangles of one group
-   share it (an edge between groups, where three or more triangles meet, or on an
-   open rim).  Only segments survive; edges inside a group do not, nor do the
-   vertices that only such edges reach.
+   and one facet share it (an edge between groups, between two facets of one
+   group, where three or more triangles meet, or on an open rim).  Only segments
+   survive; edges inside a facet do not, nor do the vertices that only such edges
+   reach.  A segment inside a group is meshed as an inner constraint of the
+   group's one 2-D mesh: every input facet stays the union of output triangles.
 2. Every segment is split into ``round(length / size)`` equal pieces, with
    ``size`` the smallest of its groups' sizes.  The split points are made once,
    in 3-D, for all the groups that share the segment: the groups meet on the very
@@ -60,20 +62,24 @@ AREA_FACTOR = 1.6
 MESHERS = ("triangle", "mmg")
 
 
-def _segments(tris: IntArray, group: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray, np.ndarray]:
+def _segments(
+    tris: IntArray, group: IntArray, facet: IntArray
+) -> tuple[IntArray, IntArray, IntArray, IntArray, np.ndarray]:
     """Unique edges, the edge of each triangle side, the triangle of each side, the triangles on each
-    edge, and which edges are segments."""
+    edge, and which edges are segments (not shared by exactly two triangles of one group and facet)."""
     t = len(tris)
     sides = np.sort(tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     edges, inv = np.unique(sides, axis=0, return_inverse=True)
     inv = inv.reshape(-1)
     owner = np.repeat(np.arange(t), 3)
     count = np.bincount(inv, minlength=len(edges))
-    gmin = np.full(len(edges), np.iinfo(np.int64).max)
-    gmax = np.full(len(edges), -1)
-    np.minimum.at(gmin, inv, group[owner])
-    np.maximum.at(gmax, inv, group[owner])
-    is_seg = (count != 2) | (gmin != gmax)
+    is_seg = count != 2
+    for label in (group, facet):
+        lo = np.full(len(edges), np.iinfo(np.int64).max)
+        hi = np.full(len(edges), -1)
+        np.minimum.at(lo, inv, label[owner])
+        np.maximum.at(hi, inv, label[owner])
+        is_seg |= lo != hi
     return edges, inv, owner, count, is_seg
 
 
@@ -85,8 +91,9 @@ def remesh_groups(
     *,
     min_angle: float = 33.0,
     mesher: str = "triangle",
+    facet: IntArray | None = None,
 ) -> tuple[FloatArray, IntArray, IntArray]:
-    """Remesh every planar group of a triangle surface to its size.
+    """Remesh every planar group of a triangle surface to its size, keeping its facets' edges.
 
     Parameters
     ----------
@@ -102,6 +109,10 @@ def remesh_groups(
     mesher : {"triangle", "mmg"}
         The 2-D mesher: Shewchuk's Triangle (non-commercial licence) or MMG2D through
         ``mmgpy`` (LGPL / MIT): :func:`_mesh_mmg`.
+    facet : (t,) int64, optional
+        Input facet of each triangle: the edges between two facets of one group are
+        segments too, so each facet is the union of output triangles.  Without it
+        each group is one facet.
 
     Returns
     -------
@@ -123,7 +134,9 @@ def remesh_groups(
         )
     if mesher not in MESHERS:
         raise OptionError(f"`mesher` must be one of {', '.join(map(repr, MESHERS))}, got {mesher!r}")
-    sp = split_segments(points, tris, group, size)
+    if facet is not None and len(facet) != len(group):
+        raise OptionError(f"`facet` needs one entry per triangle ({len(group)}), got {len(facet)}")
+    sp = split_segments(points, tris, group, size, facet)
     if mesher == "triangle":
         new_pts, new_tris, new_group = _mesh_triangle(sp, min_angle)
     else:
@@ -165,14 +178,17 @@ class Split:
         return len(self.group_size)
 
 
-def split_segments(points: FloatArray, tris: IntArray, group: IntArray, group_size: FloatArray) -> Split:
-    """Find the segments of a grouped surface and split each one in 3-D, once for all its groups."""
+def split_segments(
+    points: FloatArray, tris: IntArray, group: IntArray, group_size: FloatArray, facet: IntArray | None = None
+) -> Split:
+    """Find the segments of a grouped surface (`facet`: the input facet of each triangle, optional) and
+    split each one in 3-D, once for all its groups."""
     points = np.asarray(points, np.float64)
     tris = np.asarray(tris, np.int64)
     group = np.asarray(group, np.int64)
     group_size = np.asarray(group_size, np.float64)
     n_groups = len(group_size)
-    edges, inv, owner, count, is_seg = _segments(tris, group)
+    edges, inv, owner, count, is_seg = _segments(tris, group, group if facet is None else np.asarray(facet, np.int64))
     seg_ids = np.flatnonzero(is_seg)
     # the size of a segment: the smallest of the groups it bounds
     esize = np.full(len(edges), np.inf)

@@ -11,23 +11,28 @@ directly:
    a hole, one holding a region seed gets its attribute, other enclosed cells get
    attribute 0 -- TetGen's ``-A`` meaning.
 2. Triangles with the same facet marker, the same cell on each side and the same
-   plane, connected through shared edges, form one planar *group*.  With
-   ``surface="remesh"`` (default) a group of one triangle whose edges are no
-   longer than the mesh size asked for on it (any, when no size is asked for) is
-   kept as it is: there is nothing to remesh in its plane (Gmsh would split it
-   anyway, see :func:`_groups_to_remesh`), and on a curved scan every triangle is
-   such a group (parametrizing each as a Gmsh surface took minutes on 30k
-   triangles; kept, seconds).  The kept triangles of one marker,
+   plane, connected through shared edges, form one planar *group*.  Every input
+   facet stays the union of output triangles (``exact_boundary=True``, default):
+   the edges between the facets of a group are kept whatever the surface mode.
+   With ``surface="remesh"`` (default) a group whose facets are each one triangle
+   with edges no longer than the mesh size asked for on it (any, when no size is
+   asked for) is kept as it is: there is nothing to remesh in its plane (Gmsh
+   would split it anyway, see :func:`_groups_to_remesh`), and on a curved scan
+   every triangle is such a group (parametrizing each as a Gmsh surface took
+   minutes on 30k triangles; kept, seconds).  The kept triangles of one marker,
    cells and shells form one discrete surface
    (``gmsh.model.addDiscreteEntity(2)``, nodes and triangles set directly); every
-   other group is a discrete surface of its own.  When some group is remeshed,
-   ``createTopology`` builds the discrete curves and points and ``createGeometry``
-   gives the remeshed surfaces, and the curves between remeshed surfaces only,
-   their exact planar parametrization, so Gmsh remeshes them to the requested
-   size: new boundary nodes lie on the input facets' planes to round-off, and a
-   curve along a kept surface keeps its input edges (the two conform).
-   ``surface="triangle"`` remeshes every planar surface in tetpipe, with
-   Shewchuk's Triangle (:mod:`tetpipe._surfmesh`), before Gmsh sees it: Gmsh then
+   facet of a remeshed group is a discrete surface of its own.  When some group
+   is remeshed, ``createTopology`` builds the discrete curves and points and
+   ``createGeometry`` gives the remeshed surfaces, and the straight curves between
+   remeshed surfaces only, their exact planar parametrization, so Gmsh remeshes
+   them to the requested size: new boundary nodes lie on the input facets' planes
+   to round-off.  A curve along a kept surface keeps its input edges (the two
+   conform), and so does a bent curve (only coplanar surfaces meet along one:
+   Gmsh's nodes along its parametrization would cut its corners).
+   ``surface="triangle"`` remeshes every planar group in tetpipe, with
+   Shewchuk's Triangle (:mod:`tetpipe._surfmesh`; its facets' common edges are
+   inner segments), before Gmsh sees it: Gmsh then
    meshes only the volumes, needs no curves (no ``createTopology``), and the
    surface step takes ~1 s where Gmsh's own takes ~5 s (the motor at 2.5M tets).
    Triangle is free for research and non-commercial use only (its own licence),
@@ -222,25 +227,30 @@ def _group_sizes(
     return surf_size
 
 
-def _groups_to_remesh(points: np.ndarray, tris: np.ndarray, tri_surf: np.ndarray, surf_size: np.ndarray) -> np.ndarray:
+def _groups_to_remesh(
+    points: np.ndarray, tris: np.ndarray, tri_surf: np.ndarray, surf_size: np.ndarray, tri_part: np.ndarray
+) -> np.ndarray:
     """``surface="remesh"``: the groups Gmsh remeshes; the others keep the input triangles.
 
-    A group of one triangle whose edges are no longer than the size asked for on it
-    (any edge when no size is asked for) has nothing to remesh in its plane.  Gmsh
+    A group whose parts (`tri_part`: its input facets, whose edges are kept) are each
+    one triangle with edges no longer than the size asked for on the group (any edge
+    when no size is asked for) has nothing to remesh in its plane.  Gmsh
     would still parametrize it as a surface of its own (the whole cost on a curved
     scan, where every triangle is such a group) and split it whatever the size
     (a discrete curve gets at least ``Mesh.MinimumCurvePoints`` = 3 nodes, and
     the 2D mesher adds inner ones: 432 triangles of a dome became 4238 at 1.01 and
-    at 1.5 times their longest edge).  It is kept, with its edges; the groups of
-    several triangles and the triangles too large for the size are remeshed.
+    at 1.5 times their longest edge).  It is kept, with its edges; the groups with a
+    part of several triangles and the triangles too large for the size are remeshed.
     """
     n = len(surf_size)
-    count = np.bincount(tri_surf, minlength=n)
+    _, part_of, count = np.unique(np.c_[tri_surf, tri_part], axis=0, return_inverse=True, return_counts=True)
+    several = np.zeros(n, bool)
+    several[tri_surf[count[part_of.reshape(-1)] > 1]] = True
     p = points[tris]
     longest = np.sqrt(np.max([((p[:, i] - p[:, (i + 1) % 3]) ** 2).sum(axis=1) for i in range(3)], axis=0))
     big = np.zeros(n)
     np.maximum.at(big, tri_surf, longest)
-    return (count > 1) | (big > surf_size)
+    return several | (big > surf_size)
 
 
 # ============================================================================ the kernel (child side)
@@ -280,6 +290,18 @@ def _find_rows(tris: np.ndarray, queries: np.ndarray) -> np.ndarray:
     return row_of[inv[len(a) :]]
 
 
+def _straight(gmsh: Any, curve: int, tol: float) -> bool:
+    """Every node of the discrete `curve` (its ends too) lies within `tol` of one straight line."""
+    _, xyz, _ = gmsh.model.mesh.getNodes(1, curve, includeBoundary=True)
+    p = np.asarray(xyz, np.float64).reshape(-1, 3)
+    d = p - p[0]
+    far = d[np.argmax(np.einsum("ij,ij->i", d, d))]
+    length = float(np.linalg.norm(far))
+    if length == 0.0:
+        return False
+    return bool(np.linalg.norm(np.cross(d, far / length), axis=1).max() <= tol)
+
+
 def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Build the discrete model, mesh it in 3D, return nodes, tets per volume and triangles per surface."""
     import resource
@@ -310,6 +332,7 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
             np.asarray(arrays["surf_size"], np.float64),
             min_angle=options["min_angle_2d"],
             mesher=options["surface"],
+            facet=np.asarray(arrays["tri_part"], np.int64),
         )
         t_surf = time.perf_counter() - ts0
     own = not gmsh.isInitialized()
@@ -331,6 +354,10 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         rep = np.zeros(n_ent, np.int64)
         rep[ent_of[::-1]] = np.arange(n_surf)[::-1]
         tri_ent = ent_of[tri_surf]
+        if topology:  # each part (input facet) of a remeshed group its own entity: their edges become curves
+            part = np.where(remesh[tri_surf], np.asarray(arrays["tri_part"], np.int64), -1)
+            tri_ent = np.unique(np.c_[tri_ent, part], axis=0, return_inverse=True)[1].reshape(-1)
+            n_ent = int(tri_ent.max()) + 1
         order = np.argsort(tri_ent, kind="stable")
         starts = np.searchsorted(tri_ent[order], np.arange(n_ent + 1))
         for s in range(n_ent):
@@ -358,17 +385,22 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
                     firsts.append(np.asarray(enodes[:3], np.int64) - 1)
             if tags:
                 ent_group = dict(zip(tags, tri_surf[_find_rows(tris, np.array(firsts))].tolist()))
-            # the exact planar parametrization of the surfaces to remesh, and of the curves between
-            # them only: a curve that bounds a kept surface keeps its input edges (the two conform)
-            if remesh.all():
+            # the exact planar parametrization of the surfaces to remesh, and of the straight curves
+            # between them only: a curve that bounds a kept surface keeps its input edges (the two
+            # conform), and so does a bent one (between coplanar surfaces: Gmsh's points along it
+            # would cut its corners)
+            curves: dict[int, bool] = {}
+            for tag, g in ent_group.items():
+                for _, c in gmsh.model.getBoundary([(2, tag)], combined=False, oriented=False):
+                    curves[abs(c)] = curves.get(abs(c), True) and bool(remesh[g])
+            tol = 1e-13 * float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+            bent = {c for c, r in curves.items() if r and not _straight(gmsh, c, tol)}
+            if remesh.all() and not bent:
                 gmsh.model.mesh.createGeometry()
             else:
                 faces = [tag for tag, g in ent_group.items() if remesh[g]]
-                curves: dict[int, bool] = {}
-                for tag, g in ent_group.items():
-                    for _, c in gmsh.model.getBoundary([(2, tag)], combined=False, oriented=False):
-                        curves[abs(c)] = curves.get(abs(c), True) and bool(remesh[g])
-                gmsh.model.mesh.createGeometry([(1, c) for c, r in curves.items() if r] + [(2, f) for f in faces])
+                lines = [c for c, r in curves.items() if r and c not in bent]
+                gmsh.model.mesh.createGeometry([(1, c) for c in lines] + [(2, f) for f in faces])
         group_ents: dict[int, list[int]] = {}
         if not topology:  # every group of an entity: the loops and markers list groups
             group_ents = {g: [int(ent_of[g]) + 1] for g in range(n_surf)}
@@ -490,6 +522,7 @@ def tetrahedralize(
     min_angle_2d: float = 33.0,
     optimize: bool = True,
     optimize_netgen: bool = False,
+    exact_boundary: bool = True,
     gmsh_options: dict[str, float | str] | None = None,
     verbose: bool = False,
     size_field: SizeField | None = None,
@@ -517,7 +550,7 @@ def tetrahedralize(
         Explicit mesh size, instead of the one derived from `max_volume`.
     surface : {"remesh", "triangle", "mmg", "keep"}
         ``"remesh"``: Gmsh remeshes the facets to the mesh size (its Frontal-Delaunay,
-        new nodes on the facet planes); a triangle alone in its plane and no longer
+        new nodes on the facet planes); a planar group of one-triangle facets no longer
         than the size (any, without a size: a curved scan's) is kept as it is.
         ``"triangle"``: tetpipe remeshes them itself, plane by plane, with Shewchuk's
         Triangle (:mod:`tetpipe._surfmesh`; needs a size), and Gmsh only meshes the
@@ -529,6 +562,12 @@ def tetrahedralize(
         ``surface="triangle"``: the smallest angle of the surface triangles (Triangle's ``-q``).
     optimize, optimize_netgen : bool
         Gmsh's tet optimizer (``Mesh.Optimize``) and the Netgen one (``Mesh.OptimizeNetgen``).
+    exact_boundary : bool
+        Every input facet is the union of output boundary triangles (default, as
+        TetGen): a remeshed group of adjacent coplanar facets with one marker keeps
+        the edges between its facets (Triangle's and MMG2D's inner segments, one Gmsh
+        surface per facet).  ``False`` remeshes each such group as one plane, across
+        its facets' edges (the volume and the markers stay exact).
     gmsh_options : dict, optional
         Further raw Gmsh options (``{"Mesh.OptimizeThreshold": 0.4}``), set last.
     verbose : bool
@@ -605,6 +644,8 @@ def tetrahedralize(
     surf_cells = tri_cells[keep][first]
     # loops: for every meshed cell, one per shell bounding it, the outer shell first
     arrays: dict[str, np.ndarray] = {"points": plc.points, "tris": tris_k, "tri_surf": tri_surf}
+    # the parts of a group whose common edges the surface keeps: its input facets (or the whole group)
+    arrays["tri_part"] = facet_k.astype(np.int64) if exact_boundary else tri_surf
     loop_cell, n_loops = [], 0
     for c in meshed.tolist():
         shells = np.flatnonzero(shell_cell == c)
@@ -636,7 +677,7 @@ def tetrahedralize(
     elif surface == "keep":
         surf_remesh = np.zeros(n_surf, bool)
     else:
-        surf_remesh = _groups_to_remesh(plc.points, tris_k, tri_surf, surf_size)
+        surf_remesh = _groups_to_remesh(plc.points, tris_k, tri_surf, surf_size, arrays["tri_part"])
     # one Gmsh entity per remeshed group; the kept ones merged per marker, cells and shells
     key = np.c_[surf_marker, surf_cells, surf_shells, np.where(surf_remesh, np.arange(n_surf), -1)]
     arrays["surf_ent"] = np.unique(key, axis=0, return_inverse=True)[1].reshape(-1)
@@ -659,6 +700,7 @@ def tetrahedralize(
         "size": size,
         "optimize": bool(optimize),
         "optimize_netgen": bool(optimize_netgen),
+        "exact_boundary": bool(exact_boundary),
         "gmsh_options": dict(gmsh_options or {}),
         "verbose": bool(verbose),
     }
