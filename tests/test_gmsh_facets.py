@@ -180,6 +180,16 @@ def test_gmsh_keeps_every_facet(surface, size, name):
         assert mesh.info["n_surfaces_remeshed"] == 0  # every facet one triangle below the size: kept
     if size == "fine" and surface != "keep":
         assert len(mesh.faces) > 4 * len(triangulate_plc(plc)[0])  # remeshed, not kept
+        # the edges between the L and its square (a bent curve in Gmsh) are split to the size
+        on = (mesh.points[:, 2] == 1.0) & (mesh.points[:, 0] >= 1.0) & (mesh.points[:, 1] >= 0.75)
+        lens = []
+        for a, b in ((0, 1), (1, 2), (2, 0)):
+            u, v = mesh.points[mesh.faces[:, a]], mesh.points[mesh.faces[:, b]]
+            corner = (u[:, 0] == 1.0) & (v[:, 0] == 1.0) | (u[:, 1] == 0.75) & (v[:, 1] == 0.75)
+            sel = on[mesh.faces[:, a]] & on[mesh.faces[:, b]] & corner
+            lens.append(np.linalg.norm(u[sel] - v[sel], axis=1))
+        lens = np.concatenate(lens)
+        assert len(lens) and lens.max() <= 1.05 * SIZES["fine"]
 
 
 @pytest.mark.parametrize("surface", ["remesh", "triangle"])

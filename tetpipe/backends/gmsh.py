@@ -28,8 +28,9 @@ directly:
    remeshed surfaces only, their exact planar parametrization, so Gmsh remeshes
    them to the requested size: new boundary nodes lie on the input facets' planes
    to round-off.  A curve along a kept surface keeps its input edges (the two
-   conform), and so does a bent curve (only coplanar surfaces meet along one:
-   Gmsh's nodes along its parametrization would cut its corners).
+   conform).  A bent curve (only coplanar surfaces meet along one, at a corner
+   no third surface reaches) is not parametrized either: Gmsh's nodes along it
+   would cut its corners; tetpipe splits each of its input edges to the size.
    ``surface="triangle"`` remeshes every planar group in tetpipe, with
    Shewchuk's Triangle (:mod:`tetpipe._surfmesh`; its facets' common edges are
    inner segments), before Gmsh sees it: Gmsh then
@@ -302,6 +303,35 @@ def _straight(gmsh: Any, curve: int, tol: float) -> bool:
     return bool(np.linalg.norm(np.cross(d, far / length), axis=1).max() <= tol)
 
 
+def _split_curve(gmsh: Any, curve: int, size: float) -> None:
+    """Split every line of the discrete `curve`'s mesh into ``round(length / size)`` equal pieces
+    (none without a size): Gmsh keeps the mesh of a curve with no parametrization as it is."""
+    if not np.isfinite(size):
+        return
+    _, etags, enodes = gmsh.model.mesh.getElements(1, curve)
+    tags, xyz, _ = gmsh.model.mesh.getNodes(1, curve, includeBoundary=True)
+    tags = np.asarray(tags, np.int64)
+    order = np.argsort(tags)
+    lines = np.asarray(enodes[0], np.int64).reshape(-1, 2)
+    at = np.asarray(xyz, np.float64).reshape(-1, 3)[order[np.searchsorted(tags[order], lines)]]
+    a, b = at[:, 0], at[:, 1]
+    n = np.maximum(1, np.rint(np.linalg.norm(b - a, axis=1) / size)).astype(np.int64)
+    if n.max() == 1:
+        return
+    first = int(gmsh.model.mesh.getMaxNodeTag()) + 1
+    new_tags, new_xyz, chain = [], [], []
+    for (u, v), pa, pb, k in zip(lines.tolist(), a, b, n.tolist()):
+        mid = list(range(first, first + k - 1))
+        first += k - 1
+        new_tags += mid
+        new_xyz += [pa + (pb - pa) * (j / k) for j in range(1, k)]
+        ids = [u, *mid, v]
+        chain += [x for pair in zip(ids[:-1], ids[1:]) for x in pair]
+    gmsh.model.mesh.removeElements(1, curve)
+    gmsh.model.mesh.addNodes(1, curve, new_tags, np.asarray(new_xyz).ravel())
+    gmsh.model.mesh.addElementsByType(curve, 1, [], chain)
+
+
 def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Build the discrete model, mesh it in 3D, return nodes, tets per volume and triangles per surface."""
     import resource
@@ -318,6 +348,7 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
     cell_size = np.asarray(arrays["cell_size"], np.float64)  # <= 0: none
     cell_attr = np.asarray(arrays["cell_attr"], np.int64)
     n_surf = len(surf_marker)
+    surf_size = np.asarray(arrays["surf_size"], np.float64)  # inf: nothing asks for a size
     # surface="triangle": tetpipe makes the final surface; Gmsh meshes no curve and no surface
     own_surface = options["surface"] in OWN_SURFACES
     t_surf = 0.0
@@ -329,7 +360,7 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
             points,
             tris,
             tri_surf,
-            np.asarray(arrays["surf_size"], np.float64),
+            surf_size,
             min_angle=options["min_angle_2d"],
             mesher=options["surface"],
             facet=np.asarray(arrays["tri_part"], np.int64),
@@ -374,6 +405,7 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         # createTopology may split a surface (pieces joined only at a vertex): map every
         # surface entity back to a group of its entity through one of its triangles
         ent_group: dict[int, int] = {}
+        bent: set[int] = set()
         if not topology:
             ent_group = {e + 1: int(rep[e]) for e in range(n_ent)}
         else:
@@ -387,12 +419,14 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
                 ent_group = dict(zip(tags, tri_surf[_find_rows(tris, np.array(firsts))].tolist()))
             # the exact planar parametrization of the surfaces to remesh, and of the straight curves
             # between them only: a curve that bounds a kept surface keeps its input edges (the two
-            # conform), and so does a bent one (between coplanar surfaces: Gmsh's points along it
-            # would cut its corners)
+            # conform); a bent one (only coplanar surfaces meet along one: Gmsh's nodes along it
+            # would cut its corners) gets its input edges split to the size by tetpipe
             curves: dict[int, bool] = {}
+            curve_size: dict[int, float] = {}
             for tag, g in ent_group.items():
                 for _, c in gmsh.model.getBoundary([(2, tag)], combined=False, oriented=False):
                     curves[abs(c)] = curves.get(abs(c), True) and bool(remesh[g])
+                    curve_size[abs(c)] = min(curve_size.get(abs(c), np.inf), float(surf_size[g]))
             tol = 1e-13 * float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
             bent = {c for c, r in curves.items() if r and not _straight(gmsh, c, tol)}
             if remesh.all() and not bent:
@@ -401,6 +435,8 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
                 faces = [tag for tag, g in ent_group.items() if remesh[g]]
                 lines = [c for c, r in curves.items() if r and c not in bent]
                 gmsh.model.mesh.createGeometry([(1, c) for c in lines] + [(2, f) for f in faces])
+            for c in sorted(bent):
+                _split_curve(gmsh, c, curve_size[c])
         group_ents: dict[int, list[int]] = {}
         if not topology:  # every group of an entity: the loops and markers list groups
             group_ents = {g: [int(ent_of[g]) + 1] for g in range(n_surf)}
@@ -501,6 +537,7 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
         "n_surfaces": n_surf,
         "n_surface_entities": n_ent,
         "n_surfaces_remeshed": int(remesh.sum()),
+        "n_curves_bent": len(bent),
         "n_volumes": len(vols),
     }
     return out, info
@@ -590,7 +627,8 @@ def tetrahedralize(
         options, ``mesh_size``, ``seconds_backend`` (Gmsh's ``generate`` alone),
         ``seconds_model``, ``seconds_prepare``, ``peak_memory_mb`` (the Gmsh
         process), ``n_surfaces`` (planar groups), ``n_surfaces_remeshed`` (those Gmsh
-        remeshed), ``n_surface_entities``, ``n_volumes``.
+        remeshed), ``n_surface_entities``, ``n_curves_bent`` (curves between
+        coplanar remeshed surfaces with a corner, split by tetpipe), ``n_volumes``.
     """
     if unknown:
         raise OptionError(f"unknown option(s) for the gmsh backend: {', '.join(sorted(unknown))}")
@@ -672,12 +710,12 @@ def tetrahedralize(
                 f"surface={surface!r} needs a mesh size: give `size`, `max_volume` or `mesh_size` "
                 "(or a volume bound on every region)"
             )
-        arrays["surf_size"] = surf_size
         surf_remesh = np.zeros(n_surf, bool)  # tetpipe remeshes, Gmsh keeps what it gets
     elif surface == "keep":
         surf_remesh = np.zeros(n_surf, bool)
     else:
         surf_remesh = _groups_to_remesh(plc.points, tris_k, tri_surf, surf_size, arrays["tri_part"])
+    arrays["surf_size"] = surf_size
     # one Gmsh entity per remeshed group; the kept ones merged per marker, cells and shells
     key = np.c_[surf_marker, surf_cells, surf_shells, np.where(surf_remesh, np.arange(n_surf), -1)]
     arrays["surf_ent"] = np.unique(key, axis=0, return_inverse=True)[1].reshape(-1)
