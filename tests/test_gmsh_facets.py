@@ -6,7 +6,10 @@ facet must still be the union of output boundary triangles with its marker, as
 TetGen keeps it: no output triangle may straddle the edge between two facets of a
 group.  The box here has each face split into coplanar facets of the face's marker:
 an L and a square, a ring with a hole and the square that fills it, two strips,
-four quadrants, two triangles along a diagonal, and one whole face.
+four quadrants, two triangles along a diagonal, and one whole face.  In Gmsh's
+remesh the curve between the L and its square (or the ring and its square) is
+bent at a corner no third surface reaches: it must keep its corners and still be
+split to the size.
 """
 
 from __future__ import annotations
