@@ -13,7 +13,10 @@ count is within 10 % of the other's, so that the minimum dihedrals are compared 
 tet count.  One Markdown row per input: facets and corner-angle range before/after, apply()'s
 seconds, the two meshes (tets, min/max dihedral), the difference of the minimum dihedral
 (after - before; negative: apply() made it worse).  ``--hausdorff REL`` passes
-``hausdorff = REL x diagonal`` (edge flips on curved surfaces within that distance).
+``hausdorff = REL x diagonal``: curved patches remeshed by mmgs within that distance (edge
+flips where mmgs is not installed or a patch fails); then two more columns: the triangle
+corners outside [30, 160] before -> after (of the output's triangulation; forced ones counted
+by apply()'s log) and apply()'s stated Hausdorff distance / bound and curved-patch line.
 """
 
 from __future__ import annotations
@@ -69,6 +72,21 @@ def _angles(plc: tp.PLC) -> str:
     return f"{ang[ok].min():.3g}-{ang[ok].max():.4g} ({int(bad.sum())} out)"
 
 
+def _tri_out(plc: tp.PLC) -> int:
+    from tetpipe._surfremesh import corner_angles_of
+    from tetpipe._triangulate import triangulate_plc
+
+    a = corner_angles_of(plc.points, triangulate_plc(plc)[0])
+    return int(((a < 30) | (a > 160)).sum())
+
+
+def _curved_cells(plc: tp.PLC, out: tp.PLC, log: R.ApplyLog, h: float) -> list[str]:
+    text = str(log)
+    moved = text.split("surface moved by at most ")[1].split(";")[0].split()[0]
+    rest = [c.strip() for c in text.split("surface moved by at most ")[1].split("\n")[0].split(";")[1:]]
+    return [f"{_tri_out(plc)} -> {_tri_out(out)}", f"{moved} / {h:.3g}: " + "; ".join(rest)]
+
+
 def row(name: str, plc: tp.PLC, angles: str, hausdorff: float = 0.0) -> str:
     t = time.perf_counter()
     try:
@@ -90,6 +108,8 @@ def row(name: str, plc: tp.PLC, angles: str, hausdorff: float = 0.0) -> str:
     except tp.TetpipeError as exc:
         return "| " + " | ".join(cells) + f" | TetGen: {type(exc).__name__}: {str(exc).splitlines()[0][:60]} | | |"
     cells += [f"{b[0]}, [{b[1]:.2f}, {b[2]:.1f}]", f"{a[0]}, [{a[1]:.2f}, {a[2]:.1f}]", f"{a[1] - b[1]:+.2f}"]
+    if hausdorff > 0:
+        cells += _curved_cells(plc, out, log, h)
     return "| " + " | ".join(cells) + " |"
 
 
@@ -101,11 +121,12 @@ def main() -> None:
     ap.add_argument("--angles", default="remesh", choices=["remesh", "paper"])
     ap.add_argument("--hausdorff", type=float, default=0.0, help="relative to the bounding-box diagonal")
     args = ap.parse_args()
+    extra = " triangle corners out before -> after | Hausdorff stated / bound: curved patches |" if args.hausdorff else ""
     print(
         "| input | facets before -> after | corner angles before -> after | apply s "
-        "| before: tets, [min, max] dihedral | after: tets, [min, max] dihedral | min dihedral after - before |"
+        "| before: tets, [min, max] dihedral | after: tets, [min, max] dihedral | min dihedral after - before |" + extra
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|" + ("---|---|" if args.hausdorff else ""))
     for name in filter(None, args.models.split(",")):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

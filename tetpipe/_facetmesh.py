@@ -22,8 +22,12 @@ The region each group covers is the input's to round-off (interior points are pu
 back on the group's plane, side points on their side), so the enclosed volume and
 every facet's area stay; a group whose vertices are off its plane by up to
 ``coplanar_tol x diagonal`` (near-coplanar input) moves by at most twice that, which
-the log states.  With ``hausdorff > 0``, :func:`flip_within` first flips edges of curved
-surfaces (single-triangle facets) within that distance of the input.
+the log states.  With ``hausdorff > 0`` the curved patches (small groups joined across
+smooth edges, :func:`tetpipe._surfremesh.curved_patches`) are left out of the plane
+refinement (they only take their neighbours' side points) and remeshed by mmgs within that
+distance (:mod:`tetpipe._surfremesh`, measured both ways); a patch mmgs cannot do, or whose
+new triangles would cross the surface (exact test), keeps its triangles and gets edge flips
+within the distance instead (:func:`flip_within`), as everything does without mmgpy.
 
 **Forced angles.**  An angle outside ``[min_angle, max_angle]`` is *forced* by the
 input when it is a corner of a group (an input vertex between two consecutive sides
@@ -41,9 +45,11 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from . import _surfremesh
 from ._fixes import _replace_facets
 from ._kernels.cdt import triangulate_loops
 from ._kernels.polygons import plane_basis
+from ._kernels.predicates import self_intersections
 from ._plctopo import corner_angles
 from ._triangulate import triangulate_plc
 from ._typing import FloatArray, IntArray
@@ -77,6 +83,7 @@ class RemeshResult:
         #: distance of a changed group's vertex from its plane (0 for exactly planar input)
         self.hausdorff = 0.0
         self.flips = 0  #: edge flips on curved surfaces (``hausdorff > 0``)
+        self.curved: list[str] = []  #: what happened to the curved patches (mmgs), for the log
 
     def summary(self) -> str:
         """One line for :class:`tetpipe.recommendations.ApplyLog`."""
@@ -86,7 +93,7 @@ class RemeshResult:
             f"{self.rounds} rounds (+{self.new_points} points inside, +{self.side_points} on creases, "
             f"{self.dropped} straight vertices dropped, {self.flips} edges flipped); angles outside the interval: {self.forced} forced by "
             f"the input, {self.unfixed} not fixed; {self.failed} planes failed (kept); "
-            f"surface moved by at most {self.hausdorff:.3g}"
+            f"surface moved by at most {self.hausdorff:.3g}" + "".join("; " + c for c in self.curved)
         )
 
 
@@ -378,7 +385,9 @@ def remesh_planes(
     diag = float(np.linalg.norm(np.ptp(pts, axis=0))) if len(pts) else 1.0
     tris, tri_facet = triangulate_plc(plc)
     flipped = np.zeros(len(tris), bool)
-    if hausdorff > 0:
+    use_mmg = hausdorff > 0 and _surfremesh.available()
+    if hausdorff > 0 and not use_mmg:
+        R.curved.append("mmgpy not installed: curved surfaces only edge-flipped")
         single = np.bincount(tri_facet, minlength=plc.n_facets)[tri_facet] == 1
         tris, flipped, R.hausdorff = flip_within(pts, tris, single, plc.facet_markers[tri_facet], hausdorff)
         R.flips = int(flipped.sum()) // 2
@@ -397,6 +406,9 @@ def remesh_planes(
     facets_of = [np.unique(tri_facet[order[start[g] : start[g + 1]]]) for g in range(ng)]
     todo = np.array([len(f) > 1 or bad_facet[f[0]] for f in facets_of], bool)
     todo[label[flipped]] = True
+    tri_marker = plc.facet_markers[tri_facet]
+    patch_of = _surfremesh.curved_patches(pts, tris, label, tri_marker) if use_mmg else np.full(ng, -1)
+    todo[patch_of >= 0] = False  # remeshed by mmgs below; only side points taken before
     R.merged_facets = int(sum(len(f) for f in facets_of if len(f) > 1))
     loops_of: list[list[list[int]] | None] = [_loops(tris[order[start[g] : start[g + 1]]]) for g in range(ng)]
     _drop_straight(pts, loops_of, todo, straight_tol, R, len(pts) if keep_from is None else keep_from)
@@ -465,8 +477,13 @@ def remesh_planes(
             allp = np.concatenate([pts, np.array(new_pts).reshape(-1, 3)])
             flat = np.concatenate([np.array(i, np.int64) for i in ids_l])
             uv = [np.c_[allp[i] @ e1, allp[i] @ e2] for i in ids_l]
+            curved = patch_of[g] >= 0
             got = triangulate_loops(
-                uv, min_angle=min_angle, split_sides=not last, min_length=min_edge, max_points=max_points
+                uv,
+                min_angle=0.0 if curved else min_angle,
+                split_sides=not (last or curved),
+                min_length=min_edge,
+                max_points=max_points,
             )
             if got is None:
                 R.failed += 1
@@ -494,7 +511,11 @@ def remesh_planes(
             result[g] = gid[t]
             as_polygon.discard(g)
         dirty = changed
-    R.remeshed = len(result)
+    if use_mmg and (patch_of >= 0).any():
+        group_tris = [result.get(g, tris[order[start[g] : start[g + 1]]]) for g in range(ng)]
+        _curved_stage(pts, new_pts, group_tris, patch_of, result, hausdorff, min_angle, max_angle, min_edge, R)
+    skip = {g for g in result if patch_of[g] >= 0}
+    R.remeshed = len(result) - len(skip)
     R.polygons = len(as_polygon)
     changed_groups = list(result) + list(as_polygon)
     if changed_groups and len(dev) == ng:
@@ -503,7 +524,92 @@ def remesh_planes(
         return plc, R
     allp = np.concatenate([pts, np.array(new_pts).reshape(-1, 3)])
     polys = {g: loops_of[g][0] for g in as_polygon}
-    return _assemble(plc, allp, result, polys, facets_of, R, min_angle, max_angle), R
+    return _assemble(plc, allp, result, polys, facets_of, R, min_angle, max_angle, skip), R
+
+
+def _curved_stage(
+    pts: FloatArray,
+    new_pts: list[FloatArray],
+    group_tris: list[IntArray],
+    patch_of: IntArray,
+    result: dict[int, IntArray],
+    bound: float,
+    min_angle: float,
+    max_angle: float,
+    min_edge: float,
+    R: RemeshResult,
+) -> None:
+    """The curved patches remeshed by mmgs within `bound` (:mod:`tetpipe._surfremesh`); a patch
+    mmgs cannot do, or whose new triangles cross another triangle of the surface, is
+    edge-flipped within `bound` instead (:func:`flip_within`).  Writes into `result`, `new_pts`."""
+    allp = np.concatenate([pts, np.array(new_pts).reshape(-1, 3)])
+    n_p = int(patch_of.max()) + 1
+    members = [np.flatnonzero(patch_of == p) for p in range(n_p)]
+    old = [np.concatenate([group_tris[g] for g in members[p]]).astype(np.int64) for p in range(n_p)]
+    outs = _surfremesh.remesh_patches(allp, old, bound, min_angle, max_angle, min_edge, len(allp))
+    new_pts.extend(list(np.concatenate([o.points for o in outs]).reshape(-1, 3)))
+    allp = np.concatenate([pts, np.array(new_pts).reshape(-1, 3)])
+    new = {p: o.tris for p, o in enumerate(outs) if not o.reason}
+    reasons: dict[str, int] = {}
+    for o in outs:
+        if o.reason and o.reason != "no corner outside the interval":
+            key = o.reason.split(" (")[0].split(" > ")[0]
+            reasons[key] = reasons.get(key, 0) + 1
+    # fallback: edge flips within the bound on the patches mmgs did not do
+    flips: dict[int, tuple[IntArray, float]] = {}
+    for p, o in enumerate(outs):
+        if o.reason and o.reason != "no corner outside the interval":
+            t = old[p]
+            ft, ch, err = flip_within(allp, t, np.ones(len(t), bool), np.zeros(len(t), np.int64), bound)
+            if ch.any():
+                flips[p] = (ft, err)
+                R.flips += int(ch.sum()) // 2
+    # no new triangle may cross the rest of the surface (exact test); such a patch is reverted
+    crossed = 0
+    for _ in range(8):
+        cur = {p: t for p, t in new.items()} | {p: f[0] for p, f in flips.items()}
+        soup = [old[p] if p not in cur else cur[p] for p in range(n_p)]
+        rest = [group_tris[g] for g in range(len(group_tris)) if patch_of[g] < 0]
+        tag = np.concatenate([np.full(len(t), p) for p, t in enumerate(soup)] + [np.full(len(t), -1) for t in rest])
+        hit = self_intersections(allp, np.concatenate(soup + rest).astype(np.int64))
+        bad = {int(tag[i]) for i in np.unique(hit)} - {-1}
+        bad &= set(cur)
+        if not bad:
+            break
+        for p in bad:
+            crossed += 1
+            if p in new:
+                del new[p]
+                reasons["crosses the surface"] = reasons.get("crosses the surface", 0) + 1
+            else:
+                del flips[p]
+    for p in range(n_p):
+        if p in new or p in flips:
+            tri = new[p] if p in new else flips[p][0]
+            g0, *others = members[p].tolist()
+            result[g0] = tri
+            for g in others:
+                result[g] = np.zeros((0, 3), np.int64)
+    done = [outs[p] for p in new]
+    if done:
+        d = max(max(o.distance) for o in done)
+        R.hausdorff = max(R.hausdorff, d)
+        R.curved.append(
+            f"mmgs remeshed {len(done)} of {n_p} curved patches (corners outside the interval "
+            f"{sum(o.out_before for o in done)} -> {sum(o.out_after for o in done)}, "
+            f"{sum(o.forced for o in done)} of them forced), measured Hausdorff distance {d:.3g} "
+            f"(bound {bound:.3g}), volume changed by {sum(abs(o.volume) for o in done):.3g} "
+            f"(bound x area {bound * sum(o.area for o in done):.3g})"
+        )
+    if flips:
+        R.hausdorff = max(R.hausdorff, max(f[1] for f in flips.values()))
+    if reasons:
+        R.curved.append(
+            f"{sum(reasons.values())} curved patches kept their triangles"
+            f"{' and were edge-flipped' if flips else ''} ("
+            + ", ".join(f"{k}: {v}" for k, v in sorted(reasons.items()))
+            + ")"
+        )
 
 
 def _assemble(
@@ -515,6 +621,7 @@ def _assemble(
     R: RemeshResult,
     min_angle: float,
     max_angle: float,
+    skip: set[int],
 ) -> PLC:
     """The PLC with the remeshed groups' facets replaced by their triangles (one facet each),
     the merged ones by their outline."""
@@ -528,6 +635,8 @@ def _assemble(
         remove[facets_of[g]] = True
         rows.append(tri)
         markers.append(np.full(len(tri), plc.facet_markers[facets_of[g][0]], np.int32))
+        if g in skip or not len(tri):
+            continue  # a curved patch: counted by _curved_stage
         # forced and unfixed angles, for the log
         p = allp[tri]
         ang = []

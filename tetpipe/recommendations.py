@@ -629,8 +629,8 @@ def apply(
         Shortest edge a split may create; default ``1e-3 x`` bounding-box
         diagonal (10^5 times the near-coincidence tolerance).
     hausdorff : float
-        ``'remesh'``: edges of curved surfaces are flipped to raise angles while the
-        surface stays within this distance of the input (default 0: never moved).
+        ``'remesh'``: curved patches remeshed by mmgs (:mod:`tetpipe._surfremesh`; edge
+        flips without mmgpy) within this measured distance of the input (0: never moved).
     conform : {'triangulate', 'insert'}
         ``'paper'`` only: a polygon that received points on its sides stays one
         polygon (``'insert'``) or becomes triangles (TetGen 1.5.0 aborts in

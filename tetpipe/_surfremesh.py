@@ -1,0 +1,467 @@
+"""Curved parts of a surface remeshed by MMG's surface remesher (``mmgs``) within a Hausdorff bound.
+
+Used by :func:`tetpipe._facetmesh.remesh_planes` (``apply(hausdorff=h)`` with ``h > 0``).
+
+* A *curved patch* is a connected set of small groups (a group of at most
+  :data:`MAX_GROUP_TRIANGLES` triangles that is one plane: a triangle or a quad of a
+  tessellated curved surface) of one marker, joined across *smooth* edges: manifold edges
+  between two groups whose oriented normals differ by less than :data:`SHARP_DEG`.  A
+  larger plane is never in a patch (its geometry stays exact).
+* Each patch is handed to mmgs as an open surface whose *required* edges are its outline
+  (the borders with planes, other markers, sharp edges), every sharp or non-manifold edge
+  inside it, and whose required vertices are the outline's; mmgs keeps those exactly and
+  remeshes the rest (``hausd`` a fraction of `h`, ``hmin`` = `min_edge`, no ridge detection:
+  the feature edges are the required ones).
+* The result is accepted only if every required edge is back with its exact end points,
+  the patch is wound as before, the distance between the two surfaces measured both ways
+  (:class:`tetpipe._kernels.locate.TriangleLocator`, the exact point-triangle distance, at
+  every vertex and 15 barycentric samples per triangle) is at most `h`, and fewer corners
+  are outside the interval than before (the sampled distance must be at most
+  :data:`SAFETY` x `h`); else the next smaller ``hausd`` is tried, and if
+  none passes the patch keeps its old triangles (the caller then flips edges within `h`
+  there, the previous behaviour), with the reason in the log.
+* mmgs is C code in the process: it runs through the one process runner
+  (:func:`tetpipe.backends._isolate.call`), so a crash on one patch costs that patch only.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from ._kernels.locate import TriangleLocator
+from ._typing import FloatArray, IntArray
+
+__all__ = ["available", "curved_patches", "remesh_patches", "corner_angles_of", "PatchOutcome"]
+
+#: normals of two neighbouring groups farther apart than this (degrees): a feature edge
+SHARP_DEG = 45.0
+#: largest group (triangles) counted as a piece of a curved surface (a triangle or a quad)
+MAX_GROUP_TRIANGLES = 2
+#: mmgs ``hausd`` tried in turn, as fractions of the bound
+HAUSD_STEPS = (0.5, 0.1)
+#: mmgs's ``hmin`` relative to the median of the triangles' shortest edges, ``hmax`` to that of
+#: their longest (no finer, nor much coarser, than the input: the aim is the angles)
+H_RANGE = (0.3, 3.0)
+#: smallest mmgs ``hausd``, relative to the median shortest edge: below it mmgs refines without
+#: end (``hmin`` does not hold it: 1.6 M triangles from 1600 at 2e-5); a bound below what
+#: this reaches is then met only by putting the points back on the input, or not at all
+HAUSD_FLOOR = 0.02
+#: accepted when the sampled distance is at most this fraction of the bound (the samples see
+#: the distance between them, not its supremum: margin for the rest)
+SAFETY = 0.9
+#: relative to the patch's diagonal: an output point this close to an input point is that point
+SNAP = 1e-10
+#: seconds the isolated mmgs child may take for all patches
+TIMEOUT = 600.0
+
+
+def available() -> bool:
+    """True when :mod:`mmgpy` can be imported."""
+    return importlib.util.find_spec("mmgpy") is not None
+
+
+def corner_angles_of(p: FloatArray, t: IntArray) -> FloatArray:
+    """(k, 3) corner angles (degrees) of triangles t of points p."""
+    q = p[t]
+    out = []
+    for k in range(3):
+        u, v = q[:, (k + 1) % 3] - q[:, k], q[:, (k + 2) % 3] - q[:, k]
+        out.append(np.degrees(np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ij,ij->i", u, v))))
+    return np.stack(out, axis=1) if len(t) else np.zeros((0, 3))
+
+
+def _edge_table(tris: IntArray) -> tuple[IntArray, IntArray, IntArray]:
+    """Sorted edges (e, 2), the edge of each triangle side (t, 3) and the uses per edge."""
+    sides = np.sort(tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    key, inv, cnt = np.unique(sides, axis=0, return_inverse=True, return_counts=True)
+    return key, inv.reshape(-1, 3), cnt
+
+
+def curved_patches(pts: FloatArray, tris: IntArray, label: IntArray, marker: IntArray) -> IntArray:
+    """Patch id per group (-1: not in a curved patch) for triangles `tris` grouped by `label`.
+
+    A group is a candidate when it has at most :data:`MAX_GROUP_TRIANGLES` triangles; two
+    candidates of one marker are joined across a manifold edge whose two triangles' normals
+    (made consistent across the edge) are less than :data:`SHARP_DEG` apart.  A patch of a
+    single group is dropped (nothing to remesh but a plane).
+    """
+    ng = int(label.max()) + 1 if len(label) else 0
+    size = np.bincount(label, minlength=ng)
+    cand = size[label] <= MAX_GROUP_TRIANGLES
+    key, tedge, cnt = _edge_table(tris)
+    owner = np.repeat(np.arange(len(tris)), 3)
+    e = tedge.reshape(-1)
+    two = cnt[e] == 2
+    o = np.argsort(e[two], kind="stable")
+    pair = owner[two][o].reshape(-1, 2)
+    t1, t2 = pair[:, 0], pair[:, 1]
+    ok = cand[t1] & cand[t2] & (label[t1] != label[t2]) & (marker[t1] == marker[t2])
+    t1, t2 = t1[ok], t2[ok]
+    cr = np.cross(pts[tris[:, 1]] - pts[tris[:, 0]], pts[tris[:, 2]] - pts[tris[:, 0]])
+    nrm = cr / np.maximum(np.linalg.norm(cr, axis=1), 1e-300)[:, None]
+    # same winding across the edge: it is traversed in opposite directions by the two triangles
+    ek = key[e[two][o][::2]][ok]
+    same = _direction(tris[t1], ek) == _direction(tris[t2], ek)
+    cosang = np.einsum("ij,ij->i", nrm[t1], nrm[t2]) * np.where(same, -1.0, 1.0)
+    smooth = cosang > np.cos(np.radians(SHARP_DEG))
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    g1, g2 = label[t1[smooth]], label[t2[smooth]]
+    graph = coo_matrix((np.ones(len(g1)), (g1, g2)), shape=(ng, ng))
+    _, comp = connected_components(graph, directed=False)
+    gc = np.bincount(comp, minlength=comp.max() + 1 if len(comp) else 0)
+    is_cand = size <= MAX_GROUP_TRIANGLES
+    keep = is_cand & (gc[comp] > 1) & (size > 0)
+    out = np.full(ng, -1, np.int64)
+    _, out[keep] = np.unique(comp[keep], return_inverse=True)
+    return out
+
+
+def _direction(tri: IntArray, edge: IntArray) -> np.ndarray:
+    """+1 where triangle rows run from edge[:, 0] to edge[:, 1], else -1."""
+    a, b = edge[:, 0][:, None], edge[:, 1][:, None]
+    nxt = np.roll(tri, -1, axis=1)
+    fwd = ((tri == a) & (nxt == b)).any(axis=1)
+    return np.where(fwd, 1, -1)
+
+
+def _orient(tris: IntArray, free: np.ndarray) -> IntArray | None:
+    """Triangles re-wound so that each edge with ``free`` set is traversed both ways; None if
+    the patch is not orientable that way."""
+    key, tedge, cnt = _edge_table(tris)
+    owners: dict[int, list[int]] = {}
+    for t, row in enumerate(tedge.tolist()):
+        for e in row:
+            if free[e]:
+                owners.setdefault(e, []).append(t)
+    tris = tris.copy()
+    flip = np.zeros(len(tris), np.int8)  # 0 unseen, 1 kept, -1 flipped
+    for s in range(len(tris)):
+        if flip[s]:
+            continue
+        flip[s] = 1
+        q = deque([s])
+        while q:
+            t = q.popleft()
+            row = tris[t] if flip[t] == 1 else tris[t][::-1]
+            for e in tedge[t].tolist():
+                for u in owners.get(e, ()):
+                    if u == t:
+                        continue
+                    a, b = key[e]
+                    d_t = _direction(row[None], key[e][None])[0]
+                    if flip[u] == 0:
+                        d_u = _direction(tris[u][None], np.array([[a, b]]))[0]
+                        flip[u] = 1 if d_u != d_t else -1
+                        q.append(u)
+                    else:
+                        ru = tris[u] if flip[u] == 1 else tris[u][::-1]
+                        if _direction(ru[None], np.array([[a, b]]))[0] == d_t:
+                            return None
+    tris[flip < 0] = tris[flip < 0][:, ::-1]
+    return tris
+
+
+class PatchOutcome:
+    """One patch: its new triangles (global ids; new points appended) or why it was kept."""
+
+    def __init__(self, reason: str = "") -> None:
+        self.reason = reason  #: empty when accepted
+        self.tris: IntArray = np.zeros((0, 3), np.int64)  #: new triangles (global ids)
+        self.points: FloatArray = np.zeros((0, 3))  #: new points, ids from the caller's offset
+        self.distance = (0.0, 0.0)  #: measured (new -> old, old -> new)
+        self.hausd = 0.0  #: mmgs's hausd that passed
+        self.out_before = 0  #: corners outside the interval before
+        self.out_after = 0
+        self.volume = 0.0  #: signed volume between the two surfaces (one winding)
+        self.area = 0.0  #: the patch's area before
+        self.forced = 0  #: corners left outside that the input forces (a wedge below the interval)
+
+
+def remesh_patches(
+    pts: FloatArray,
+    patches: list[IntArray],
+    bound: float,
+    min_angle: float,
+    max_angle: float,
+    min_edge: float,
+    offset: int,
+) -> list[PatchOutcome]:
+    """Remesh each patch (triangles with global point ids into `pts`) with mmgs within `bound`.
+
+    New points of accepted patches get ids from `offset` on, in patch order.  A patch that
+    cannot be oriented, that mmgs fails on (or crashes on: each patch is then retried alone),
+    or whose result fails a check keeps its triangles (``reason`` says why).
+    """
+    from .backends import _isolate
+    from .errors import BackendError
+
+    outs = [PatchOutcome() for _ in patches]
+    prepared: list[tuple[int, IntArray, FloatArray, IntArray, IntArray]] = []
+    for i, tri in enumerate(patches):
+        key, tedge, cnt = _edge_table(tri)
+        # required: the outline and non-manifold edges; sharp edges inside the patch too
+        free = cnt == 2
+        cr = np.cross(pts[tri[:, 1]] - pts[tri[:, 0]], pts[tri[:, 2]] - pts[tri[:, 0]])
+        outs[i].area = float(np.linalg.norm(cr, axis=1).sum() / 2)
+        ot = _orient(tri, free)
+        if ot is None:
+            outs[i].reason = "not orientable"
+            continue
+        nrm = np.cross(pts[ot[:, 1]] - pts[ot[:, 0]], pts[ot[:, 2]] - pts[ot[:, 0]])
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1), 1e-300)[:, None]
+        owner = np.full((len(key), 2), -1)
+        for t, row in enumerate(tedge.tolist()):
+            for e in row:
+                owner[e, 0 if owner[e, 0] < 0 else 1] = t
+        both = free & (owner[:, 1] >= 0)
+        c = np.einsum("ij,ij->i", nrm[owner[both, 0]], nrm[owner[both, 1]])
+        sharp = np.zeros(len(key), bool)
+        sharp[np.flatnonzero(both)[c < np.cos(np.radians(SHARP_DEG))]] = True
+        req = ~free | sharp
+        verts, loc = np.unique(ot, return_inverse=True)
+        loc = loc.reshape(-1, 3)
+        redges = np.searchsorted(verts, key[req])
+        prepared.append((i, verts, pts[verts], loc, redges))
+    if not prepared:
+        return outs
+    opts = dict(bound=bound, min_angle=min_angle, max_angle=max_angle, hmin=min_edge)
+
+    def run(batch: list[tuple[int, IntArray, FloatArray, IntArray, IntArray]]) -> list[dict[str, Any]]:
+        arrays: dict[str, np.ndarray] = {}
+        for k, (_, _, p, t, e) in enumerate(batch):
+            arrays[f"p{k}"], arrays[f"t{k}"], arrays[f"e{k}"] = p, t.astype(np.int32), e.astype(np.int32)
+        got, info = _isolate.call(
+            f"{__name__}:_kernel", arrays, dict(opts, n=len(batch)), backend="mmgs", timeout=TIMEOUT
+        )
+        res = []
+        for k in range(len(batch)):
+            r = dict(info["patches"][k])
+            r["q"], r["u"], r["old_id"] = got.get(f"q{k}"), got.get(f"u{k}"), got.get(f"o{k}")
+            res.append(r)
+        return res
+
+    try:
+        results = run(prepared)
+    except BackendError as exc:  # a crash (or timeout) in the child: each patch alone
+        first = (str(exc).splitlines() or [""])[0]
+        results = []
+        for item in prepared:
+            try:
+                results.extend(run([item]))
+            except BackendError as exc1:
+                results.append({"reason": f"mmgs failed: {(str(exc1).splitlines() or [first])[0][:80]}"})
+    nxt = offset
+    for (i, verts, _p, _, _), r in zip(prepared, results):
+        o = outs[i]
+        o.out_before = int(r.get("out_before", 0))
+        if r.get("reason"):
+            o.reason = r["reason"]
+            continue
+        q, u = np.asarray(r["q"], np.float64), np.asarray(r["u"], np.int64)
+        old = np.asarray(r["old_id"], np.int64)  # per new vertex: local input id or -1
+        gid = np.where(old >= 0, verts[np.maximum(old, 0)], -1)
+        fresh = old < 0
+        gid[fresh] = nxt + np.arange(int(fresh.sum()))
+        nxt += int(fresh.sum())
+        o.points, o.tris = q[fresh], gid[u]
+        o.distance = (float(r["d_new_old"]), float(r["d_old_new"]))
+        o.hausd, o.out_after, o.volume = float(r["hausd"]), int(r["out_after"]), float(r["volume"])
+        o.forced = int(r["forced"])
+    return outs
+
+
+def _samples(p: FloatArray, t: IntArray) -> FloatArray:
+    """Vertices and 15 barycentric points per triangle (a 4 x 4 grid of its barycentric simplex)."""
+    w = np.array([[i, j, 4 - i - j] for i in range(5) for j in range(5 - i)], float) / 4.0
+    return np.concatenate([p, np.einsum("sk,tkj->tsj", w, p[t]).reshape(-1, 3)])
+
+
+def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Child side: mmgs on each patch (`p{k}` points, `t{k}` oriented triangles, `e{k}` required
+    edges, local ids), checked; `q{k}`, `u{k}` back for the accepted ones."""
+    import mmgpy
+
+    out: dict[str, np.ndarray] = {}
+    info: list[dict[str, Any]] = []
+    for k in range(int(options["n"])):
+        p, t, e = arrays[f"p{k}"], arrays[f"t{k}"].astype(np.int64), arrays[f"e{k}"].astype(np.int64)
+        r = _one_patch(mmgpy, p, t, e, options)
+        if "q" in r:
+            out[f"q{k}"], out[f"u{k}"], out[f"o{k}"] = r.pop("q"), r.pop("u"), r.pop("old_id")
+        info.append(r)
+    return out, {"patches": info}
+
+
+def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str, Any]) -> dict[str, Any]:
+    lo, hi, bound = float(o["min_angle"]), float(o["max_angle"]), float(o["bound"])
+    a0 = corner_angles_of(p, t)
+    out_before = int(((a0 < lo) | (a0 > hi)).sum())
+    r: dict[str, Any] = {"out_before": out_before}
+    if out_before == 0:
+        r["reason"] = "no corner outside the interval"
+        return r
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(p)
+    # mmgs scales the mesh into the unit box and back: kept points come back to round-off
+    tol = SNAP * float(np.linalg.norm(np.ptp(p, axis=0)))
+    req_v = np.unique(e)
+    loc_old = TriangleLocator(p, t)
+    s_old = _samples(p, t)
+    v_old = float(np.einsum("ij,ij->i", p[t[:, 0]], np.cross(p[t[:, 1]], p[t[:, 2]])).sum() / 6.0)
+    reason = ""
+    el = np.linalg.norm(p[t] - p[np.roll(t, 1, axis=1)], axis=2)
+    short, long = float(np.median(el.min(axis=1))), float(np.median(el.max(axis=1)))
+    hmin, hmax = max(float(o["hmin"]), H_RANGE[0] * short), H_RANGE[1] * long
+    tried: set[float] = set()
+    for step in HAUSD_STEPS:
+        hausd = max(step * bound, HAUSD_FLOOR * short)
+        if hausd in tried:
+            continue
+        tried.add(hausd)
+        m = mmgpy.MmgMeshS()
+        m.set_mesh_size(vertices=len(p), triangles=len(t), edges=len(e))
+        m.set_vertices(np.ascontiguousarray(p, np.float64), np.zeros(len(p), np.int64))
+        m.set_triangles(np.ascontiguousarray(t, np.int32), np.ones(len(t), np.int64))
+        m.set_edges(np.ascontiguousarray(e, np.int32), np.ones(len(e), np.int64))
+        m.set_required_edges(np.arange(len(e), dtype=np.int32))
+        m.set_required_vertices(req_v.astype(np.int32))
+        try:
+            st = m.remesh(hausd=hausd, hmin=hmin, hmax=hmax, verbose=-1, angle=0)
+        except Exception as exc:  # mmgs reports failure by exception
+            reason = f"mmgs: {type(exc).__name__}: {str(exc)[:60]}"
+            continue
+        if isinstance(st, dict) and st.get("return_code", 0) not in (0, None):
+            reason = f"mmgs returned {st.get('return_code')}"
+            continue
+        q = np.asarray(m.get_vertices(), np.float64)
+        u = np.asarray(m.get_triangles(), np.int64)
+        dist, near = tree.query(q)
+        old = np.where(dist <= tol, near, -1).astype(np.int64)
+        q[old >= 0] = p[old[old >= 0]]  # exactly the input's points
+        bad = _check(t, e, q, u, old)
+        if bad:
+            reason = bad
+            continue
+        why, got = _assess(q, u, loc_old, s_old, lo, hi, out_before, bound)
+        if why.startswith("moved"):
+            # mmgs follows the smooth surface through the input's normals, which bulges from
+            # the input's facets by their sagitta: the new points put on the input instead
+            qp = _project(q, u, old, loc_old)
+            if qp is None:
+                reason = why + "; projected onto the input: a triangle folds"
+                continue
+            why2, got = _assess(qp, u, loc_old, s_old, lo, hi, out_before, bound)
+            if why2:
+                reason = why + "; projected onto the input: " + why2
+                continue
+            q = qp
+        elif why:
+            reason = why
+            continue
+        assert got is not None
+        a1, bad1, out_after, d_no, d_on = got
+        v_new = float(np.einsum("ij,ij->i", q[u[:, 0]], np.cross(q[u[:, 1]], q[u[:, 2]])).sum() / 6.0)
+        r.update(
+            q=q,
+            u=u.astype(np.int64),
+            old_id=old,
+            d_new_old=d_no,
+            d_old_new=d_on,
+            hausd=hausd,
+            out_after=out_after,
+            volume=v_new - v_old,
+            forced=_forced(t, a0, old[u], a1, bad1, lo),
+        )
+        return r
+    r["reason"] = reason
+    return r
+
+
+def _assess(
+    q: FloatArray,
+    u: IntArray,
+    loc_old: TriangleLocator,
+    s_old: FloatArray,
+    lo: float,
+    hi: float,
+    out_before: int,
+    bound: float,
+) -> tuple[str, tuple[FloatArray, np.ndarray, int, float, float] | None]:
+    """('', (angles, outside, count, new -> old, old -> new)) if the result gains and stays
+    within :data:`SAFETY` x `bound` (sampled both ways), else (why, None)."""
+    a1 = corner_angles_of(q, u)
+    bad1 = (a1 < lo) | (a1 > hi)
+    out_after = int(bad1.sum())
+    if out_after >= out_before:
+        return f"no gain ({out_before} -> {out_after} corners outside)", None
+    d_no = float(loc_old.query(_samples(q, u))[0].max())
+    d_on = float(TriangleLocator(q, u).query(s_old)[0].max())
+    if max(d_no, d_on) > SAFETY * bound:
+        return f"moved {max(d_no, d_on):.3g} > {SAFETY * bound:.3g}", None
+    return "", (a1, bad1, out_after, d_no, d_on)
+
+
+def _project(q: FloatArray, u: IntArray, old: IntArray, loc_old: TriangleLocator) -> FloatArray | None:
+    """The new points of `q` moved to their closest points on the input; None if a triangle
+    turns over."""
+    n0 = np.cross(q[u[:, 1]] - q[u[:, 0]], q[u[:, 2]] - q[u[:, 0]])
+    fresh = old < 0
+    q = q.copy()
+    if fresh.any():
+        q[fresh] = loc_old.query(q[fresh])[2]
+    n1 = np.cross(q[u[:, 1]] - q[u[:, 0]], q[u[:, 2]] - q[u[:, 0]])
+    if np.any(np.einsum("ij,ij->i", n0, n1) <= 0):
+        return None
+    return q
+
+
+def _forced(t: IntArray, a0: FloatArray, uo: IntArray, a1: FloatArray, bad1: np.ndarray, lo: float) -> int:
+    """Corners left outside the interval that the input forces: at an outline vertex whose
+    wedge (the patch's angle sum there) is itself below `lo`."""
+    k, _, c = _edge_table(t)
+    outline = np.unique(k[c == 1])
+    wedge = np.bincount(t.reshape(-1), a0.reshape(-1), minlength=int(t.max()) + 1)
+    small = np.zeros(len(wedge), bool)
+    small[outline] = wedge[outline] < lo
+    v = uo.reshape(-1)
+    hit = (v >= 0) & small[np.maximum(v, 0)]
+    return int((bad1.reshape(-1) & hit & (a1.reshape(-1) < lo)).sum())
+
+
+def _check(t: IntArray, e: IntArray, q: FloatArray, u: IntArray, old: IntArray) -> str:
+    """Why the result `q`, `u` (with `old`: input id of each new vertex or -1) is not acceptable
+    for the input `t` with required edges `e`, or ''."""
+    if len(u) == 0:
+        return "mmgs returned no triangle"
+    if np.unique(old[old >= 0]).size != int((old >= 0).sum()):
+        return "two output points at one input point"
+    req = {(int(a), int(b)) for a, b in e}
+    have = {int(x) for x in old[old >= 0]}
+    if not {x for ed in req for x in ed} <= have:
+        return "a required vertex moved or vanished"
+    uo = old[u]  # output triangles in input ids (-1: new point)
+    k, _, cnt = _edge_table(u)
+    ko = old[k]
+    outline = {(min(a, b), max(a, b)) for (a, b) in ko[cnt == 1].tolist()}
+    tk, _, tc = _edge_table(t)
+    in_outline = {(int(a), int(b)) for a, b in tk[tc == 1]}
+    if outline != in_outline:
+        return "the outline changed"
+    # every required edge is an edge of the output, run in the same direction by a triangle
+    kept = {(min(a, b), max(a, b)) for (a, b) in ko.tolist() if a >= 0 and b >= 0}
+    if not {(min(a, b), max(a, b)) for a, b in req} <= kept:
+        return "a required edge is missing"
+    dirs_in = set(map(tuple, np.stack([t, np.roll(t, -1, axis=1)], -1).reshape(-1, 2).tolist()))
+    dirs_out = set(map(tuple, np.stack([uo, np.roll(uo, -1, axis=1)], -1).reshape(-1, 2).tolist()))
+    for a, b in in_outline:
+        fwd_in, fwd_out = (a, b) in dirs_in, (a, b) in dirs_out
+        if fwd_in != fwd_out:
+            return "the winding changed"
+    return ""
