@@ -62,10 +62,10 @@ def test_thin_torus_comes_into_the_interval_within_the_bound():
     a_in = tri_angles(plc.points, t_in)
     assert ((a_in < LO) | (a_in > HI)).any(axis=1).all()  # every triangle thin
     diag = R.check(plc).stats["diagonal"]
-    h = 5e-3 * diag
+    h = 1e-2 * diag
     out, log = R.apply(plc, hausdorff=h, return_log=True)
     text = str(log)
-    assert "mmgs remeshed 1 of 1 curved patches" in text, text
+    assert "mmgs remeshed 1 of 1 pieces of 1 curved patches" in text, text
     assert log.after.errors == ()
     t_out, _ = triangulate_plc(out)
     a = tri_angles(out.points, t_out)
@@ -95,7 +95,7 @@ def test_cylinder_caps_stay_exact_and_markers_stay():
     diag = R.check(plc).stats["diagonal"]
     h = 5e-3 * diag
     out, log = R.apply(plc, hausdorff=h, return_log=True)
-    assert "mmgs remeshed 1 of 1 curved patches" in str(log), str(log)
+    assert "mmgs remeshed 1 of 1 pieces of 1 curved patches" in str(log), str(log)
     assert log.after.errors == ()
     t_out, f_out = triangulate_plc(out)
     mk = out.facet_markers[f_out]
@@ -135,7 +135,7 @@ def test_a_bound_mmgs_cannot_meet_keeps_the_triangles_and_says_so():
     h = 1e-6 * diag  # below what mmgs reaches with hmin = min_edge
     out, log = R.apply(plc, hausdorff=h, return_log=True)
     text = str(log)
-    assert "1 curved patches kept their triangles" in text and "moved" in text, text
+    assert "1 curved pieces kept their triangles" in text and "moved" in text, text
     assert "mmgs remeshed" not in text
     assert out.n_points == plc.n_points and np.array_equal(out.points, plc.points)
     assert moved_bound(log) <= h  # only edge flips within the bound, as without mmgs

@@ -539,64 +539,85 @@ def _curved_stage(
     min_edge: float,
     R: RemeshResult,
 ) -> None:
-    """The curved patches remeshed by mmgs within `bound` (:mod:`tetpipe._surfremesh`); a patch
-    mmgs cannot do, or whose new triangles cross another triangle of the surface, is
-    edge-flipped within `bound` instead (:func:`flip_within`).  Writes into `result`, `new_pts`."""
+    """The curved patches' bad triangles (and two rings around them) remeshed by mmgs within
+    `bound` (:mod:`tetpipe._surfremesh`); a piece mmgs cannot do, or whose new triangles cross
+    another triangle of the surface, is edge-flipped within `bound` instead
+    (:func:`flip_within`).  Writes into `result`, `new_pts`."""
     allp = np.concatenate([pts, np.array(new_pts).reshape(-1, 3)])
     n_p = int(patch_of.max()) + 1
     members = [np.flatnonzero(patch_of == p) for p in range(n_p)]
     old = [np.concatenate([group_tris[g] for g in members[p]]).astype(np.int64) for p in range(n_p)]
-    outs = _surfremesh.remesh_patches(allp, old, bound, min_angle, max_angle, min_edge, len(allp))
-    new_pts.extend(list(np.concatenate([o.points for o in outs]).reshape(-1, 3)))
+    owner: list[int] = []  # patch of each piece
+    where: list[IntArray] = []  # its triangles, ids into old[patch]
+    for p in range(n_p):
+        for idx in _surfremesh.local_pieces(allp, old[p], min_angle, max_angle):
+            owner.append(p)
+            where.append(idx)
+    pieces = [old[p][i] for p, i in zip(owner, where)]
+    outs = _surfremesh.remesh_patches(allp, pieces, bound, min_angle, max_angle, min_edge, len(allp))
+    if outs:
+        new_pts.extend(list(np.concatenate([o.points for o in outs]).reshape(-1, 3)))
     allp = np.concatenate([pts, np.array(new_pts).reshape(-1, 3)])
-    new = {p: o.tris for p, o in enumerate(outs) if not o.reason}
+    new = {k: o.tris for k, o in enumerate(outs) if not o.reason}
     reasons: dict[str, int] = {}
-    for o in outs:
-        if o.reason and o.reason != "no corner outside the interval":
-            key = o.reason.split(" (")[0].split(" > ")[0]
-            reasons[key] = reasons.get(key, 0) + 1
-    # fallback: edge flips within the bound on the patches mmgs did not do
     flips: dict[int, tuple[IntArray, float]] = {}
-    for p, o in enumerate(outs):
-        if o.reason and o.reason != "no corner outside the interval":
-            t = old[p]
-            ft, ch, err = flip_within(allp, t, np.ones(len(t), bool), np.zeros(len(t), np.int64), bound)
-            if ch.any():
-                flips[p] = (ft, err)
-                R.flips += int(ch.sum()) // 2
-    # no new triangle may cross the rest of the surface (exact test); such a patch is reverted
-    crossed = 0
+    for k, o in enumerate(outs):
+        if not o.reason:
+            continue
+        key = o.reason.split(" (")[0].split(" > ")[0]
+        reasons[key] = reasons.get(key, 0) + 1
+        # fallback: edge flips within the bound on the pieces mmgs did not do
+        t = pieces[k]
+        ft, ch, err = flip_within(allp, t, np.ones(len(t), bool), np.zeros(len(t), np.int64), bound)
+        if ch.any():
+            flips[k] = (ft, err)
+
+    def assembled() -> tuple[list[IntArray], list[IntArray]]:
+        """Per patch: its triangles, and the piece of each (-1: kept)."""
+        cur = {k: t for k, t in new.items()} | {k: f[0] for k, f in flips.items()}
+        tri_p, tag_p = [], []
+        for p in range(n_p):
+            keep = np.ones(len(old[p]), bool)
+            parts, tags = [], []
+            for k in cur:
+                if owner[k] == p:
+                    keep[where[k]] = False
+                    parts.append(cur[k])
+                    tags.append(np.full(len(cur[k]), k))
+            tri_p.append(np.concatenate([old[p][keep], *parts]).reshape(-1, 3))
+            tag_p.append(np.concatenate([np.full(int(keep.sum()), -1), *tags]))
+        return tri_p, tag_p
+
+    # no new triangle may cross the rest of the surface (exact test); such a piece is reverted
+    rest = [group_tris[g] for g in range(len(group_tris)) if patch_of[g] < 0]
     for _ in range(8):
-        cur = {p: t for p, t in new.items()} | {p: f[0] for p, f in flips.items()}
-        soup = [old[p] if p not in cur else cur[p] for p in range(n_p)]
-        rest = [group_tris[g] for g in range(len(group_tris)) if patch_of[g] < 0]
-        tag = np.concatenate([np.full(len(t), p) for p, t in enumerate(soup)] + [np.full(len(t), -1) for t in rest])
-        hit = self_intersections(allp, np.concatenate(soup + rest).astype(np.int64))
+        tri_p, tag_p = assembled()
+        tag = np.concatenate([*tag_p, *(np.full(len(t), -1) for t in rest)])
+        hit = self_intersections(allp, np.concatenate([*tri_p, *rest]).reshape(-1, 3).astype(np.int64))
         bad = {int(tag[i]) for i in np.unique(hit)} - {-1}
-        bad &= set(cur)
         if not bad:
             break
-        for p in bad:
-            crossed += 1
-            if p in new:
-                del new[p]
+        for k in bad:
+            if k in new:
+                del new[k]
                 reasons["crosses the surface"] = reasons.get("crosses the surface", 0) + 1
             else:
-                del flips[p]
+                del flips[k]
+    tri_p, _ = assembled()
     for p in range(n_p):
-        if p in new or p in flips:
-            tri = new[p] if p in new else flips[p][0]
+        if any(owner[k] == p for k in (*new, *flips)):
             g0, *others = members[p].tolist()
-            result[g0] = tri
+            result[g0] = tri_p[p]
             for g in others:
                 result[g] = np.zeros((0, 3), np.int64)
-    done = [outs[p] for p in new]
+    R.flips += sum(int((f[0] != pieces[k]).any(axis=1).sum()) // 2 for k, f in flips.items())
+    done = [outs[k] for k in new]
     if done:
         d = max(max(o.distance) for o in done)
         R.hausdorff = max(R.hausdorff, d)
         R.curved.append(
-            f"mmgs remeshed {len(done)} of {n_p} curved patches (corners outside the interval "
-            f"{sum(o.out_before for o in done)} -> {sum(o.out_after for o in done)}, "
+            f"mmgs remeshed {len(done)} of {len(outs)} pieces of {n_p} curved patches (corners outside "
+            f"the interval there {sum(o.out_before for o in done)} -> {sum(o.out_after for o in done)}, "
             f"{sum(o.forced for o in done)} of them forced), measured Hausdorff distance {d:.3g} "
             f"(bound {bound:.3g}), volume changed by {sum(abs(o.volume) for o in done):.3g} "
             f"(bound x area {bound * sum(o.area for o in done):.3g})"
@@ -605,10 +626,9 @@ def _curved_stage(
         R.hausdorff = max(R.hausdorff, max(f[1] for f in flips.values()))
     if reasons:
         R.curved.append(
-            f"{sum(reasons.values())} curved patches kept their triangles"
-            f"{' and were edge-flipped' if flips else ''} ("
+            f"{sum(reasons.values())} curved pieces kept their triangles"
+            f"{' (edge-flipped instead)' if flips else ''}: "
             + ", ".join(f"{k}: {v}" for k, v in sorted(reasons.items()))
-            + ")"
         )
 
 

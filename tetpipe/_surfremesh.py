@@ -35,12 +35,14 @@ import numpy as np
 from ._kernels.locate import TriangleLocator
 from ._typing import FloatArray, IntArray
 
-__all__ = ["available", "curved_patches", "remesh_patches", "corner_angles_of", "PatchOutcome"]
+__all__ = ["available", "curved_patches", "local_pieces", "remesh_patches", "corner_angles_of", "PatchOutcome"]
 
 #: normals of two neighbouring groups farther apart than this (degrees): a feature edge
 SHARP_DEG = 45.0
 #: largest group (triangles) counted as a piece of a curved surface (a triangle or a quad)
 MAX_GROUP_TRIANGLES = 2
+#: rings of triangles (by shared vertex) around each bad one that mmgs may change with it
+RINGS = 2
 #: mmgs ``hausd`` tried in turn, as fractions of the bound
 HAUSD_STEPS = (0.5, 0.1)
 #: mmgs's ``hmin`` relative to the median of the triangles' shortest edges, ``hmax`` to that of
@@ -120,6 +122,38 @@ def curved_patches(pts: FloatArray, tris: IntArray, label: IntArray, marker: Int
     out = np.full(ng, -1, np.int64)
     _, out[keep] = np.unique(comp[keep], return_inverse=True)
     return out
+
+
+def local_pieces(pts: FloatArray, tris: IntArray, min_angle: float, max_angle: float) -> list[IntArray]:
+    """The parts of a patch that mmgs is given: each triangle with a corner outside the
+    interval and :data:`RINGS` rings of triangles around it (sharing a vertex), split into
+    edge-connected pieces (ids into `tris`).  The rest of the patch stays exactly."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    a = corner_angles_of(pts, tris)
+    sel = ((a < min_angle) | (a > max_angle)).any(axis=1)
+    if not sel.any():
+        return []
+    nv = int(tris.max()) + 1
+    vt = coo_matrix(
+        (np.ones(3 * len(tris)), (tris.reshape(-1), np.repeat(np.arange(len(tris)), 3))), shape=(nv, len(tris))
+    ).tocsr()
+    for _ in range(RINGS):
+        hot = np.zeros(nv, bool)
+        hot[tris[sel].reshape(-1)] = True
+        sel = sel | (vt[hot].sum(axis=0).A1 > 0)
+    ids = np.flatnonzero(sel)
+    sub = tris[ids]
+    _, tedge, cnt = _edge_table(sub)
+    owner = np.repeat(np.arange(len(sub)), 3)
+    e = tedge.reshape(-1)
+    two = cnt[e] == 2
+    o = np.argsort(e[two], kind="stable")
+    pair = owner[two][o].reshape(-1, 2)
+    g = coo_matrix((np.ones(len(pair)), (pair[:, 0], pair[:, 1])), shape=(len(sub), len(sub)))
+    _, comp = connected_components(g, directed=False)
+    return [ids[comp == c] for c in range(int(comp.max()) + 1)]
 
 
 def _direction(tri: IntArray, edge: IntArray) -> np.ndarray:
@@ -349,7 +383,7 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
         if bad:
             reason = bad
             continue
-        why, got = _assess(q, u, loc_old, s_old, lo, hi, out_before, bound)
+        why, got = _assess(q, u, loc_old, p, s_old, lo, hi, out_before, bound)
         if why.startswith("moved"):
             # mmgs follows the smooth surface through the input's normals, which bulges from
             # the input's facets by their sagitta: the new points put on the input instead
@@ -357,7 +391,7 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
             if qp is None:
                 reason = why + "; projected onto the input: a triangle folds"
                 continue
-            why2, got = _assess(qp, u, loc_old, s_old, lo, hi, out_before, bound)
+            why2, got = _assess(qp, u, loc_old, p, s_old, lo, hi, out_before, bound)
             if why2:
                 reason = why + "; projected onto the input: " + why2
                 continue
@@ -388,6 +422,7 @@ def _assess(
     q: FloatArray,
     u: IntArray,
     loc_old: TriangleLocator,
+    p_old: FloatArray,
     s_old: FloatArray,
     lo: float,
     hi: float,
@@ -401,8 +436,12 @@ def _assess(
     out_after = int(bad1.sum())
     if out_after >= out_before:
         return f"no gain ({out_before} -> {out_after} corners outside)", None
-    d_no = float(loc_old.query(_samples(q, u))[0].max())
-    d_on = float(TriangleLocator(q, u).query(s_old)[0].max())
+    loc_new = TriangleLocator(q, u)
+    # the vertices first: a cheap reject (they are among the samples)
+    d_no, d_on = float(loc_old.query(q)[0].max()), float(loc_new.query(p_old)[0].max())
+    if max(d_no, d_on) <= SAFETY * bound:
+        d_no = float(loc_old.query(_samples(q, u))[0].max())
+        d_on = float(loc_new.query(s_old)[0].max())
     if max(d_no, d_on) > SAFETY * bound:
         return f"moved {max(d_no, d_on):.3g} > {SAFETY * bound:.3g}", None
     return "", (a1, bad1, out_after, d_no, d_on)
