@@ -151,3 +151,44 @@ def test_a_crashing_mmgs_costs_only_the_remesh(monkeypatch):
     assert "kept their triangles" in text and "mmgs failed" in text, text
     assert np.array_equal(out.points, plc.points)
     assert log.after.errors == ()
+
+
+def test_only_the_bad_triangles_and_their_rings_change():
+    """A good cube sphere with one edge split near its end (two slivers): mmgs gets those and
+    two rings around them; every other triangle stays exactly."""
+    from _shapes import cube_sphere
+
+    pts, tris = cube_sphere(8)
+    # split the edge (a, b) shared by two triangles at 1/20 of its length, on the sphere
+    e = np.sort(tris[:, [0, 1]], axis=1)[0]
+    a, b = int(e[0]), int(e[1])
+    x = pts[a] + 0.05 * (pts[b] - pts[a])
+    pts = np.vstack([pts, x / np.linalg.norm(x)])
+    n = len(pts) - 1
+    rows = []
+    for t in tris.tolist():
+        if a in t and b in t:
+            i = t.index(a)
+            if t[(i + 1) % 3] == b:
+                c = t[(i + 2) % 3]
+                rows += [[a, n, c], [n, b, c]]
+            else:
+                c = t[(i + 1) % 3]
+                rows += [[a, c, n], [n, c, b]]
+        else:
+            rows.append(t)
+    plc = PLC.from_triangles(pts, np.array(rows), np.full(len(rows), 7))
+    t_in, _ = triangulate_plc(plc)
+    bad_in = ((tri_angles(pts, t_in) < LO) | (tri_angles(pts, t_in) > HI)).any(axis=1)
+    assert 2 <= bad_in.sum() <= 4
+    h = 1e-2 * R.check(plc).stats["diagonal"]
+    out, log = R.apply(plc, hausdorff=h, return_log=True)
+    assert "mmgs remeshed 1 of 1 pieces" in str(log), str(log)
+    t_out, _ = triangulate_plc(out)
+    a_out = tri_angles(out.points, t_out)
+    assert a_out.min() >= LO and a_out.max() <= HI
+    key = lambda p, t: {tuple(sorted(map(tuple, p[r].round(15).tolist()))) for r in t}  # noqa: E731
+    kept = key(plc.points, t_in) & key(out.points, t_out)
+    assert len(kept) >= 0.8 * len(t_in)  # the rest of the sphere is untouched
+    assert max(far(out.points, t_out, pts, t_in), far(pts, t_in, out.points, t_out)) <= h
+    assert log.after.errors == ()
