@@ -351,14 +351,9 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
     v_old = float(np.einsum("ij,ij->i", p[t[:, 0]], np.cross(p[t[:, 1]], p[t[:, 2]])).sum() / 6.0)
     reason = ""
     el = np.linalg.norm(p[t] - p[np.roll(t, 1, axis=1)], axis=2)
-    short, long = float(np.median(el.min(axis=1))), float(np.median(el.max(axis=1)))
-    hmin, hmax = max(float(o["hmin"]), H_RANGE[0] * short), H_RANGE[1] * long
-    tried: set[float] = set()
-    for step in HAUSD_STEPS:
-        hausd = max(step * bound, HAUSD_FLOOR * short)
-        if hausd in tried:
-            continue
-        tried.add(hausd)
+    short, long, med = float(np.median(el.min(axis=1))), float(np.median(el.max(axis=1))), float(np.median(el))
+    best: dict[str, Any] | None = None
+    for opts in _attempts(bound, short, long, med, float(o["hmin"])):
         m = mmgpy.MmgMeshS()
         m.set_mesh_size(vertices=len(p), triangles=len(t), edges=len(e))
         m.set_vertices(np.ascontiguousarray(p, np.float64), np.zeros(len(p), np.int64))
@@ -367,7 +362,7 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
         m.set_required_edges(np.arange(len(e), dtype=np.int32))
         m.set_required_vertices(req_v.astype(np.int32))
         try:
-            st = m.remesh(hausd=hausd, hmin=hmin, hmax=hmax, verbose=-1, angle=0)
+            st = m.remesh(verbose=-1, angle=0, **opts)
         except Exception as exc:  # mmgs reports failure by exception
             reason = f"mmgs: {type(exc).__name__}: {str(exc)[:60]}"
             continue
@@ -383,7 +378,8 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
         if bad:
             reason = bad
             continue
-        why, got = _assess(q, u, loc_old, p, s_old, lo, hi, out_before, bound)
+        limit = out_before if best is None else best["out_after"]
+        why, got = _assess(q, u, loc_old, p, s_old, lo, hi, limit, bound)
         if why.startswith("moved"):
             # mmgs follows the smooth surface through the input's normals, which bulges from
             # the input's facets by their sagitta: the new points put on the input instead
@@ -391,31 +387,58 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
             if qp is None:
                 reason = why + "; projected onto the input: a triangle folds"
                 continue
-            why2, got = _assess(qp, u, loc_old, p, s_old, lo, hi, out_before, bound)
+            why2, got = _assess(qp, u, loc_old, p, s_old, lo, hi, limit, bound)
             if why2:
                 reason = why + "; projected onto the input: " + why2
                 continue
             q = qp
         elif why:
-            reason = why
+            reason = reason if best is not None else why
             continue
         assert got is not None
         a1, bad1, out_after, d_no, d_on = got
         v_new = float(np.einsum("ij,ij->i", q[u[:, 0]], np.cross(q[u[:, 1]], q[u[:, 2]])).sum() / 6.0)
-        r.update(
+        best = dict(
             q=q,
             u=u.astype(np.int64),
             old_id=old,
             d_new_old=d_no,
             d_old_new=d_on,
-            hausd=hausd,
+            hausd=float(opts["hausd"]),
             out_after=out_after,
             volume=v_new - v_old,
             forced=_forced(t, a0, old[u], a1, bad1, lo),
         )
+        if out_after == best["forced"]:
+            break
+    if best is not None:
+        r.update(best)
         return r
     r["reason"] = reason
     return r
+
+
+def _attempts(bound: float, short: float, long: float, med: float, hmin: float) -> list[dict[str, float]]:
+    """mmgs's options, tried in turn (the best result kept, the first with nothing left but
+    forced corners taken): swaps and moves only; sizes near the input's (``hmin``, ``hmax``
+    0.5 and 2 x its median edge) with a loose then a tight ``hausd``; then curvature sizing
+    (``hausd`` 0.5 and 0.1 x the bound, no finer than :data:`HAUSD_FLOOR` x the shortest
+    edges, sizes in :data:`H_RANGE`; every ``hausd`` at least that).  A loose ``hausd`` lets mmgs move farther than the
+    bound; the measured distance decides."""
+    near = dict(hmin=max(hmin, 0.5 * med), hmax=2.0 * med)
+    floor = HAUSD_FLOOR * short
+    out: list[dict[str, float]] = [
+        dict(noinsert=1, hausd=max(bound, floor)),
+        dict(near, hausd=max(4.0 * bound, floor)),
+    ]
+    if bound > floor:
+        out.append(dict(near, hausd=bound))
+    sized = dict(hmin=max(hmin, H_RANGE[0] * short), hmax=H_RANGE[1] * long)
+    for step in HAUSD_STEPS:
+        hausd = max(step * bound, floor)
+        if all(o.get("hausd") != hausd or "noinsert" in o or o.get("hmin") != sized["hmin"] for o in out):
+            out.append(dict(sized, hausd=hausd))
+    return out
 
 
 def _assess(
