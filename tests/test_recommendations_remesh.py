@@ -321,9 +321,14 @@ def test_apply_output_meshes_to_the_same_volume(make):
     assert mesh.volume() == pytest.approx(R.check(plc).volume, rel=1e-12)
 
 
-def test_curved_surface_flips_stay_within_the_stated_bound():
-    """hausdorff > 0: edges of a curved surface flipped to raise angles, the surface within the bound."""
+def test_curved_surface_flips_stay_within_the_stated_bound(monkeypatch):
+    """hausdorff > 0 without mmgpy: edges of a curved surface flipped to raise angles, the
+    surface within the bound (with mmgpy: tests/test_recommendations_curved.py)."""
     from _shapes import cube_sphere
+
+    from tetpipe import _surfremesh
+
+    monkeypatch.setattr(_surfremesh, "available", lambda: False)
 
     from tetpipe._kernels.locate import TriangleLocator
 

@@ -93,7 +93,7 @@ class RemeshResult:
             f"{self.rounds} rounds (+{self.new_points} points inside, +{self.side_points} on creases, "
             f"{self.dropped} straight vertices dropped, {self.flips} edges flipped); angles outside the interval: {self.forced} forced by "
             f"the input, {self.unfixed} not fixed; {self.failed} planes failed (kept); "
-            f"surface moved by at most {self.hausdorff:.3g}" + "".join("; " + c for c in self.curved)
+            f"surface moved by at most {self.hausdorff:.3g}" + "".join(" ; " + c for c in self.curved)
         )
 
 
