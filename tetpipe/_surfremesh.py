@@ -7,21 +7,23 @@ Used by :func:`tetpipe._facetmesh.remesh_planes` (``apply(hausdorff=h)`` with ``
   tessellated curved surface) of one marker, joined across *smooth* edges: manifold edges
   between two groups whose oriented normals differ by less than :data:`SHARP_DEG`.  A
   larger plane is never in a patch (its geometry stays exact).
-* Each patch is handed to mmgs as an open surface whose *required* edges are its outline
-  (the borders with planes, other markers, sharp edges), every sharp or non-manifold edge
-  inside it, and whose required vertices are the outline's; mmgs keeps those exactly and
-  remeshes the rest (``hausd`` a fraction of `h`, ``hmin`` = `min_edge`, no ridge detection:
-  the feature edges are the required ones).
-* The result is accepted only if every required edge is back with its exact end points,
-  the patch is wound as before, the distance between the two surfaces measured both ways
+* In a patch, each triangle with a corner outside the interval and :data:`RINGS` rings
+  around it form the *pieces* (:func:`local_pieces`); the rest of the patch stays exactly.
+* Each piece is handed to mmgs as an open surface whose *required* edges are its outline,
+  every sharp or non-manifold edge inside it, and whose required vertices are theirs; mmgs
+  keeps those and remeshes the rest (no ridge detection: the feature edges are the required
+  ones), with the options of :func:`_attempts` in turn.
+* A result is accepted only if every required edge is back with its exact end points,
+  the piece is wound as before, fewer corners are outside the interval than before, and
+  the distance between the two surfaces measured both ways
   (:class:`tetpipe._kernels.locate.TriangleLocator`, the exact point-triangle distance, at
-  every vertex and 15 barycentric samples per triangle) is at most `h`, and fewer corners
-  are outside the interval than before (the sampled distance must be at most
-  :data:`SAFETY` x `h`); else the next smaller ``hausd`` is tried, and if
-  none passes the patch keeps its old triangles (the caller then flips edges within `h`
+  every vertex and 15 barycentric samples per triangle) is at most :data:`SAFETY` x `h`
+  (if mmgs's smooth surface is too far, its new points are put on the input and measured
+  again); else the piece keeps its old triangles (the caller then flips edges within `h`
   there, the previous behaviour), with the reason in the log.
 * mmgs is C code in the process: it runs through the one process runner
-  (:func:`tetpipe.backends._isolate.call`), so a crash on one patch costs that patch only.
+  (:func:`tetpipe.backends._isolate.call`), so a crash costs the pieces of that call only
+  (they are then retried one by one).
 """
 
 from __future__ import annotations
