@@ -192,3 +192,18 @@ def test_only_the_bad_triangles_and_their_rings_change():
     assert len(kept) >= 0.8 * len(t_in)  # the rest of the sphere is untouched
     assert max(far(out.points, t_out, pts, t_in), far(pts, t_in, out.points, t_out)) <= h
     assert log.after.errors == ()
+
+
+def test_one_facet_wound_the_other_way_does_not_turn_the_piece():
+    """The torus with its first triangle reversed (the input's one odd facet, as on the
+    turbocompressor): the remeshed piece turns as the rest of the surface does."""
+    pts, tris = torus_surface(n=80, m=10)
+    pts = pts + np.random.default_rng(0).normal(scale=1e-4, size=pts.shape)
+    tris = tris.copy()
+    tris[0] = tris[0][::-1]
+    plc = PLC.from_triangles(pts, tris, np.full(len(tris), 4))
+    assert "orientation" in [f.kind.split("-")[-1] for f in R.check(plc).warnings]
+    out, log = R.apply(plc, hausdorff=1e-2 * R.check(plc).stats["diagonal"], return_log=True)
+    assert "mmgs remeshed 1 of 1 pieces" in str(log), str(log)
+    assert [f.kind for f in log.after.warnings if "orientation" in f.kind] == []
+    assert R.check(out).volume > 0

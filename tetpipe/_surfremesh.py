@@ -167,8 +167,9 @@ def _direction(tri: IntArray, edge: IntArray) -> np.ndarray:
 
 
 def _orient(tris: IntArray, free: np.ndarray) -> IntArray | None:
-    """Triangles re-wound so that each edge with ``free`` set is traversed both ways; None if
-    the patch is not orientable that way."""
+    """Triangles re-wound so that each edge with ``free`` set is traversed both ways, each
+    connected part the way most of its triangles already turn (one odd facet of the input must
+    not turn a whole piece against its neighbours); None if not orientable that way."""
     key, tedge, cnt = _edge_table(tris)
     owners: dict[int, list[int]] = {}
     for t, row in enumerate(tedge.tolist()):
@@ -177,6 +178,7 @@ def _orient(tris: IntArray, free: np.ndarray) -> IntArray | None:
                 owners.setdefault(e, []).append(t)
     tris = tris.copy()
     flip = np.zeros(len(tris), np.int8)  # 0 unseen, 1 kept, -1 flipped
+    part = np.full(len(tris), -1)
     for s in range(len(tris)):
         if flip[s]:
             continue
@@ -184,6 +186,7 @@ def _orient(tris: IntArray, free: np.ndarray) -> IntArray | None:
         q = deque([s])
         while q:
             t = q.popleft()
+            part[t] = s
             row = tris[t] if flip[t] == 1 else tris[t][::-1]
             for e in tedge[t].tolist():
                 for u in owners.get(e, ()):
@@ -199,6 +202,8 @@ def _orient(tris: IntArray, free: np.ndarray) -> IntArray | None:
                         ru = tris[u] if flip[u] == 1 else tris[u][::-1]
                         if _direction(ru[None], np.array([[a, b]]))[0] == d_t:
                             return None
+    votes = np.bincount(np.unique(part, return_inverse=True)[1], weights=flip.astype(float))
+    flip = flip * np.where(votes < 0, -1, 1)[np.unique(part, return_inverse=True)[1]]
     tris[flip < 0] = tris[flip < 0][:, ::-1]
     return tris
 
