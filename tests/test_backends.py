@@ -294,17 +294,19 @@ def test_unknown_option_is_an_error(backend):
 
 @pytest.mark.skipif("pytetwild" not in BACKENDS, reason="pytetwild is not installed")
 def test_pytetwild_region_volume_bounds_through_a_sizing_field():
-    mesh = tp.tetrahedralize(two_boxes(0.0005, 0.005), backend="pytetwild")
+    mesh = tp.tetrahedralize(two_boxes(0.0002, 0.005), backend="pytetwild")
     mesh.validate()
     assert "sizing field" in mesh.info["note"]
     v = mesh.signed_volumes()
     v1, v2 = v[mesh.tet_regions == 1], v[mesh.tet_regions == 2]
-    # a target, not a hard bound (fTetWild sizes edges, and is not deterministic): over 6 runs
-    # the count ratio was 1.4-2.7 and the mean-volume ratio 0.37-0.70 (1.03 and 0.98 with one
-    # uniform edge instead of the field), with no tet of the coarse box over its bound
+    # a target, not a hard bound (fTetWild sizes edges, and is not deterministic, even on one
+    # thread): with bounds 0.0005 / 0.005 the count ratio was 1.2-2.8 over 9 runs (once 1.20,
+    # a failure), so the bounds are 25x apart: count ratio 2.6-3.5, mean-volume ratio
+    # 0.29-0.39 over 3 runs (1.03 and 0.98 with one uniform edge instead of the field), with
+    # no tet of the coarse box over its bound
     assert len(v1) > 1.2 * len(v2)
     assert v1.mean() < 0.85 * v2.mean()
-    assert np.median(v1) < 0.0005 and np.median(v2) < 0.005
+    assert np.median(v1) < 0.0002 and np.median(v2) < 0.005
     assert np.mean(v2 > 0.005) <= 0.02
 
 
@@ -315,3 +317,23 @@ def test_no_scratch_files_left_in_the_working_directory(backend, isolate, tmp_pa
     tp.tetrahedralize(box(), backend=backend, max_volume=0.05, isolate=isolate)
     assert sorted(p.name for p in tmp_path.iterdir()) == []
     assert os.getcwd() == str(tmp_path)
+
+
+def test_tetgen_lib_crash_is_diagnosed_only_when_the_input_intersects_itself():
+    """TetGen 1.6 sometimes aborts on self-intersecting input instead of reporting it: the exact test says why."""
+    from tetpipe._triangulate import triangulate_plc
+    from tetpipe.backends import tetgen_lib
+
+    crash = BackendError("tetgen-lib crashed: the worker process was killed by SIGABRT", "munmap_chunk()", "tetgen-lib")
+    good = box()
+    tris, tri_facet = triangulate_plc(good)
+    assert tetgen_lib._diagnose(crash, good, tris, tri_facet) is None  # a valid box: the crash stands as it is
+    pts = np.vstack([good.points, good.points + 0.5])
+    tris2 = np.vstack([tris, tris + len(good.points)])
+    bad = tp.PLC.from_triangles(pts, tris2, np.repeat([1, 2], len(tris)))
+    tris_b, facet_b = triangulate_plc(bad)
+    with pytest.raises(BackendError, match=r"self-intersections \(exact test\): \d+ pairs of facets") as err:
+        tetgen_lib._diagnose(crash, bad, tris_b, facet_b)
+    assert "munmap_chunk()" in str(err.value)  # TetGen's own output is kept
+    timeout = BackendTimeout("tetgen-lib did not finish within 1 s", "", "tetgen-lib")
+    assert tetgen_lib._diagnose(timeout, bad, tris_b, facet_b) is None

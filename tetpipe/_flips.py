@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from . import _optkernels, _optstuck
+from . import _optbuf, _optkernels, _optstuck
 from .mesh import TET_FACES
 
 log = logging.getLogger(__name__)
@@ -100,8 +100,26 @@ _TRIS = {k: _triangulations(k) for k in range(3, 8)}
 
 def _pack3(rows: np.ndarray, n: int) -> np.ndarray:
     """int64 key of sorted vertex triples (n < 2,097,152 keeps it in int63)."""
-    r = np.sort(rows, axis=-1).astype(np.int64)
+    r = np.sort(rows, axis=-1).astype(np.int64, copy=False)
     return (r[..., 0] * n + r[..., 1]) * n + r[..., 2]
+
+
+def _member(keys: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """``np.isin(keys, table)`` for a sorted, distinct `table`, in chunks (no sort of `keys`)."""
+    out = np.zeros(len(keys), bool)
+    if len(table) == 0:
+        return out
+    for s in range(0, len(keys), _optbuf.CHUNK):
+        k = keys[s : s + _optbuf.CHUNK]
+        pos = np.minimum(np.searchsorted(table, k), len(table) - 1)
+        out[s : s + len(k)] = table[pos] == k
+    return out
+
+
+def _edge_keys(tets: np.ndarray, n: int) -> np.ndarray:
+    """(m, 6) keys ``min * n + max`` of the edges of `tets` in :data:`_EDGES` order."""
+    a, b = tets[:, _EDGES[:, 0]], tets[:, _EDGES[:, 1]]
+    return np.minimum(a, b).astype(np.int64) * n + np.maximum(a, b)
 
 
 class _Local:
@@ -120,17 +138,30 @@ class _Local:
         self.pts, self.tets, self.reg, self.target = pts, tets, reg, target
         m = len(tets)
         self.n = n  # the packing base of vertex keys (> every vertex id)
-        key = _pack3(tets[:, TET_FACES], n).reshape(-1)  # (4m,)
+        key = np.empty(4 * m, np.int64)  # face keys, in chunks of tets (their (c, 4, 3) sorted rows are big)
+        for s in range(0, m, _optbuf.CHUNK):
+            key[4 * s : 4 * (s + _optbuf.CHUNK)] = _pack3(tets[s : s + _optbuf.CHUNK, TET_FACES], n).reshape(-1)
         order = np.argsort(key, kind="stable")
-        ks = key[order]
-        same = np.flatnonzero(ks[1:] == ks[:-1])
-        nbr = np.full(4 * m, -1, np.int64)
-        nbr[order[same]] = order[same + 1] // 4
-        nbr[order[same + 1]] = order[same] // 4
+        # face neighbours: equal keys next to each other in sorted order; in windows of the order (no sorted
+        # copy of every key, no index arrays of every pair), the two writes in two passes as one would do them
+        C = _optbuf.CHUNK
+        nbr = np.full(4 * m, -1, np.int32 if m < 2**29 else np.int64)  # tet ids: int32 holds them
+        for first in (True, False):
+            for s in range(0, max(4 * m - 1, 0), C):
+                o = order[s : s + C + 1]
+                j = np.flatnonzero(np.diff(key[o]) == 0)
+                if first:
+                    nbr[o[j]] = o[j + 1] // 4
+                else:
+                    nbr[o[j + 1]] = o[j] // 4
+        del order
         nbr = nbr.reshape(m, 4)
         prot = nbr < 0
-        prot |= np.isin(key, prot_keys).reshape(m, 4)
-        prot |= (nbr >= 0) & (reg[np.maximum(nbr, 0)] != reg[:, None])
+        prot |= _member(key, prot_keys).reshape(m, 4)
+        del key
+        for s in range(0, m, C):  # faces between two regions
+            nb = nbr[s : s + C]
+            prot[s : s + C] |= (nb >= 0) & (reg[np.maximum(nb, 0)] != reg[s : s + C, None])
         self.nbr, self.prot = nbr, prot
         self.q = quality_of(pts, tets, target) if q is None else q
 
@@ -150,73 +181,97 @@ def _flip23(L: _Local, bad: np.ndarray):
     return np.c_[t1, t2], new
 
 
+#: candidate edges of one edge-removal batch (its arrays are (batch, triangles of the ring, 4))
+EDGE_BATCH = 1 << 11
+
+
 def _edge_removal(L: _Local, bad: np.ndarray):
-    """Edge-removal candidates on the edges of the `bad` tets: list of (old tets (c, k), new tets (c, 2k-4, 4))."""
+    """Edge-removal candidates on the edges of the `bad` tets: yields (old tets (c, k), new tets (c, 2k-4, 4)).
+
+    In batches (by ring size k, then :data:`EDGE_BATCH` edges at a time, in the
+    order of the edges' keys), so that only the tets on the candidate edges are
+    gathered and no array spans every edge of the tet set.
+    """
     tt, n = L.tets, L.n
     m = len(tt)
-    a = tt[:, _EDGES[:, 0]].reshape(-1)
-    b = tt[:, _EDGES[:, 1]].reshape(-1)
-    lp = np.tile(_EDGES[:, 2], m)
-    lq = np.tile(_EDGES[:, 3], m)
-    tet = np.repeat(np.arange(m), 6)
+    cand = np.unique(_edge_keys(tt[bad], n).reshape(-1))
+    # every (tet, local edge) of the tet set on a candidate edge, in the order 6 * tet + edge
+    flat = np.concatenate(
+        [6 * s + np.flatnonzero(_member(_edge_keys(tt[s : s + _optbuf.CHUNK], n).reshape(-1), cand))
+         for s in range(0, m, _optbuf.CHUNK)]
+        or [np.zeros(0, np.int64)]
+    )  # fmt: skip
+    tet, e = flat // 6, flat % 6
+    del flat
+    a, b = tt[tet, _EDGES[e, 0]], tt[tet, _EDGES[e, 1]]
+    lp, lq = _EDGES[e, 2], _EDGES[e, 3]
+    del e
     sw = a > b
     a, b = np.where(sw, b, a), np.where(sw, a, b)
     lp, lq = np.where(sw, lq, lp), np.where(sw, lp, lq)  # swapping a, b flips the orientation: swap p, q
+    del sw
     c, d = tt[tet, lp], tt[tet, lq]
     # protected faces around the edge: (a, b, q) is opposite p, (a, b, p) opposite q
     pr = L.prot[tet, lp] | L.prot[tet, lq]
-    key = a * n + b
+    del lp, lq
+    key = a.astype(np.int64) * n + b
     order = np.argsort(key, kind="stable")
     ks = key[order]
-    cand = np.unique(key.reshape(m, 6)[bad].reshape(-1))
+    del key
     s0 = np.searchsorted(ks, cand)
     cnt = np.searchsorted(ks, cand, side="right") - s0
-    out = []
+    del ks
     for k in range(3, 8):
-        sel = cnt == k
-        if not np.any(sel):
-            continue
-        occ = order[s0[sel][:, None] + np.arange(k)]  # (ne, k)
-        ok = ~pr[occ].any(axis=1)
-        occ = occ[ok]
-        if len(occ) == 0:
-            continue
-        C, D, T = c[occ], d[occ], tet[occ]
-        A, B = a[occ[:, 0]], b[occ[:, 0]]
-        rows = np.arange(len(occ))
-        ring = np.zeros((len(occ), k), np.int64)
-        ring[:, 0], ring[:, 1] = C[:, 0], D[:, 0]
-        good = np.ones(len(occ), bool)
-        for s in range(1, k):
-            hit = C == ring[:, s][:, None]
-            good &= hit.sum(axis=1) == 1
-            nxt = D[rows, np.argmax(hit, axis=1)]
-            if s < k - 1:
-                ring[:, s + 1] = nxt
-            else:
-                good &= nxt == ring[:, 0]
-        rs = np.sort(ring, axis=1)
-        good &= np.all(rs[:, 1:] != rs[:, :-1], axis=1)
-        if not np.any(good):
-            continue
-        ring, T, A, B = ring[good], T[good], A[good], B[good]
-        tri = _TRIS[k]  # (nt, k-2, 3)
-        # distinct triangles (i < j < l) of the ring and their two tets: (vi, vj, vl, b) and (vi, vl, vj, a)
-        uniq, inv = np.unique(tri.reshape(-1, 3), axis=0, return_inverse=True)
-        inv = inv.reshape(tri.shape[:2])
-        V = ring[:, uniq]  # (ne, u, 3)
-        up = np.concatenate([V, np.broadcast_to(B[:, None, None], V.shape[:2] + (1,))], axis=2)
-        lo = np.concatenate([V[:, :, [0, 2, 1]], np.broadcast_to(A[:, None, None], V.shape[:2] + (1,))], axis=2)
-        qu = quality_of(L.pts, up.reshape(-1, 4), L.target).reshape(V.shape[:2])
-        ql = quality_of(L.pts, lo.reshape(-1, 4), L.target).reshape(V.shape[:2])
-        qt = np.minimum(qu, ql)  # (ne, u)
-        qtri = qt[:, inv].min(axis=2)  # (ne, nt)
-        best = np.argmax(qtri, axis=1)
-        tsel = inv[best]  # (ne, k-2)
-        r2 = np.arange(len(ring))[:, None]
-        new = np.concatenate([up[r2, tsel], lo[r2, tsel]], axis=1)  # (ne, 2k-4, 4)
-        out.append((T, new))
-    return out
+        sel = np.flatnonzero(cnt == k)
+        for s in range(0, len(sel), EDGE_BATCH):
+            occ = order[s0[sel[s : s + EDGE_BATCH]][:, None] + np.arange(k)]  # (ne, k)
+            occ = occ[~pr[occ].any(axis=1)]
+            if len(occ):
+                got = _ring_triangulations(L, k, c[occ], d[occ], tet[occ], a[occ[:, 0]], b[occ[:, 0]])
+                if got is not None:
+                    yield got
+
+
+def _ring_triangulations(L: _Local, k: int, C: np.ndarray, D: np.ndarray, T: np.ndarray, A: np.ndarray, B: np.ndarray):
+    """The best triangulation of each edge's ring of k tets `T` (edge A-B, tet i spanning C[i] -> D[i]), or None."""
+    rows = np.arange(len(T))
+    ring = np.zeros((len(T), k), np.int64)
+    ring[:, 0], ring[:, 1] = C[:, 0], D[:, 0]
+    good = np.ones(len(T), bool)
+    for s in range(1, k):
+        hit = C == ring[:, s][:, None]
+        good &= hit.sum(axis=1) == 1
+        nxt = D[rows, np.argmax(hit, axis=1)]
+        if s < k - 1:
+            ring[:, s + 1] = nxt
+        else:
+            good &= nxt == ring[:, 0]
+    rs = np.sort(ring, axis=1)
+    good &= np.all(rs[:, 1:] != rs[:, :-1], axis=1)
+    if not np.any(good):
+        return None
+    ring, T, A, B = ring[good], T[good], A[good], B[good]
+    tri = _TRIS[k]  # (nt, k-2, 3)
+    # distinct triangles (i < j < l) of the ring and their two tets: (vi, vj, vl, b) and (vi, vl, vj, a)
+    uniq, inv = np.unique(tri.reshape(-1, 3), axis=0, return_inverse=True)
+    inv = inv.reshape(tri.shape[:2])
+    V = ring[:, uniq]  # (ne, u, 3)
+    up = np.concatenate([V, np.broadcast_to(B[:, None, None], V.shape[:2] + (1,))], axis=2)
+    lo = np.concatenate([V[:, :, [0, 2, 1]], np.broadcast_to(A[:, None, None], V.shape[:2] + (1,))], axis=2)
+    qu = quality_of(L.pts, up.reshape(-1, 4), L.target).reshape(V.shape[:2])
+    ql = quality_of(L.pts, lo.reshape(-1, 4), L.target).reshape(V.shape[:2])
+    qt = np.minimum(qu, ql)  # (ne, u)
+    qtri = qt[:, inv].min(axis=2)  # (ne, nt)
+    best = np.argmax(qtri, axis=1)
+    tsel = inv[best]  # (ne, k-2)
+    r2 = np.arange(len(ring))[:, None]
+    return T, np.concatenate([up[r2, tsel], lo[r2, tsel]], axis=1)  # (ne, 2k-4, 4)
+
+
+def _candidates(L: _Local, bad: np.ndarray):
+    """The 2-3 flip candidates, then the edge-removal batches (a generator: no batch outlives its turn)."""
+    yield _flip23(L, bad)
+    yield from _edge_removal(L, bad)
 
 
 def flip_pass(L: _Local, bad: np.ndarray, rng: np.random.Generator):
@@ -224,23 +279,18 @@ def flip_pass(L: _Local, bad: np.ndarray, rng: np.random.Generator):
 
     Returns the indices of the removed tets, the new tets (r, 4), their regions and the number of flips.
     """
-    olds, news = [], []
-    o, nw = _flip23(L, bad)
-    olds.append(o)
-    news.append(nw)
-    for o, nw in _edge_removal(L, bad):
-        olds.append(o)
-        news.append(nw)
     q = L.q
     oid, ot, gain, nid, nt = [], [], [], [], []
     base = 0
-    for o, nw in zip(olds, news):
+    # candidates batch by batch, only the improving ones kept (in the order of the batches)
+    for o, nw in _candidates(L, bad):
         if len(o) == 0:
             continue
         qold = q[o].min(axis=1)
         qn = quality_of(L.pts, nw.reshape(-1, 4), L.target).reshape(nw.shape[:2]).min(axis=1)
         acc = qn > qold + _EPS
         o, nw, qn = o[acc], nw[acc], qn[acc]
+        del qold, acc
         ids = base + np.arange(len(o))
         base += len(o)
         oid.append(np.repeat(ids, o.shape[1]))
@@ -310,7 +360,18 @@ def _star_quality(fp: np.ndarray, xs: np.ndarray, target: tuple[float, float]) -
 
 
 def _best_point(fp: np.ndarray, seed: np.ndarray, mid: np.ndarray, target, rng) -> tuple[float, np.ndarray]:
-    """The best apex for the cavity faces `fp`: blends of seed, centroid and mean ideal apex, then a pattern search."""
+    """The best apex for the cavity faces `fp`: blends of seed, centroid and mean ideal apex, then a pattern search.
+
+    Compiled in one call when numba is there (:func:`tetpipe._optkernels.best_point`: the same
+    random directions, drawn here, and the same arithmetic).
+    """
+    if _optkernels.ENABLED and len(fp) <= _optkernels.BEST_POINT_MAX_FACES:
+        return _optkernels.best_point(fp, seed, mid, rng.normal(size=(4, 16, 3)), target)
+    return _best_point_numpy(fp, seed, mid, target, rng)
+
+
+def _best_point_numpy(fp: np.ndarray, seed: np.ndarray, mid: np.ndarray, target, rng) -> tuple[float, np.ndarray]:
+    """:func:`_best_point` in numpy (the compiled one's reference)."""
     cen = fp.mean(axis=1)
     nrm = np.cross(fp[:, 1] - fp[:, 0], fp[:, 2] - fp[:, 0])
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
@@ -346,8 +407,17 @@ def insert_pass(
     """
     tt, pts, q = L.tets, L.pts, L.q
     rng = np.random.default_rng(seed)
-    cc, r2 = _circumcentres(pts[tt])
+    cc, r2 = np.empty((len(tt), 3)), np.empty(len(tt))
+    for s in range(0, len(tt), _optbuf.CHUNK):  # in chunks: the (m, 4, 3) corners of a big tet set are many
+        cc[s : s + _optbuf.CHUNK], r2[s : s + _optbuf.CHUNK] = _circumcentres(pts[tt[s : s + _optbuf.CHUNK]])
     used = np.zeros(len(tt), bool)
+    if _optkernels.ENABLED:
+        cavity = _optkernels.Cavities(L.prot, L.nbr, cc, r2, used)
+    else:
+
+        def cavity(t: int, x: np.ndarray, cap: int) -> np.ndarray | None:
+            return _cavity(L, t, x, cc, r2, used, cap)
+
     rem, new, newp = [], [], []
     for t in targets.tolist():
         if used[t] or len(newp) >= max_new:
@@ -359,7 +429,7 @@ def insert_pass(
             seeds += list(0.5 * (corners[_EDGES[:, 0]] + corners[_EDGES[:, 1]]))
         # Bowyer-Watson cavities of the seeds, then the tet with its face neighbours (one and two layers): a flat
         # tet's circumsphere is meaningless, its neighbours are the cavity an off-plane point can see
-        cavs = [_cavity(L, t, x0, cc, r2, used, max_cavity) for x0 in seeds]
+        cavs = [cavity(t, x0, max_cavity) for x0 in seeds]
         ring = np.array([t])
         for _ in range(2):
             ring = np.unique(np.r_[ring, L.nbr[ring][~L.prot[ring]]])
@@ -424,6 +494,7 @@ def improve_topology_q(
     seed: int = 0,
     keep_points: bool = False,
     memo: _optstuck.InsertMemo | None = None,
+    inplace: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, int], np.ndarray]:
     """:func:`improve_topology` that takes the tets' quality `q` (if known) and returns that of its output last.
 
@@ -435,6 +506,9 @@ def improve_topology_q(
     targets that failed with the same neighbourhood before and tets forced by a
     boundary wedge (:func:`tetpipe._optstuck.forced`) are not insertion targets,
     and the targets that fail are remembered; ``stats["forced"]`` counts the latter tets.
+    With `inplace`, `points`, `tets`, `regions` and `q` are the caller's scratch
+    arrays: they are overwritten and the returned arrays may share their memory
+    (:func:`tetpipe._optbuf.splice`; the values are the same either way).
     """
     rng = np.random.default_rng(seed)
     if q is None:
@@ -447,22 +521,18 @@ def improve_topology_q(
     vbad[tets[bad].reshape(-1)] = True
     insub = vbad[tets].any(axis=1)
     sub = np.flatnonzero(insub)
-    gids, lt = np.unique(tets[sub], return_inverse=True)
-    lt = lt.reshape(-1, 4)
-    loc = np.full(len(points), -1, np.int64)
-    loc[gids] = np.arange(len(gids))
-    lf = loc[faces]
-    lf = lf[(lf >= 0).all(axis=1)]
+    del vbad
+    gids, lt, lf = _optbuf.part_ids(tets[sub], faces, len(points), np.int32)  # local ids < 2**21 (n_cap below)
     lpts = points[gids]
     lreg = regions[sub]
+    lq = q[sub]
+    del sub
     n_cap = len(gids) + min(len(lt), 200_000)  # room for the inserted points in the packed keys
     if n_cap >= 2_097_152:
         raise ValueError("the submesh of the bad tets has too many vertices for the packed face keys")
     prot_keys = np.unique(_pack3(lf, n_cap))
     fixed = np.zeros(len(gids), bool)
     fixed[lf.reshape(-1)] = True
-
-    lq = q[sub]
     n_old = len(gids)
 
     def local() -> tuple[_Local, np.ndarray]:
@@ -470,15 +540,17 @@ def improve_topology_q(
         vb = np.zeros(len(lpts), bool)
         vb[lt[lq < 1.0].reshape(-1)] = True
         act = np.flatnonzero(vb[lt].any(axis=1))
+        if len(act) == len(lt):  # all of them (the first pass): no copies; `apply` comes after the last use
+            return _Local(lpts, lt, lreg, prot_keys, target, n_cap, lq), act
         return _Local(lpts, lt[act], lreg[act], prot_keys, target, n_cap, lq[act]), act
 
     def apply(rem: np.ndarray, add: np.ndarray, reg_of: np.ndarray) -> None:
         nonlocal lt, lreg, lq
         keep = np.ones(len(lt), bool)
         keep[rem] = False
-        lt = np.concatenate([lt[keep], add])
-        lreg = np.concatenate([lreg[keep], reg_of])
-        lq = np.concatenate([lq[keep], quality_of(lpts, add, target)])
+        lt = _optbuf.splice(lt, keep, add, True)
+        lreg = _optbuf.splice(lreg, keep, reg_of, True)
+        lq = _optbuf.splice(lq, keep, quality_of(lpts, add, target), True)
         if memo is not None:
             memo.touch(glob_of(add))
 
@@ -532,28 +604,24 @@ def improve_topology_q(
         return points, tets, regions, faces, stats, q
     # splice back: the submesh's tets replace those taken out, the inserted points go at the end
     gids = np.r_[gids, len(points) + np.arange(len(lpts) - n_old)]
-    pts = np.concatenate([points, lpts[n_old:]])
+    if inplace:
+        pts = points if len(lpts) == n_old else _optbuf.append(points, lpts[n_old:], True)
+    else:
+        pts = np.concatenate([points, lpts[n_old:]])
     keep = ~insub
-    tets_out = _splice(tets, keep, gids[lt])
-    reg_out = _splice(regions, keep, lreg.astype(regions.dtype))
-    q_out = _splice(q, keep, lq)
+    del insub
+    tets_out = _optbuf.splice(tets, keep, lt, inplace, ren=gids)
+    reg_out = _optbuf.splice(regions, keep, lreg.astype(regions.dtype), inplace)
+    q_out = _optbuf.splice(q, keep, lq, inplace)
     used = np.zeros(len(pts), bool)
     used[tets_out.reshape(-1)] = True
     faces_out = faces
     if not keep_points and not np.all(used):
         ren = np.cumsum(used) - 1
-        pts, tets_out, faces_out = pts[used], ren[tets_out], ren[faces]
+        pts, faces_out = pts[used], ren[faces]
+        tets_out = _optbuf.remap(ren, tets_out, True)  # tets_out is this function's own here
     stats["removed_points"] = 0 if keep_points else int((~used).sum())
-    return pts, tets_out, reg_out.astype(regions.dtype), faces_out, stats, q_out
-
-
-def _splice(a: np.ndarray, keep: np.ndarray, add: np.ndarray) -> np.ndarray:
-    """``concatenate([a[keep], add])`` without the temporary ``a[keep]`` (the big arrays are the whole mesh's)."""
-    k = int(np.count_nonzero(keep))
-    out = np.empty((k + len(add),) + a.shape[1:], a.dtype)
-    np.compress(keep, a, axis=0, out=out[:k])
-    out[k:] = add
-    return out
+    return pts, tets_out, reg_out.astype(regions.dtype, copy=False), faces_out, stats, q_out
 
 
 def search_smooth(

@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _flips, _optstuck
+from . import _flips, _optbuf, _optcheck, _optstuck
 from .errors import BackendError, BackendUnavailable, OptionError
 from .mesh import Handover, TetMesh
 
@@ -88,8 +88,15 @@ def boundary_key(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray]:
     markers : (k,) int32
     """
     p = mesh.points[mesh.faces]  # (k, 3, 3)
-    o = np.lexsort((p[:, :, 2], p[:, :, 1], p[:, :, 0]), axis=1)
-    p = np.take_along_axis(p, o[:, :, None], axis=1).reshape(-1, 9)
+    # each triangle's points in lexicographic order: three compare-exchanges in place (a sorting network;
+    # the rows come out as a lexsort of the three points gives them, without its index and gathered copies)
+    for i, j in ((0, 1), (1, 2), (0, 1)):
+        a, b = p[:, i], p[:, j]
+        gt = (a[:, 0] > b[:, 0]) | (a[:, 0] == b[:, 0]) & (
+            (a[:, 1] > b[:, 1]) | (a[:, 1] == b[:, 1]) & (a[:, 2] > b[:, 2])
+        )
+        a[gt], b[gt] = b[gt], a[gt].copy()
+    p = p.reshape(-1, 9)
     r = np.lexsort(p.T[::-1])
     return p[r], mesh.face_markers[r]
 
@@ -160,7 +167,7 @@ def optimize(
     if len(mesh.faces) == 0:
         raise OptionError("`mesh` has no boundary faces: optimization needs them to keep the boundary")
     steps = list(mesh.info.get("optimize", []))
-    vol0 = _region_volumes(mesh)
+    vol0 = _optcheck.region_volumes(mesh)
     out = mesh
     for m in methods:
         t0 = time.perf_counter()
@@ -183,7 +190,9 @@ def optimize(
     info = dict(mesh.info)
     info["optimize"] = steps
     info["boundary"] = changes
-    return out.replace(info=info)
+    # the arrays are immutable (read-only): the new mesh shares them instead of copying them
+    keep = {f: Handover(getattr(out, f)) for f in ("points", "tets", "tet_regions", "faces", "face_markers")}
+    return out.replace(info=info, **keep)
 
 
 def boundary_changes(before: TetMesh, after: TetMesh) -> dict[str, Any]:
@@ -200,8 +209,11 @@ def boundary_changes(before: TetMesh, after: TetMesh) -> dict[str, Any]:
     """
     from ._kernels.locate import TriangleLocator
 
+    if _optcheck.same_face_rows(before, after):  # the very triangles in the very order: all of the below follows
+        return {"same_triangles": True, "same_vertices": True, "max_distance": 0.0, "max_area_change": 0.0}
     k0, k1 = boundary_key(before), boundary_key(after)
     same_tris = k0[0].shape == k1[0].shape and np.array_equal(k0[0], k1[0]) and np.array_equal(k0[1], k1[1])
+    del k0, k1
     v0 = np.unique(before.points[np.unique(before.faces)], axis=0)
     v1 = np.unique(after.points[np.unique(after.faces)], axis=0)
     same_v = v0.shape == v1.shape and np.array_equal(v0, v1)
@@ -233,24 +245,11 @@ def _check_same(before: TetMesh, after: TetMesh, vol0: dict[int, float]) -> dict
     ch = boundary_changes(before, after)
     if not ch["same_vertices"] or ch["max_distance"] > 1e-12 or ch["max_area_change"] > 1e-12:
         raise BackendError(f"the optimizer changed the boundary or interfaces: {ch}", "", "optimize")
-    vol1 = _region_volumes(after)
+    vol1 = _optcheck.region_volumes(after)
     scale = max(abs(v) for v in vol0.values())
     if sorted(vol1) != sorted(vol0) or any(abs(vol1[r] - vol0[r]) > 1e-9 * scale for r in vol0):
         raise BackendError(f"the optimizer changed the region volumes: {vol0} -> {vol1}", "", "optimize")
     return ch
-
-
-def _region_volumes(mesh: TetMesh, chunk: int = 1 << 18) -> dict[int, float]:
-    """:meth:`TetMesh.region_volumes` in chunks of tets: the same sums without a dozen (m,) temporaries at once."""
-    from .mesh import signed_volumes
-
-    regs, inv = np.unique(mesh.tet_regions, return_inverse=True)
-    inv = inv.reshape(-1)
-    sums = np.zeros(len(regs))
-    for s in range(0, mesh.n_tets, chunk):
-        v = signed_volumes(mesh.points, mesh.tets[s : s + chunk])
-        sums += np.bincount(inv[s : s + chunk], weights=v, minlength=len(regs))
-    return {int(r): float(x) for r, x in zip(regs, sums)}
 
 
 # ----------------------------------------------------------------------------- TetGen
@@ -511,7 +510,7 @@ def improve(
         "widen_rejected": 0,
         "skipped": 0,
     }
-    arrs = _Arrays(mesh.points, mesh.tets, mesh.tet_regions, mesh.faces)
+    arrs = _Arrays(mesh.points, mesh.tets, mesh.tet_regions, mesh.faces, own=False, own_points=False)
     q = _flips.quality_of(arrs.points, arrs.tets, target)
     total["outside_before"] = int(np.count_nonzero(q < 1.0))
     arrs, q = _rounds(arrs, q, target, rounds, sweeps, insert, search, seed, total)
@@ -526,7 +525,7 @@ def improve(
     for rings in (WIDEN_RINGS, 2 * WIDEN_RINGS):
         rejected = 0
         for k in range(1, WIDEN + 1):
-            free = _unforced_bad(arrs, q, lo)
+            free = _optstuck.unforced_bad(arrs.points, arrs.tets, arrs.regions, arrs.faces, q, lo)
             if not np.any(free):
                 break
             st = dict.fromkeys(total, 0)
@@ -546,7 +545,7 @@ def improve(
             total["widened"] += 1
     arrs = arrs.drop_unused()
     total["removed_points"] = mesh.n_points + total["inserted"] - len(arrs.points)
-    total.update(_left(arrs, q, lo))
+    total.update(_optstuck.left_report(arrs.points, arrs.tets, arrs.regions, arrs.faces, q, lo))
     # the arrays are this function's own (or the input's, read-only): no defensive copies
     out = mesh.replace(
         points=Handover(arrs.points),
@@ -572,10 +571,23 @@ WIDEN_RINGS = 3
 
 
 class _Arrays:
-    """The arrays :func:`improve` changes (points, tets, regions, faces), without a TetMesh's copies per step."""
+    """The arrays :func:`improve` changes (points, tets, regions, faces), without a TetMesh's copies per step.
 
-    def __init__(self, points: np.ndarray, tets: np.ndarray, regions: np.ndarray, faces: np.ndarray) -> None:
+    `own` (tets, regions), `own_points`: :func:`improve`'s own scratch arrays (not
+    the input mesh's), so the steps update them in place (:mod:`tetpipe._optbuf`).
+    """
+
+    def __init__(
+        self,
+        points: np.ndarray,
+        tets: np.ndarray,
+        regions: np.ndarray,
+        faces: np.ndarray,
+        own: bool = True,
+        own_points: bool | None = None,
+    ) -> None:
         self.points, self.tets, self.regions, self.faces = points, tets, regions, faces
+        self.own, self.own_points = own, own if own_points is None else own_points
 
     def drop_unused(self) -> _Arrays:
         """Without the points no tet uses (interior points swallowed by an insertion cavity)."""
@@ -584,7 +596,8 @@ class _Arrays:
         if used.all():
             return self
         ren = np.cumsum(used) - 1
-        return _Arrays(self.points[used], ren[self.tets], self.regions, ren[self.faces])
+        tets = _optbuf.remap(ren, self.tets, self.own)
+        return _Arrays(self.points[used], tets, self.regions, ren[self.faces], self.own, True)
 
 
 def _rounds(
@@ -620,8 +633,10 @@ def _rounds(
             seed=seed + r,
             keep_points=True,
             memo=memo,
+            inplace=arrs.own and arrs.own_points,
         )
-        arrs = _Arrays(pts, tets, reg, faces)
+        # new arrays (ours to update in place from now on), or the same ones when nothing changed
+        arrs = _Arrays(pts, tets, reg, faces, arrs.own or tets is not arrs.tets, arrs.own_points or pts is not arrs.points)
         t1 = time.perf_counter()
         arrs, q, mv, moved = _smooth_near_bad(arrs, q, target, sweeps, seed + r + 1, search)
         memo.touch(moved)
@@ -655,41 +670,6 @@ def _near(tets: np.ndarray, n: int, seed_tets: np.ndarray, rings: int) -> np.nda
     return sel
 
 
-def _fixed_points(arrs: _Arrays) -> np.ndarray:
-    fixed = np.zeros(len(arrs.points), bool)
-    fixed[arrs.faces.reshape(-1)] = True
-    return fixed
-
-
-def _unforced_bad(arrs: _Arrays, q: np.ndarray, lo: float) -> np.ndarray:
-    """(m,) bool: tets below target (``q < 1``) that no boundary wedge forces there."""
-    bad = np.flatnonzero(q < 1.0)
-    fz, _ = _optstuck.forced(arrs.points, arrs.tets, arrs.regions, _fixed_points(arrs), bad, lo, arrs.faces)
-    out = np.zeros(len(q), bool)
-    out[bad[~fz]] = True
-    return out
-
-
-def _left(arrs: _Arrays, q: np.ndarray, lo: float) -> dict[str, Any]:
-    """What :func:`improve` reports of the tets left below target: how many, how many forced, their worst angles."""
-    bad = np.flatnonzero(q < 1.0)
-    fz, wedge = _optstuck.forced(arrs.points, arrs.tets, arrs.regions, _fixed_points(arrs), bad, lo, arrs.faces)
-    ang = _optstuck.edge_dihedrals(arrs.points[arrs.tets[bad]])
-    corners = _fixed_points(arrs)[arrs.tets[bad]].all(axis=1)
-
-    def worst(sel: np.ndarray) -> list[float]:
-        return [float(ang[sel].min()), float(ang[sel].max())] if np.any(sel) else []
-
-    return {
-        "left": len(bad),
-        "left_all_corners_on_boundary": int(corners.sum()),
-        "left_worst": worst(np.ones(len(bad), bool)),
-        "forced": int(fz.sum()),
-        "forced_worst": worst(fz),
-        "forced_narrowest_wedge": float(wedge[fz].min()) if np.any(fz) else None,
-    }
-
-
 def _widened(
     arrs: _Arrays,
     q: np.ndarray,
@@ -716,12 +696,8 @@ def _widened(
     bad = q < 1.0
     part = _near(arrs.tets, len(arrs.points), free, rings)
     sub = np.flatnonzero(part)
-    gids, lt = np.unique(arrs.tets[sub], return_inverse=True)
-    loc = np.full(len(arrs.points), -1, np.int64)
-    loc[gids] = np.arange(len(gids))
-    lf = loc[arrs.faces]
-    lf = lf[(lf >= 0).all(axis=1)]
-    sa = _Arrays(arrs.points[gids], lt.reshape(-1, 4), arrs.regions[sub], lf)
+    gids, lt, lf = _optbuf.part_ids(arrs.tets[sub], arrs.faces, len(arrs.points))
+    sa = _Arrays(arrs.points[gids], lt, arrs.regions[sub], lf)
     sq = _flips.quality_of(sa.points, sa.tets, raised)
     sa, _ = _rounds(sa, sq, raised, rounds, sweeps, insert, search, seed, total)
     qn = _flips.quality_of(sa.points, sa.tets, target)
@@ -729,13 +705,13 @@ def _widened(
         return None
     # splice back: the part's first len(gids) points are the old ones (moved or not), the rest are new
     n0, ng = len(arrs.points), len(gids)
-    pts = np.concatenate([arrs.points, sa.points[ng:]])
+    pts = _optbuf.append(arrs.points, sa.points[ng:], arrs.own_points)  # a new array unless ours
     pts[gids] = sa.points[:ng]
     glob = np.r_[gids, n0 + np.arange(len(sa.points) - ng)]
     keep = ~part
-    tets = _flips._splice(arrs.tets, keep, glob[sa.tets])
-    regions = _flips._splice(arrs.regions, keep, sa.regions.astype(arrs.regions.dtype))
-    return _Arrays(pts, tets, regions, arrs.faces), _flips._splice(q, keep, qn)
+    tets = _optbuf.splice(arrs.tets, keep, glob[sa.tets], arrs.own)
+    regions = _optbuf.splice(arrs.regions, keep, sa.regions.astype(arrs.regions.dtype), arrs.own)
+    return _Arrays(pts, tets, regions, arrs.faces), _optbuf.splice(q, keep, qn, True)
 
 
 def _smooth_near_bad(
@@ -753,12 +729,8 @@ def _smooth_near_bad(
         return arrs, q, 0, np.zeros(0, np.int64)
     tets = arrs.tets
     sub = np.flatnonzero(_near(tets, len(arrs.points), bad, 1))
-    gids, lt = np.unique(tets[sub], return_inverse=True)
-    loc = np.full(len(arrs.points), -1, np.int64)
-    loc[gids] = np.arange(len(gids))
-    lf = loc[arrs.faces]
-    lf = lf[(lf >= 0).all(axis=1)]
-    part = TetMesh(points=arrs.points[gids], tets=lt.reshape(-1, 4), tet_regions=arrs.regions[sub], faces=lf)
+    gids, lt, lf = _optbuf.part_ids(tets[sub], arrs.faces, len(arrs.points))
+    part = TetMesh(points=arrs.points[gids], tets=Handover(lt), tet_regions=arrs.regions[sub], faces=lf)
     part = smooth(part, sweeps=sweeps, target=target, seed=seed)
     moves = 0
     pts = part.points
@@ -772,11 +744,11 @@ def _smooth_near_bad(
     h = np.zeros(len(gids))
     np.maximum.at(h, part.tets.reshape(-1), np.repeat(el, 4))
     moved = gids[d > MOVED * h]
-    out = arrs.points.copy()
+    out = arrs.points if arrs.own_points else arrs.points.copy()
     out[gids] = pts
-    q = q.copy()
+    # q is improve's own (computed there, spliced in place): updated in place
     q[sub] = _flips.quality_of(out, tets[sub], target)
-    return _Arrays(out, tets, arrs.regions, arrs.faces), q, moves, moved
+    return _Arrays(out, tets, arrs.regions, arrs.faces, arrs.own, True), q, moves, moved
 
 
 def _fixed(mesh: TetMesh) -> np.ndarray:
