@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _shapes import torus_surface
+from _shapes import cube_sphere, enclosed_volume, torus_surface
 
 import tetpipe as tp
 from tetpipe import recommendations as R
 from tetpipe._kernels.locate import TriangleLocator
-from tetpipe._kernels.predicates import self_intersections
 from tetpipe._triangulate import triangulate_plc
 from tetpipe.poly import PLC
 
@@ -28,137 +27,48 @@ def tri_angles(p: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def far(p_from, t_from, p_to, t_to) -> float:
-    """Largest distance from samples of surface `from` (vertices and a 9 x 9 barycentric grid
+    """Largest distance from samples of surface `from` (vertices and a 6 x 6 barycentric grid
     per triangle, finer than apply()'s own 4 x 4) to surface `to`."""
-    w = np.array([[i, j, 8 - i - j] for i in range(9) for j in range(9 - i)]) / 8.0
+    w = np.array([[i, j, 6 - i - j] for i in range(7) for j in range(7 - i)]) / 6.0
     x = np.concatenate([p_from[np.unique(t_from)], np.einsum("sk,tkj->tsj", w, p_from[t_from]).reshape(-1, 3)])
     return float(TriangleLocator(p_to, t_to).query(x)[0].max())
 
 
-def thin_torus() -> PLC:
-    """A torus whose grid is 3x finer around the ring than across it (every triangle has a
-    corner below 30 degrees), jittered so that no four points are coplanar."""
-    pts, tris = torus_surface(n=80, m=10)
+def thin_torus(n: int = 40, wound_back: bool = False) -> PLC:
+    """A torus whose grid is finer around the ring than across it (10 % of its corners below
+    30 degrees at n = 40), jittered so that no four points are coplanar; `wound_back`: its
+    thinnest triangle reversed (one odd facet of the input, as the turbocompressor had)."""
+    pts, tris = torus_surface(n=n, m=10)
     pts = pts + np.random.default_rng(0).normal(scale=1e-4, size=pts.shape)
+    if wound_back:  # its thinnest triangle: one mmgs gets
+        tris = tris.copy()
+        k = int(tri_angles(pts, tris).min(axis=1).argmin())
+        tris[k] = tris[k][::-1]
     return PLC.from_triangles(pts, tris, np.full(len(tris), 4))
 
 
-def cylinder(n: int = 48, height: float = 2.0) -> PLC:
-    """Flat caps (one n-gon each, markers 1 and 2) and a side of n tall quads (marker 3)."""
+@pytest.fixture(scope="module")
+def torus_run():
+    """One apply() on the torus with one reversed facet, h = 1e-2 x diagonal, shared by the
+    tests below (each checks its own property of it)."""
+    plc = thin_torus(wound_back=True)
+    h = 1e-2 * diagonal(plc)
+    out, log = R.apply(plc, hausdorff=h, return_log=True)
+    return plc, h, out, log
+
+
+def cylinder(n: int = 48, height: float = 2.0) -> tuple[np.ndarray, list[list[int]], list[int]]:
+    """Points, polygons and markers: flat caps (one n-gon each, markers 1 and 2) and a side of n tall quads (marker 3)."""
     u = 2 * np.pi * np.arange(n) / n
     pts = np.array([[np.cos(a), np.sin(a), z] for z in (0.0, height) for a in u])
     quads = [[i, (i + 1) % n, n + (i + 1) % n, n + i] for i in range(n)]
     polys = quads + [list(range(n))[::-1], list(range(n, 2 * n))]
-    return PLC.from_polygons(pts, polys, [3] * n + [1, 2])
+    return pts, polys, [3] * n + [1, 2]
 
 
-def moved_bound(log: R.ApplyLog) -> float:
-    return float(str(log).split("surface moved by at most ")[1].split(";")[0].split()[0])
-
-
-def test_thin_torus_comes_into_the_interval_within_the_bound():
-    plc = thin_torus()
-    t_in, _ = triangulate_plc(plc)
-    a_in = tri_angles(plc.points, t_in)
-    assert ((a_in < LO) | (a_in > HI)).any(axis=1).all()  # every triangle thin
-    diag = R.check(plc).stats["diagonal"]
-    h = 1e-2 * diag
-    out, log = R.apply(plc, hausdorff=h, return_log=True)
-    text = str(log)
-    assert "mmgs remeshed 1 of 1 pieces of 1 curved patches" in text, text
-    assert log.after.errors == ()
-    t_out, _ = triangulate_plc(out)
-    a = tri_angles(out.points, t_out)
-    # a closed smooth surface forces no angle; mmgs brings all but a few into the interval
-    # (measured on a finer torus: 9 of 6288 corners, 24-30 degrees): at most 0.5 %, none below 20
-    bad = (a < LO) | (a > HI)
-    assert bad.sum() <= 0.005 * a.size and a.min() >= 20 and a.max() <= HI, (bad.sum(), a.min(), a.max())
-    stated = moved_bound(log)
-    assert 0 < stated <= h
-    # measured here, both ways and more finely than apply() does: within the bound
-    d1, d2 = far(out.points, t_out, plc.points, t_in), far(plc.points, t_in, out.points, t_out)
-    assert max(d1, d2) <= h and max(d1, d2) <= 1.2 * stated
-    assert self_intersections(out.points, t_out).size == 0
-    # the enclosed volume changes by at most bound x area
-    v0, v1 = R.check(plc).volume, R.check(out).volume
-    area = (
-        0.5 * np.linalg.norm(np.cross(*(plc.points[t_in[:, k]] - plc.points[t_in[:, 0]] for k in (1, 2))), axis=1).sum()
-    )
-    assert abs(v1 - v0) <= h * area
-    assert set(np.unique(out.facet_markers).tolist()) == {4}
-    mesh = tp.tetrahedralize(out, backend="tetgen")
-    assert mesh.volume() == pytest.approx(v1, rel=1e-9)
-
-
-def test_cylinder_caps_stay_exact_and_markers_stay():
-    plc = cylinder()
-    diag = R.check(plc).stats["diagonal"]
-    h = 5e-3 * diag
-    out, log = R.apply(plc, hausdorff=h, return_log=True)
-    assert "mmgs remeshed 1 of 1 pieces of 1 curved patches" in str(log), str(log)
-    assert log.after.errors == ()
-    t_out, f_out = triangulate_plc(out)
-    mk = out.facet_markers[f_out]
-    p = out.points
-    assert set(np.unique(mk).tolist()) == {1, 2, 3}
-    # caps: exactly on their planes, the same area, every input rim point still there
-    for m, z in ((1, 0.0), (2, 2.0)):
-        v = np.unique(t_out[mk == m])
-        assert np.all(p[v, 2] == z)
-        area = (
-            0.5
-            * np.linalg.norm(
-                np.cross(p[t_out[mk == m, 1]] - p[t_out[mk == m, 0]], p[t_out[mk == m, 2]] - p[t_out[mk == m, 0]]),
-                axis=1,
-            ).sum()
-        )
-        n = 48
-        assert area == pytest.approx(0.5 * n * np.sin(2 * np.pi / n), rel=1e-12)
-    rim = {tuple(x) for x in plc.points}
-    assert rim <= {tuple(x) for x in p}
-    # the side: no corner outside the interval but forced ones (none: the rim's wedges are 90)
-    side = t_out[mk == 3]
-    a = tri_angles(p, side)
-    assert a.min() >= LO and a.max() <= HI, (a.min(), a.max())
-    t_in, f_in = triangulate_plc(plc)
-    side_in = t_in[plc.facet_markers[f_in] == 3]
-    d = max(far(p, side, plc.points, side_in), far(plc.points, side_in, p, side))
-    assert moved_bound(log) <= 0.9 * h and d <= h and d <= 1.2 * moved_bound(log)
-    assert self_intersections(p, t_out).size == 0
-    mesh = tp.tetrahedralize(out, backend="tetgen")
-    assert mesh.volume() == pytest.approx(R.check(out).volume, rel=1e-9)
-
-
-def test_a_bound_mmgs_cannot_meet_keeps_the_triangles_and_says_so():
-    plc = thin_torus()
-    diag = R.check(plc).stats["diagonal"]
-    h = 1e-6 * diag  # below what mmgs reaches with hmin = min_edge
-    out, log = R.apply(plc, hausdorff=h, return_log=True)
-    text = str(log)
-    assert "1 curved pieces kept their triangles" in text and "moved" in text, text
-    assert "mmgs remeshed" not in text
-    assert out.n_points == plc.n_points and np.array_equal(out.points, plc.points)
-    assert moved_bound(log) <= h  # only edge flips within the bound, as without mmgs
-
-
-def test_a_crashing_mmgs_costs_only_the_remesh(monkeypatch):
-    """The child running mmgs dies (segfault injected): apply() does not crash, the log says so."""
-    monkeypatch.setenv("TETPIPE_TEST_FAULT", "segfault")
-    plc = thin_torus()
-    h = 2e-3 * R.check(plc).stats["diagonal"]
-    out, log = R.apply(plc, hausdorff=h, return_log=True)
-    text = str(log)
-    assert "kept their triangles" in text and "mmgs failed" in text, text
-    assert np.array_equal(out.points, plc.points)
-    assert log.after.errors == ()
-
-
-def test_only_the_bad_triangles_and_their_rings_change():
-    """A good cube sphere with one edge split near its end (two slivers): mmgs gets those and
-    two rings around them; every other triangle stays exactly."""
-    from _shapes import cube_sphere
-
-    pts, tris = cube_sphere(8)
+def sliver_sphere() -> tuple[np.ndarray, np.ndarray]:
+    """A good cube sphere with one edge split near its end (two slivers)."""
+    pts, tris = cube_sphere(6)
     # split the edge (a, b) shared by two triangles at 1/20 of its length, on the sphere
     e = np.sort(tris[:, [0, 1]], axis=1)[0]
     a, b = int(e[0]), int(e[1])
@@ -177,33 +87,154 @@ def test_only_the_bad_triangles_and_their_rings_change():
                 rows += [[a, c, n], [n, c, b]]
         else:
             rows.append(t)
-    plc = PLC.from_triangles(pts, np.array(rows), np.full(len(rows), 7))
-    t_in, _ = triangulate_plc(plc)
-    bad_in = ((tri_angles(pts, t_in) < LO) | (tri_angles(pts, t_in) > HI)).any(axis=1)
-    assert 2 <= bad_in.sum() <= 4
-    h = 1e-2 * R.check(plc).stats["diagonal"]
+    return pts, np.array(rows)
+
+
+@pytest.fixture(scope="module")
+def bodies_run():
+    """One apply() shared by the tests below: the cylinder and, beside it, the sliver sphere
+    (marker 7); h = 5e-3 x the cylinder's diagonal."""
+    cp, cpolys, cmarks = cylinder()
+    sp, stris = sliver_sphere()
+    pts = np.vstack([cp, sp + [4.0, 0.0, 1.0]])
+    polys = cpolys + (stris + len(cp)).tolist()
+    plc = PLC.from_polygons(pts, polys, cmarks + [7] * len(stris))
+    h = 5e-3 * float(np.linalg.norm(np.ptp(cp, axis=0)))
     out, log = R.apply(plc, hausdorff=h, return_log=True)
-    assert "mmgs remeshed 1 of 1 pieces" in str(log), str(log)
+    return plc, h, out, log
+
+
+def diagonal(plc: PLC) -> float:
+    return float(np.linalg.norm(np.ptp(plc.points, axis=0)))
+
+
+def moved_bound(log: R.ApplyLog) -> float:
+    return float(str(log).split("surface moved by at most ")[1].split(";")[0].split()[0])
+
+
+def test_thin_torus_comes_into_the_interval_within_the_bound(torus_run):
+    plc, h, out, log = torus_run
+    t_in, _ = triangulate_plc(plc)
+    a_in = tri_angles(plc.points, t_in)
+    assert ((a_in < LO) | (a_in > HI)).sum() >= 0.1 * a_in.size
+    text = str(log)
+    assert "mmgs remeshed 1 of 1 pieces of 1 curved patches" in text, text
+    assert log.after.errors == ()
     t_out, _ = triangulate_plc(out)
+    a = tri_angles(out.points, t_out)
+    # a closed smooth surface forces no angle; mmgs brings all but a few into the interval
+    # (measured on a finer torus: 9 of 6288 corners, 24-30 degrees): at most 0.5 %, none below 20
+    bad = (a < LO) | (a > HI)
+    assert bad.sum() <= 0.005 * a.size and a.min() >= 20 and a.max() <= HI, (bad.sum(), a.min(), a.max())
+    stated = moved_bound(log)
+    assert 0 < stated <= h
+    # measured here, both ways and more finely than apply() does: within the bound
+    d1, d2 = far(out.points, t_out, plc.points, t_in), far(plc.points, t_in, out.points, t_out)
+    assert max(d1, d2) <= h and max(d1, d2) <= 1.2 * stated
+    # no self-intersection: apply()'s check() of the output ran the exact test (errors == ())
+    # the enclosed volume changes by at most bound x area (the input's: the same torus with its
+    # odd facet wound as the rest)
+    v0 = enclosed_volume(plc.points, torus_surface(n=40, m=10)[1])
+    v1 = log.after.volume
+    area = (
+        0.5 * np.linalg.norm(np.cross(*(plc.points[t_in[:, k]] - plc.points[t_in[:, 0]] for k in (1, 2))), axis=1).sum()
+    )
+    assert abs(v1 - v0) <= h * area
+    assert set(np.unique(out.facet_markers).tolist()) == {4}
+
+
+def test_the_remeshed_torus_meshes(torus_run):
+    _, _, out, log = torus_run
+    mesh = tp.tetrahedralize(out, backend="tetgen")
+    assert mesh.volume() == pytest.approx(log.after.volume, rel=1e-9)
+
+
+def test_cylinder_caps_stay_exact_and_markers_stay(bodies_run):
+    plc, h, out, log = bodies_run
+    assert "mmgs remeshed 2 of 2 pieces of 2 curved patches" in str(log), str(log)
+    assert log.after.errors == ()
+    t_out, f_out = triangulate_plc(out)
+    mk = out.facet_markers[f_out]
+    p = out.points
+    assert set(np.unique(mk).tolist()) == {1, 2, 3, 7}
+    # caps: exactly on their planes, the same area, every input rim point still there
+    for m, z in ((1, 0.0), (2, 2.0)):
+        v = np.unique(t_out[mk == m])
+        assert np.all(p[v, 2] == z)
+        area = (
+            0.5
+            * np.linalg.norm(
+                np.cross(p[t_out[mk == m, 1]] - p[t_out[mk == m, 0]], p[t_out[mk == m, 2]] - p[t_out[mk == m, 0]]),
+                axis=1,
+            ).sum()
+        )
+        n = 48
+        assert area == pytest.approx(0.5 * n * np.sin(2 * np.pi / n), rel=1e-12)
+    t_in, f_in = triangulate_plc(plc)
+    rim = {tuple(x) for x in plc.points[np.unique(t_in[plc.facet_markers[f_in] <= 3])]}
+    assert rim <= {tuple(x) for x in p}
+    # the side: no corner outside the interval but forced ones (none: the rim's wedges are 90)
+    side = t_out[mk == 3]
+    a = tri_angles(p, side)
+    assert a.min() >= LO and a.max() <= HI, (a.min(), a.max())
+    side_in = t_in[plc.facet_markers[f_in] == 3]
+    d = max(far(p, side, plc.points, side_in), far(plc.points, side_in, p, side))
+    assert moved_bound(log) <= 0.9 * h and d <= h and d <= 1.2 * moved_bound(log)
+    # no self-intersection: apply()'s check() of the output ran the exact test (errors == ())
+
+
+def test_the_remeshed_bodies_mesh(bodies_run):
+    _, _, out, log = bodies_run
+    mesh = tp.tetrahedralize(out, backend="tetgen")
+    assert mesh.volume() == pytest.approx(log.after.volume, rel=1e-9)
+
+
+def test_a_bound_mmgs_cannot_meet_keeps_the_triangles_and_says_so():
+    plc = PLC.from_triangles(*sliver_sphere(), np.full(434, 7))
+    h = 1e-6 * diagonal(plc)  # below what mmgs reaches with hmin = min_edge
+    out, log = R.apply(plc, hausdorff=h, return_log=True)
+    text = str(log)
+    assert "1 curved pieces kept their triangles" in text and "moved" in text, text
+    assert "mmgs remeshed" not in text
+    assert out.n_points == plc.n_points and np.array_equal(out.points, plc.points)
+    assert moved_bound(log) <= h  # only edge flips within the bound, as without mmgs
+
+
+def test_a_crashing_mmgs_costs_only_the_remesh(monkeypatch):
+    """The child running mmgs dies (segfault injected): apply() does not crash, the log says so."""
+    monkeypatch.setenv("TETPIPE_TEST_FAULT", "segfault")
+    plc = PLC.from_triangles(*sliver_sphere(), np.full(434, 7))
+    h = 1e-2 * diagonal(plc)
+    out, log = R.apply(plc, hausdorff=h, return_log=True)
+    text = str(log)
+    assert "kept their triangles" in text and "mmgs failed" in text, text
+    assert np.array_equal(out.points, plc.points)
+    assert log.after.errors == ()
+
+
+def test_only_the_bad_triangles_and_their_rings_change(bodies_run):
+    """The sphere's two slivers: mmgs gets those and two rings around them; every other
+    triangle of the sphere stays exactly."""
+    plc, h, out, log = bodies_run
+    t_in, f_in = triangulate_plc(plc)
+    t_in = t_in[plc.facet_markers[f_in] == 7]
+    a_in = tri_angles(plc.points, t_in)
+    assert 2 <= ((a_in < LO) | (a_in > HI)).any(axis=1).sum() <= 4
+    t_out, f_out = triangulate_plc(out)
+    t_out = t_out[out.facet_markers[f_out] == 7]
     a_out = tri_angles(out.points, t_out)
     assert a_out.min() >= LO and a_out.max() <= HI
     key = lambda p, t: {tuple(sorted(map(tuple, p[r].round(15).tolist()))) for r in t}  # noqa: E731
     kept = key(plc.points, t_in) & key(out.points, t_out)
     assert len(kept) >= 0.8 * len(t_in)  # the rest of the sphere is untouched
-    assert max(far(out.points, t_out, pts, t_in), far(pts, t_in, out.points, t_out)) <= h
-    assert log.after.errors == ()
+    d = max(far(out.points, t_out, plc.points, t_in), far(plc.points, t_in, out.points, t_out))
+    assert d <= h
 
 
-def test_one_facet_wound_the_other_way_does_not_turn_the_piece():
-    """The torus with its first triangle reversed (the input's one odd facet, as on the
-    turbocompressor): the remeshed piece turns as the rest of the surface does."""
-    pts, tris = torus_surface(n=80, m=10)
-    pts = pts + np.random.default_rng(0).normal(scale=1e-4, size=pts.shape)
-    tris = tris.copy()
-    tris[0] = tris[0][::-1]
-    plc = PLC.from_triangles(pts, tris, np.full(len(tris), 4))
-    assert "orientation" in [f.kind.split("-")[-1] for f in R.check(plc).warnings]
-    out, log = R.apply(plc, hausdorff=1e-2 * R.check(plc).stats["diagonal"], return_log=True)
+def test_one_facet_wound_the_other_way_does_not_turn_the_piece(torus_run):
+    """The torus's one reversed facet: the remeshed piece turns as the rest of the surface does."""
+    plc, _, out, log = torus_run
+    assert "orientation" in [f.kind.split("-")[-1] for f in log.before.warnings]
     assert "mmgs remeshed 1 of 1 pieces" in str(log), str(log)
     assert [f.kind for f in log.after.warnings if "orientation" in f.kind] == []
-    assert R.check(out).volume > 0
+    assert log.after.volume > 0

@@ -12,7 +12,9 @@ Used by :func:`tetpipe._facetmesh.remesh_planes` (``apply(hausdorff=h)`` with ``
 * Each piece is handed to mmgs as an open surface whose *required* edges are its outline,
   every sharp or non-manifold edge inside it, and whose required vertices are theirs; mmgs
   keeps those and remeshes the rest (no ridge detection: the feature edges are the required
-  ones), with the options of :func:`_attempts` in turn.
+  ones), once with each of the options of :func:`_attempts`.
+* Of the accepted results, the one with the fewest triangles among those whose corners outside
+  the interval are at most :data:`NEAR_BEST` x the fewest is kept.
 * A result is accepted only if every required edge is back with its exact end points,
   the piece is wound as before, fewer corners are outside the interval than before, and
   the distance between the two surfaces measured both ways
@@ -45,8 +47,11 @@ SHARP_DEG = 45.0
 MAX_GROUP_TRIANGLES = 2
 #: rings of triangles (by shared vertex) around each bad one that mmgs may change with it
 RINGS = 2
-#: mmgs ``hausd`` tried in turn, as fractions of the bound
-HAUSD_STEPS = (0.5, 0.1)
+#: mmgs ``hausd`` of the curvature-sized attempts, as fractions of the bound
+HAUSD_STEPS = (0.7, 0.5, 0.1)
+#: an accepted result with at most this many times the fewest corners outside the interval
+#: (or one more) is as good: the one with the fewest triangles among those is kept
+NEAR_BEST = 1.1
 #: mmgs's ``hmin`` relative to the median of the triangles' shortest edges, ``hmax`` to that of
 #: their longest (no finer, nor much coarser, than the input: the aim is the angles)
 H_RANGE = (0.3, 3.0)
@@ -340,6 +345,11 @@ def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dic
 
 
 def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str, Any]) -> dict[str, Any]:
+    """mmgs on one piece with each of :func:`_attempts`' options; the result kept is the one
+    with the fewest triangles among the accepted ones (:func:`_assess`) whose corners outside
+    the interval are at most :data:`NEAR_BEST` x the fewest any accepted one reaches.  The
+    distance (the costly part) is measured in order of corners outside, then of size, only
+    where it can change the choice."""
     lo, hi, bound = float(o["min_angle"]), float(o["max_angle"]), float(o["bound"])
     a0 = corner_angles_of(p, t)
     out_before = int(((a0 < lo) | (a0 > hi)).sum())
@@ -347,19 +357,13 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
     if out_before == 0:
         r["reason"] = "no corner outside the interval"
         return r
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(p)
     # mmgs scales the mesh into the unit box and back: kept points come back to round-off
     tol = SNAP * float(np.linalg.norm(np.ptp(p, axis=0)))
     req_v = np.unique(e)
-    loc_old = TriangleLocator(p, t)
-    s_old = _samples(p, t)
-    v_old = float(np.einsum("ij,ij->i", p[t[:, 0]], np.cross(p[t[:, 1]], p[t[:, 2]])).sum() / 6.0)
-    reason = ""
     el = np.linalg.norm(p[t] - p[np.roll(t, 1, axis=1)], axis=2)
     short, long, med = float(np.median(el.min(axis=1))), float(np.median(el.max(axis=1))), float(np.median(el))
-    best: dict[str, Any] | None = None
+    reason = ""
+    cands: list[tuple[int, int, int, FloatArray, IntArray, IntArray, float]] = []  # out, tris, order, q, u, old, hausd
     for opts in _attempts(bound, short, long, med, float(o["hmin"])):
         m = mmgpy.MmgMeshS()
         m.set_mesh_size(vertices=len(p), triangles=len(t), edges=len(e))
@@ -371,67 +375,122 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
         try:
             st = m.remesh(verbose=-1, angle=0, **opts)
         except Exception as exc:  # mmgs reports failure by exception
-            reason = f"mmgs: {type(exc).__name__}: {str(exc)[:60]}"
+            reason = reason or f"mmgs: {type(exc).__name__}: {str(exc)[:60]}"
             continue
         if isinstance(st, dict) and st.get("return_code", 0) not in (0, None):
-            reason = f"mmgs returned {st.get('return_code')}"
+            reason = reason or f"mmgs returned {st.get('return_code')}"
             continue
         q = np.asarray(m.get_vertices(), np.float64)
         u = np.asarray(m.get_triangles(), np.int64)
-        dist, near = tree.query(q)
-        old = np.where(dist <= tol, near, -1).astype(np.int64)
+        old = _snap(q, p, tol)
         q[old >= 0] = p[old[old >= 0]]  # exactly the input's points
         bad = _check(t, e, q, u, old)
         if bad:
-            reason = bad
+            reason = reason or bad
             continue
-        limit = out_before if best is None else best["out_after"]
-        why, got = _assess(q, u, loc_old, p, s_old, lo, hi, limit, bound)
+        a1 = corner_angles_of(q, u)
+        n_out = int(((a1 < lo) | (a1 > hi)).sum())
+        if n_out >= out_before:
+            reason = reason or f"no gain ({out_before} -> {n_out} corners outside)"
+            continue
+        cands.append((n_out, len(u), len(cands), q, u, old, float(opts["hausd"])))
+    if not cands:
+        r["reason"] = reason or "no attempt"
+        return r
+    loc_old = TriangleLocator(p, t)
+    s_old = _samples(p, t)
+    v_old = _volume(p, t)
+
+    def accept(c: tuple[int, int, int, FloatArray, IntArray, IntArray, float]) -> tuple[str, dict[str, Any] | None]:
+        _, _, _, q, u, old, hausd = c
+        why, got = _assess(q, u, loc_old, p, s_old, lo, hi, out_before, bound)
         if why.startswith("moved"):
             # mmgs follows the smooth surface through the input's normals, which bulges from
             # the input's facets by their sagitta: the new points put on the input instead
             qp = _project(q, u, old, loc_old)
             if qp is None:
-                reason = why + "; projected onto the input: a triangle folds"
-                continue
-            why2, got = _assess(qp, u, loc_old, p, s_old, lo, hi, limit, bound)
+                return why + "; projected onto the input: a triangle folds", None
+            why2, got = _assess(qp, u, loc_old, p, s_old, lo, hi, out_before, bound)
             if why2:
-                reason = why + "; projected onto the input: " + why2
-                continue
+                return why + "; projected onto the input: " + why2, None
             q = qp
         elif why:
-            reason = reason if best is not None else why
-            continue
+            return why, None
         assert got is not None
         a1, bad1, out_after, d_no, d_on = got
-        v_new = float(np.einsum("ij,ij->i", q[u[:, 0]], np.cross(q[u[:, 1]], q[u[:, 2]])).sum() / 6.0)
-        best = dict(
+        return "", dict(
             q=q,
-            u=u.astype(np.int64),
+            u=u,
             old_id=old,
             d_new_old=d_no,
             d_old_new=d_on,
-            hausd=float(opts["hausd"]),
+            hausd=hausd,
             out_after=out_after,
-            volume=v_new - v_old,
+            volume=_volume(q, u) - v_old,
             forced=_forced(t, a0, old[u], a1, bad1, lo),
+            tris=len(u),
         )
-        if out_after == best["forced"]:
-            break
-    if best is not None:
-        r.update(best)
+
+    best: dict[str, Any] | None = None
+    cands.sort(key=lambda c: c[:3])
+    for i, c in enumerate(cands):
+        why, got = accept(c)
+        if got is None:
+            reason = why if i == 0 else reason  # that of the one with the fewest corners outside
+            continue
+        best = got
+        # the smaller ones about as good (corners outside within NEAR_BEST x), smallest first
+        limit = max(NEAR_BEST * best["out_after"], best["out_after"] + 1)
+        for c2 in sorted(
+            (c2 for c2 in cands[i + 1 :] if c2[0] <= limit and c2[1] < best["tris"]), key=lambda c2: c2[1]
+        ):
+            why, got = accept(c2)
+            if got is not None and got["out_after"] <= limit:
+                best = got
+                break
+        break
+    if best is None:
+        r["reason"] = reason
         return r
-    r["reason"] = reason
+    del best["tris"]
+    r.update(best)
     return r
 
 
+def _snap(q: FloatArray, p: FloatArray, tol: float) -> IntArray:
+    """Per point of `q`: the nearest point of `p` within `tol`, or -1.  Candidates by their
+    projection on a fixed skew direction (sorted, a window of 2 `tol`), then the distance;
+    numpy only, so that the child does not import scipy (seconds per start)."""
+    d = np.array([1.0, 2.0**0.5, 3.0**0.5]) / 6.0**0.5
+    s = p @ d
+    order = np.argsort(s, kind="stable")
+    ss = s[order]
+    sq = q @ d
+    lo = np.searchsorted(ss, sq - tol, "left")
+    hi = np.searchsorted(ss, sq + tol, "right")
+    best = np.full(len(q), -1, np.int64)
+    best_d = np.full(len(q), np.inf)
+    for j in range(int((hi - lo).max()) if len(q) and len(p) else 0):
+        live = lo + j < hi
+        c = order[np.minimum(lo + j, len(p) - 1)]
+        dist = np.linalg.norm(q - p[c], axis=1)
+        take = live & (dist <= tol) & (dist < best_d)
+        best[take], best_d[take] = c[take], dist[take]
+    return best
+
+
+def _volume(p: FloatArray, t: IntArray) -> float:
+    """Signed volume under triangles t (one winding): the divergence theorem's sum."""
+    return float(np.einsum("ij,ij->i", p[t[:, 0]], np.cross(p[t[:, 1]], p[t[:, 2]])).sum() / 6.0)
+
+
 def _attempts(bound: float, short: float, long: float, med: float, hmin: float) -> list[dict[str, float]]:
-    """mmgs's options, tried in turn (the best result kept, the first with nothing left but
-    forced corners taken): swaps and moves only; sizes near the input's (``hmin``, ``hmax``
-    0.5 and 2 x its median edge) with a loose then a tight ``hausd``; then curvature sizing
-    (``hausd`` 0.5 and 0.1 x the bound, no finer than :data:`HAUSD_FLOOR` x the shortest
-    edges, sizes in :data:`H_RANGE`; every ``hausd`` at least that).  A loose ``hausd`` lets mmgs move farther than the
-    bound; the measured distance decides."""
+    """mmgs's options, each tried (the choice: :func:`_one_patch`): swaps and moves only; sizes
+    near the input's (``hmin`` 0.5 x its median edge, ``hmax`` 2 x, with a loose then a tight
+    ``hausd``; ``hmax`` 1 x with the tight one); then curvature sizing (``hausd``
+    :data:`HAUSD_STEPS` x the bound, sizes in :data:`H_RANGE`).  Every ``hausd`` is at least
+    :data:`HAUSD_FLOOR` x the median shortest edge.  A loose ``hausd`` lets mmgs move farther
+    than the bound; the measured distance decides."""
     near = dict(hmin=max(hmin, 0.5 * med), hmax=2.0 * med)
     floor = HAUSD_FLOOR * short
     out: list[dict[str, float]] = [
@@ -439,7 +498,7 @@ def _attempts(bound: float, short: float, long: float, med: float, hmin: float) 
         dict(near, hausd=max(4.0 * bound, floor)),
     ]
     if bound > floor:
-        out.append(dict(near, hausd=bound))
+        out += [dict(near, hausd=bound), dict(near, hmax=1.0 * med, hausd=bound)]
     sized = dict(hmin=max(hmin, H_RANGE[0] * short), hmax=H_RANGE[1] * long)
     for step in HAUSD_STEPS:
         hausd = max(step * bound, floor)
