@@ -238,3 +238,26 @@ def test_one_facet_wound_the_other_way_does_not_turn_the_piece(torus_run):
     assert "mmgs remeshed 1 of 1 pieces" in str(log), str(log)
     assert [f.kind for f in log.after.warnings if "orientation" in f.kind] == []
     assert log.after.volume > 0
+
+
+def test_the_smallest_result_about_as_good_as_the_best_is_kept():
+    """Of mmgs's accepted results, the one with the fewest triangles among those within 1.1 x
+    the fewest corners outside (or one more) is kept; distances are measured only where they
+    can change the choice (candidate 0, far worse, is never measured)."""
+    from tetpipe._surfremesh import _choose
+
+    keys = [(50, 100), (0, 1000), (1, 400), (0, 900), (2, 300)]  # (corners outside, triangles)
+    rejected = {3}
+    calls: list[int] = []
+
+    def measured(i):
+        calls.append(i)
+        return None if i in rejected else {"out_after": keys[i][0], "i": i}
+
+    assert _choose(keys, measured)["i"] == 2  # 1 corner outside is "about as good" as 0
+    assert calls == [3, 1, 2]
+    rejected, calls = {3, 2}, []
+    assert _choose(keys, measured)["i"] == 1  # 2 corners outside is not: the best stays
+    assert calls == [3, 1, 2]
+    rejected, calls = set(range(5)), []
+    assert _choose(keys, measured) is None and sorted(calls) == list(range(5))

@@ -49,7 +49,7 @@ from . import _surfremesh
 from ._fixes import _replace_facets
 from ._kernels.cdt import triangulate_loops
 from ._kernels.polygons import plane_basis
-from ._kernels.predicates import self_intersections
+from ._kernels.predicates import candidate_pairs, triangle_pairs_intersect
 from ._plctopo import corner_angles
 from ._triangulate import triangulate_plc
 from ._typing import FloatArray, IntArray
@@ -593,7 +593,7 @@ def _curved_stage(
     for _ in range(8):
         tri_p, tag_p = assembled()
         tag = np.concatenate([*tag_p, *(np.full(len(t), -1) for t in rest)])
-        hit = self_intersections(allp, np.concatenate([*tri_p, *rest]).reshape(-1, 3).astype(np.int64))
+        hit = _crossings(allp, np.concatenate([*tri_p, *rest]).reshape(-1, 3).astype(np.int64), tag >= 0)
         bad = {int(tag[i]) for i in np.unique(hit)} - {-1}
         if not bad:
             break
@@ -630,6 +630,25 @@ def _curved_stage(
             f"{' (edge-flipped instead)' if flips else ''}: "
             + ", ".join(f"{k}: {v}" for k, v in sorted(reasons.items()))
         )
+
+
+def _crossings(pts: FloatArray, tris: IntArray, changed: np.ndarray) -> IntArray:
+    """(m, 2) pairs of triangles that meet away from shared vertices and edges (exact, as
+    :func:`tetpipe._kernels.predicates.self_intersections`), only among the pairs with a
+    `changed` triangle: the others are the input's (apply()'s check() tests the whole
+    surface after; here the exact fallback on the planar part's near-coplanar pairs cost
+    minutes on the paper models)."""
+    V = pts[tris]
+    good = np.linalg.norm(np.cross(V[:, 1] - V[:, 0], V[:, 2] - V[:, 0]), axis=1) > 0
+    # the broad phase is in floating point: boxes inflated by a few ulps, as there
+    slack = 4 * 2.0**-53 * np.abs(V).max(axis=1).max(axis=1, keepdims=True)
+    cand = candidate_pairs(V.min(axis=1) - slack, V.max(axis=1) + slack, 0.0)
+    cand = cand[good[cand[:, 0]] & good[cand[:, 1]] & (changed[cand[:, 0]] | changed[cand[:, 1]])]
+    out = [np.zeros((0, 2), np.int64)]
+    for s in range(0, len(cand), 200_000):  # bounded memory, as there
+        c = cand[s : s + 200_000]
+        out.append(c[triangle_pairs_intersect(V[c[:, 0]], V[c[:, 1]], tris[c[:, 0]], tris[c[:, 1]])])
+    return np.concatenate(out)
 
 
 def _assemble(

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import importlib.util
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -428,33 +429,45 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
             out_after=out_after,
             volume=_volume(q, u) - v_old,
             forced=_forced(t, a0, old[u], a1, bad1, lo),
-            tris=len(u),
         )
 
-    best: dict[str, Any] | None = None
-    cands.sort(key=lambda c: c[:3])
-    for i, c in enumerate(cands):
-        why, got = accept(c)
-        if got is None:
-            reason = why if i == 0 else reason  # that of the one with the fewest corners outside
-            continue
-        best = got
-        # the smaller ones about as good (corners outside within NEAR_BEST x), smallest first
-        limit = max(NEAR_BEST * best["out_after"], best["out_after"] + 1)
-        for c2 in sorted(
-            (c2 for c2 in cands[i + 1 :] if c2[0] <= limit and c2[1] < best["tris"]), key=lambda c2: c2[1]
-        ):
-            why, got = accept(c2)
-            if got is not None and got["out_after"] <= limit:
-                best = got
-                break
-        break
+    whys: list[str] = []
+
+    def measured(i: int) -> dict[str, Any] | None:
+        why, got = accept(cands[i])
+        whys.append(why)
+        return got
+
+    best = _choose([(c[0], c[1]) for c in cands], measured)
+    reason = whys[0] if whys and whys[0] else reason  # that of the one with the fewest corners outside
     if best is None:
         r["reason"] = reason
         return r
-    del best["tris"]
     r.update(best)
     return r
+
+
+def _choose(keys: list[tuple[int, int]], measured: Callable[[int], dict[str, Any] | None]) -> dict[str, Any] | None:
+    """The result kept among candidates with `keys` (corners outside the interval, triangles):
+    ``measured(i)`` is candidate i's accepted result (with its ``out_after``) or None.  In order
+    of corners outside (then size) the first accepted one is the best; then the smaller ones
+    with at most :data:`NEAR_BEST` x its corners outside (or one more) are measured, smallest
+    first, and the first accepted one wins.  Nothing else is measured."""
+    order = sorted(range(len(keys)), key=lambda i: (keys[i][0], keys[i][1], i))
+    for n, i in enumerate(order):
+        got = measured(i)
+        if got is None:
+            continue
+        limit = max(NEAR_BEST * got["out_after"], got["out_after"] + 1)
+        for j in sorted(
+            (j for j in order[n + 1 :] if keys[j][0] <= limit and keys[j][1] < keys[i][1]),
+            key=lambda j: (keys[j][1], j),
+        ):
+            smaller = measured(j)
+            if smaller is not None and smaller["out_after"] <= limit:
+                return smaller
+        return got
+    return None
 
 
 def _snap(q: FloatArray, p: FloatArray, tol: float) -> IntArray:
