@@ -261,3 +261,29 @@ def test_the_smallest_result_about_as_good_as_the_best_is_kept():
     assert calls == [3, 1, 2]
     rejected, calls = set(range(5)), []
     assert _choose(keys, measured) is None and sorted(calls) == list(range(5))
+
+
+def test_the_vertex_pair_filter_drops_only_pairs_that_do_not_meet():
+    """_crossings skips pairs sharing one vertex that a plane through it separates: on random
+    (also nearly coplanar) pairs, every skipped pair is one the exact test finds apart, and
+    the filter skips most of the apart ones in a fan."""
+    from tetpipe._facetmesh import _apart_at_vertex
+    from tetpipe._kernels.predicates import triangle_pairs_intersect
+
+    rng = np.random.default_rng(3)
+    n = 3000
+    pts = rng.normal(size=(5 * n, 3)) * np.repeat([[1.0, 1.0, 1.0], [1.0, 1.0, 1e-9]], [4 * n, n], axis=0)
+    pts[::5] = 0.0  # the shared vertex of each pair
+    tris = np.stack([np.arange(0, 5 * n, 5)[:, None] + c for c in ([0, 1, 2], [0, 3, 4])], 1).reshape(-1, 3)
+    pairs = np.arange(2 * n).reshape(-1, 2)
+    apart = _apart_at_vertex(pts, tris, pairs)
+    V = pts[tris]
+    meet = triangle_pairs_intersect(V[pairs[:, 0]], V[pairs[:, 1]], tris[pairs[:, 0]], tris[pairs[:, 1]])
+    assert not (apart & meet).any()
+    assert apart.sum() >= 0.3 * (~meet).sum() and meet.any()
+    # a fan of 8 around a vertex of a plane: the 20 non-neighbouring pairs are all skipped
+    ang = 2 * np.pi * np.arange(8) / 8
+    fan = np.vstack([[0.0, 0.0, 0.0], np.c_[np.cos(ang), np.sin(ang), 0.3 * np.cos(ang) * 1e-9]])
+    ft = np.array([[0, 1 + k, 1 + (k + 1) % 8] for k in range(8)])
+    fp = np.array([(i, j) for i in range(8) for j in range(i + 1, 8) if (j - i) % 8 not in (1, 7)])
+    assert len(fp) == 20 and _apart_at_vertex(fan, ft, fp).all()

@@ -644,11 +644,43 @@ def _crossings(pts: FloatArray, tris: IntArray, changed: np.ndarray) -> IntArray
     slack = 4 * 2.0**-53 * np.abs(V).max(axis=1).max(axis=1, keepdims=True)
     cand = candidate_pairs(V.min(axis=1) - slack, V.max(axis=1) + slack, 0.0)
     cand = cand[good[cand[:, 0]] & good[cand[:, 1]] & (changed[cand[:, 0]] | changed[cand[:, 1]])]
+    cand = cand[~_apart_at_vertex(pts, tris, cand)]
     out = [np.zeros((0, 2), np.int64)]
     for s in range(0, len(cand), 200_000):  # bounded memory, as there
         c = cand[s : s + 200_000]
         out.append(c[triangle_pairs_intersect(V[c[:, 0]], V[c[:, 1]], tris[c[:, 0]], tris[c[:, 1]])])
     return np.concatenate(out)
+
+
+def _apart_at_vertex(pts: FloatArray, tris: IntArray, pairs: IntArray) -> np.ndarray:
+    """Per pair sharing exactly one vertex v: True when a plane through v provably has the
+    other two corners of one triangle strictly on one side and those of the other strictly on
+    the other (then they meet only at v: the exact test would say no).  The plane: the
+    bisector of the two triangles' directions from v; its signs in floating point, trusted only
+    beyond 1e-12 x their magnitude (the rounding error is below 1e-15 x it).  These pairs are
+    most of a fine surface's candidates and, where several lie on one input facet, the exact
+    predicates' slow path."""
+    out = np.zeros(len(pairs), bool)
+    t1, t2 = tris[pairs[:, 0]], tris[pairs[:, 1]]
+    eq = t1[:, :, None] == t2[:, None, :]
+    one = np.flatnonzero(eq.any(axis=2).sum(axis=1) == 1)
+    if not len(one):
+        return out
+    i1, i2 = eq[one].any(axis=2).argmax(axis=1), eq[one].any(axis=1).argmax(axis=1)
+    v = pts[t1[one, i1]]
+    a1, b1 = pts[t1[one, (i1 + 1) % 3]] - v, pts[t1[one, (i1 + 2) % 3]] - v
+    a2, b2 = pts[t2[one, (i2 + 1) % 3]] - v, pts[t2[one, (i2 + 2) % 3]] - v
+    u1, u2 = a1 + b1, a2 + b2
+    m = u1 / np.linalg.norm(u1, axis=1)[:, None] - u2 / np.linalg.norm(u2, axis=1)[:, None]
+
+    def side(x: FloatArray) -> np.ndarray:
+        d = np.einsum("ij,ij->i", x, m)
+        sure = np.abs(d) > 1e-12 * np.einsum("ij,ij->i", np.abs(x), np.abs(m))
+        return np.where(sure, np.sign(d), 0.0)
+
+    s = np.stack([side(a1), side(b1), -side(a2), -side(b2)], axis=1)
+    out[one] = np.all(s > 0, axis=1)
+    return out
 
 
 def _assemble(
