@@ -264,11 +264,10 @@ def test_the_smallest_result_about_as_good_as_the_best_is_kept():
 
 
 def test_the_vertex_pair_filter_drops_only_pairs_that_do_not_meet():
-    """_crossings skips pairs sharing one vertex that a plane through it separates: on random
+    """self_intersections skips pairs sharing one vertex that a plane through it separates: on random
     (also nearly coplanar) pairs, every skipped pair is one the exact test finds apart, and
     the filter skips most of the apart ones in a fan."""
-    from tetpipe._facetmesh import _apart_at_vertex
-    from tetpipe._kernels.predicates import triangle_pairs_intersect
+    from tetpipe._kernels.predicates import _apart_at_vertex, triangle_pairs_intersect
 
     rng = np.random.default_rng(3)
     n = 3000

@@ -49,7 +49,7 @@ from . import _surfremesh
 from ._fixes import _replace_facets
 from ._kernels.cdt import triangulate_loops
 from ._kernels.polygons import plane_basis
-from ._kernels.predicates import candidate_pairs, triangle_pairs_intersect
+from ._kernels.predicates import self_intersections
 from ._plctopo import corner_angles
 from ._triangulate import triangulate_plc
 from ._typing import FloatArray, IntArray
@@ -593,7 +593,9 @@ def _curved_stage(
     for _ in range(8):
         tri_p, tag_p = assembled()
         tag = np.concatenate([*tag_p, *(np.full(len(t), -1) for t in rest)])
-        hit = _crossings(allp, np.concatenate([*tri_p, *rest]).reshape(-1, 3).astype(np.int64), tag >= 0)
+        # only the pairs with a changed triangle: the others are the input's (apply()'s check()
+        # tests the whole surface after)
+        hit = self_intersections(allp, np.concatenate([*tri_p, *rest]).reshape(-1, 3).astype(np.int64), among=tag >= 0)
         bad = {int(tag[i]) for i in np.unique(hit)} - {-1}
         if not bad:
             break
@@ -630,57 +632,6 @@ def _curved_stage(
             f"{' (edge-flipped instead)' if flips else ''}: "
             + ", ".join(f"{k}: {v}" for k, v in sorted(reasons.items()))
         )
-
-
-def _crossings(pts: FloatArray, tris: IntArray, changed: np.ndarray) -> IntArray:
-    """(m, 2) pairs of triangles that meet away from shared vertices and edges (exact, as
-    :func:`tetpipe._kernels.predicates.self_intersections`), only among the pairs with a
-    `changed` triangle: the others are the input's (apply()'s check() tests the whole
-    surface after; here the exact fallback on the planar part's near-coplanar pairs cost
-    minutes on the paper models)."""
-    V = pts[tris]
-    good = np.linalg.norm(np.cross(V[:, 1] - V[:, 0], V[:, 2] - V[:, 0]), axis=1) > 0
-    # the broad phase is in floating point: boxes inflated by a few ulps, as there
-    slack = 4 * 2.0**-53 * np.abs(V).max(axis=1).max(axis=1, keepdims=True)
-    cand = candidate_pairs(V.min(axis=1) - slack, V.max(axis=1) + slack, 0.0)
-    cand = cand[good[cand[:, 0]] & good[cand[:, 1]] & (changed[cand[:, 0]] | changed[cand[:, 1]])]
-    cand = cand[~_apart_at_vertex(pts, tris, cand)]
-    out = [np.zeros((0, 2), np.int64)]
-    for s in range(0, len(cand), 200_000):  # bounded memory, as there
-        c = cand[s : s + 200_000]
-        out.append(c[triangle_pairs_intersect(V[c[:, 0]], V[c[:, 1]], tris[c[:, 0]], tris[c[:, 1]])])
-    return np.concatenate(out)
-
-
-def _apart_at_vertex(pts: FloatArray, tris: IntArray, pairs: IntArray) -> np.ndarray:
-    """Per pair sharing exactly one vertex v: True when a plane through v provably has the
-    other two corners of one triangle strictly on one side and those of the other strictly on
-    the other (then they meet only at v: the exact test would say no).  The plane: the
-    bisector of the two triangles' directions from v; its signs in floating point, trusted only
-    beyond 1e-12 x their magnitude (the rounding error is below 1e-15 x it).  These pairs are
-    most of a fine surface's candidates and, where several lie on one input facet, the exact
-    predicates' slow path."""
-    out = np.zeros(len(pairs), bool)
-    t1, t2 = tris[pairs[:, 0]], tris[pairs[:, 1]]
-    eq = t1[:, :, None] == t2[:, None, :]
-    one = np.flatnonzero(eq.any(axis=2).sum(axis=1) == 1)
-    if not len(one):
-        return out
-    i1, i2 = eq[one].any(axis=2).argmax(axis=1), eq[one].any(axis=1).argmax(axis=1)
-    v = pts[t1[one, i1]]
-    a1, b1 = pts[t1[one, (i1 + 1) % 3]] - v, pts[t1[one, (i1 + 2) % 3]] - v
-    a2, b2 = pts[t2[one, (i2 + 1) % 3]] - v, pts[t2[one, (i2 + 2) % 3]] - v
-    u1, u2 = a1 + b1, a2 + b2
-    m = u1 / np.linalg.norm(u1, axis=1)[:, None] - u2 / np.linalg.norm(u2, axis=1)[:, None]
-
-    def side(x: FloatArray) -> np.ndarray:
-        d = np.einsum("ij,ij->i", x, m)
-        sure = np.abs(d) > 1e-12 * np.einsum("ij,ij->i", np.abs(x), np.abs(m))
-        return np.where(sure, np.sign(d), 0.0)
-
-    s = np.stack([side(a1), side(b1), -side(a2), -side(b2)], axis=1)
-    out[one] = np.all(s > 0, axis=1)
-    return out
 
 
 def _assemble(

@@ -284,14 +284,22 @@ def candidate_pairs(lo: FloatArray, hi: FloatArray, tol: float = 0.0) -> IntArra
     return _candidate_pairs(lo, hi, tol)
 
 
-def self_intersections(points: FloatArray, tris: IntArray, chunk: int = 200_000) -> IntArray:
+def self_intersections(
+    points: FloatArray, tris: IntArray, chunk: int = 200_000, *, among: np.ndarray | None = None
+) -> IntArray:
     """(m, 2) pairs ``i < j`` of triangles that meet away from shared vertices and edges, exactly.
+
+    Pairs that share one vertex and that a plane through it provably separates are
+    dropped before the exact test (:func:`_apart_at_vertex`): they are most of a fine
+    surface's candidates and, where several lie in one plane, the exact test's slow path.
 
     Parameters
     ----------
     points : (n, 3) float64
     tris : (t, 3) int64
         Zero-area triangles are skipped (they are a separate finding).
+    among : (t,) bool, optional
+        Only pairs with at least one of these triangles.
     """
     points = np.asarray(points, np.float64)
     tris = np.asarray(tris, np.int64)
@@ -304,13 +312,48 @@ def self_intersections(points: FloatArray, tris: IntArray, chunk: int = 200_000)
     span = np.abs(V).max(axis=1)
     slack = 4 * _EPS * span.max(axis=1, keepdims=True)
     cand = candidate_pairs(V.min(axis=1) - slack, V.max(axis=1) + slack, 0.0)
-    cand = cand[good[cand[:, 0]] & good[cand[:, 1]]]
+    keep = good[cand[:, 0]] & good[cand[:, 1]]
+    if among is not None:
+        keep &= among[cand[:, 0]] | among[cand[:, 1]]
+    cand = cand[keep]
+    cand = cand[~_apart_at_vertex(points, tris, cand)]
     out = []
     for s in range(0, len(cand), chunk):
         c = cand[s : s + chunk]
         h = triangle_pairs_intersect(V[c[:, 0]], V[c[:, 1]], tris[c[:, 0]], tris[c[:, 1]])
         out.append(c[h])
     return np.concatenate(out) if out else np.zeros((0, 2), np.int64)
+
+
+def _apart_at_vertex(pts: FloatArray, tris: IntArray, pairs: IntArray) -> np.ndarray:
+    """Per pair sharing exactly one vertex v: True when a plane through v provably has the
+    other two corners of one triangle strictly on one side and those of the other strictly on
+    the other (then they meet only at v: the exact test would say no).  The plane: the
+    bisector of the two triangles' directions from v; its signs in floating point, trusted only
+    beyond 1e-12 x their magnitude (the rounding error is below 1e-15 x it).  These pairs are
+    most of a fine surface's candidates and, where several lie on one input facet, the exact
+    predicates' slow path."""
+    out = np.zeros(len(pairs), bool)
+    t1, t2 = tris[pairs[:, 0]], tris[pairs[:, 1]]
+    eq = t1[:, :, None] == t2[:, None, :]
+    one = np.flatnonzero(eq.any(axis=2).sum(axis=1) == 1)
+    if not len(one):
+        return out
+    i1, i2 = eq[one].any(axis=2).argmax(axis=1), eq[one].any(axis=1).argmax(axis=1)
+    v = pts[t1[one, i1]]
+    a1, b1 = pts[t1[one, (i1 + 1) % 3]] - v, pts[t1[one, (i1 + 2) % 3]] - v
+    a2, b2 = pts[t2[one, (i2 + 1) % 3]] - v, pts[t2[one, (i2 + 2) % 3]] - v
+    u1, u2 = a1 + b1, a2 + b2
+    m = u1 / np.linalg.norm(u1, axis=1)[:, None] - u2 / np.linalg.norm(u2, axis=1)[:, None]
+
+    def side(x: FloatArray) -> np.ndarray:
+        d = np.einsum("ij,ij->i", x, m)
+        sure = np.abs(d) > 1e-12 * np.einsum("ij,ij->i", np.abs(x), np.abs(m))
+        return np.where(sure, np.sign(d), 0.0)
+
+    s = np.stack([side(a1), side(b1), -side(a2), -side(b2)], axis=1)
+    out[one] = np.all(s > 0, axis=1)
+    return out
 
 
 def near_contacts(points: FloatArray, tris: IntArray, tol: float) -> IntArray:
