@@ -91,6 +91,16 @@ def _edge_table(tris: IntArray) -> tuple[IntArray, IntArray, IntArray]:
     return key, inv.reshape(-1, 3), cnt
 
 
+def _manifold_pairs(tris: IntArray) -> tuple[IntArray, IntArray, IntArray]:
+    """Sorted edges (e, 2), and for every edge two triangles share: its edge id and the (m, 2) pair."""
+    key, tedge, cnt = _edge_table(tris)
+    owner = np.repeat(np.arange(len(tris)), 3)
+    e = tedge.reshape(-1)
+    two = cnt[e] == 2
+    o = np.argsort(e[two], kind="stable")
+    return key, e[two][o][::2], owner[two][o].reshape(-1, 2)
+
+
 def curved_patches(pts: FloatArray, tris: IntArray, label: IntArray, marker: IntArray) -> IntArray:
     """Patch id per group (-1: not in a curved patch) for triangles `tris` grouped by `label`.
 
@@ -102,19 +112,14 @@ def curved_patches(pts: FloatArray, tris: IntArray, label: IntArray, marker: Int
     ng = int(label.max()) + 1 if len(label) else 0
     size = np.bincount(label, minlength=ng)
     cand = size[label] <= MAX_GROUP_TRIANGLES
-    key, tedge, cnt = _edge_table(tris)
-    owner = np.repeat(np.arange(len(tris)), 3)
-    e = tedge.reshape(-1)
-    two = cnt[e] == 2
-    o = np.argsort(e[two], kind="stable")
-    pair = owner[two][o].reshape(-1, 2)
+    key, pair_edge, pair = _manifold_pairs(tris)
     t1, t2 = pair[:, 0], pair[:, 1]
     ok = cand[t1] & cand[t2] & (label[t1] != label[t2]) & (marker[t1] == marker[t2])
     t1, t2 = t1[ok], t2[ok]
     cr = np.cross(pts[tris[:, 1]] - pts[tris[:, 0]], pts[tris[:, 2]] - pts[tris[:, 0]])
     nrm = cr / np.maximum(np.linalg.norm(cr, axis=1), 1e-300)[:, None]
     # same winding across the edge: it is traversed in opposite directions by the two triangles
-    ek = key[e[two][o][::2]][ok]
+    ek = key[pair_edge][ok]
     same = _direction(tris[t1], ek) == _direction(tris[t2], ek)
     cosang = np.einsum("ij,ij->i", nrm[t1], nrm[t2]) * np.where(same, -1.0, 1.0)
     smooth = cosang > np.cos(np.radians(SHARP_DEG))
@@ -153,12 +158,7 @@ def local_pieces(pts: FloatArray, tris: IntArray, min_angle: float, max_angle: f
         sel = sel | (vt[hot].sum(axis=0).A1 > 0)
     ids = np.flatnonzero(sel)
     sub = tris[ids]
-    _, tedge, cnt = _edge_table(sub)
-    owner = np.repeat(np.arange(len(sub)), 3)
-    e = tedge.reshape(-1)
-    two = cnt[e] == 2
-    o = np.argsort(e[two], kind="stable")
-    pair = owner[two][o].reshape(-1, 2)
+    _, _, pair = _manifold_pairs(sub)
     g = coo_matrix((np.ones(len(pair)), (pair[:, 0], pair[:, 1])), shape=(len(sub), len(sub)))
     _, comp = connected_components(g, directed=False)
     return [ids[comp == c] for c in range(int(comp.max()) + 1)]
