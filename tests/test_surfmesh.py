@@ -8,19 +8,23 @@ import warnings
 import numpy as np
 import pytest
 from _shapes import box, nested_boxes, two_boxes
-from _surfgroups import angles, groups_of, one_marker_two_boxes
+from _surfgroups import (
+    angles,
+    assert_fin_line_kept,
+    assert_groups_kept,
+    edges_of,
+    fin_on_square,
+    groups_of,
+    on_input_facets,
+    one_marker_two_boxes,
+)
 
 import tetpipe as tp
-from tetpipe._triangulate import triangulate_plc
 from tetpipe.errors import BackendError, OptionError
 
 triangle = pytest.importorskip("triangle")
 from tetpipe._surfmesh import _check_conforming, remesh_groups  # noqa: E402
 from tetpipe.backends import gmsh as gb  # noqa: E402
-
-
-def edge_counts(t: np.ndarray) -> np.ndarray:
-    return np.unique(np.sort(t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0, return_counts=True)[1]
 
 
 @pytest.mark.parametrize("make", [one_marker_two_boxes, lambda: nested_boxes(hole=True, regions=False), box])
@@ -29,46 +33,18 @@ def test_groups_keep_their_plane_area_and_conform(make):
     tris, g, n = groups_of(plc)
     h = 0.15
     pts, t, tg = remesh_groups(plc.points, tris, g, np.full(n, h))
-    assert np.array_equal(pts[: len(plc.points)], plc.points)  # the input points first, unchanged
-    assert np.array_equal(np.unique(tg), np.arange(n))
-    for k in range(n):
-        old, new = tris[g == k], t[tg == k]
-        # the same plane: every new point on the group's plane to round-off
-        a = plc.points[old]
-        nrm = np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]).sum(axis=0)
-        nrm /= np.linalg.norm(nrm)
-        assert np.abs((pts[new] - a[0, 0]) @ nrm).max() <= 1e-14
-        # the same area, the same orientation
-        b = pts[new]
-        area_new = np.cross(b[:, 1] - b[:, 0], b[:, 2] - b[:, 0]) @ nrm
-        assert np.all(area_new > 0)
-        assert area_new.sum() == pytest.approx((np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]) @ nrm).sum(), rel=1e-12)
-    # closed and conforming: as many triangles on every edge as before (2, or 3 on the interface's rim)
-    assert set(edge_counts(t).tolist()) == set(edge_counts(tris).tolist())
+    assert_groups_kept(plc, tris, g, n, pts, t, tg)
     # Triangle's quality and the size: no angle under 33 deg (the boxes have no small input angle)
     assert angles(pts, t).min() >= 33.0 - 1e-9
-    e = np.unique(np.sort(t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    e, _ = edges_of(t)
     mean_edge = np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1).mean()
     assert 0.7 * h < mean_edge < 1.3 * h
 
 
 def test_a_segment_inside_a_group_is_kept():
     """A fin stands on the middle of a square (one group): the line it stands on must survive."""
-    pts = np.array(
-        [[0, 0, 0], [0.5, 0, 0], [1, 0, 0], [0, 1, 0], [0.5, 1, 0], [1, 1, 0], [0.5, 0, 0.5], [0.5, 1, 0.5]], float
-    )
-    sq = [[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]]  # the square z = 0, in two halves
-    fin = [[1, 4, 7], [1, 7, 6]]  # x = 0.5, standing on the line (1, 4)
-    tris = np.array(sq + fin)
-    g = np.array([0, 0, 0, 0, 1, 1])
-    p, t, tg = remesh_groups(pts, tris, g, np.array([0.1, 0.1]))
-    xs = p[t[tg == 0]][..., 0]
-    assert not np.any((xs.min(axis=1) < 0.5 - 1e-12) & (xs.max(axis=1) > 0.5 + 1e-12))
-    # the line carries the two halves and the fin: 3 triangles on each of its 10 pieces
-    e, cnt = np.unique(np.sort(t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0, return_counts=True)
-    on_line = np.all(np.abs(p[e][..., 0] - 0.5) < 1e-15, axis=1) & np.all(np.abs(p[e][..., 2]) < 1e-15, axis=1)
-    assert on_line.sum() == 10 and np.all(cnt[on_line] == 3)
-    assert set(cnt[~on_line].tolist()) == {1, 2}
+    pts, tris, g = fin_on_square()
+    assert_fin_line_kept(*remesh_groups(pts, tris, g, np.array([0.1, 0.1])))
 
 
 def test_a_shared_segment_takes_the_smaller_size():
@@ -105,16 +81,7 @@ def test_gmsh_triangle_surface_on_a_paper_model():
     m = tp.tetrahedralize(plc, backend="gmsh", surface="triangle", mesh_size=float(np.linalg.norm(hi - lo)) / 30)
     m.validate()
     assert m.info["seconds_surface"] > 0 and m.info["options"]["surface"] == "triangle"
-    # every boundary / interface face lies on an input facet, with that facet's marker
-    from tetpipe._kernels.locate import TriangleLocator
-
-    tris, tri_facet = triangulate_plc(plc)
-    diag = float(np.linalg.norm(hi - lo))
-    loc = TriangleLocator(plc.points, tris)
-    d_v, _, _ = loc.query(m.points[m.faces].reshape(-1, 3))
-    d_c, tri, _ = loc.query(m.points[m.faces].mean(axis=1))
-    assert d_v.max() <= 1e-12 * diag and d_c.max() <= 1e-12 * diag
-    assert np.array_equal(plc.facet_markers[tri_facet[tri]], m.face_markers)
+    on_input_facets(plc, m)
     want = asm.region_volumes()
     got = m.region_volumes()
     assert sorted(got) == sorted(want)

@@ -5,20 +5,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from _shapes import box, nested_boxes, two_boxes
-from _surfgroups import angles, groups_of, one_marker_two_boxes
+from _surfgroups import (
+    angles,
+    assert_fin_line_kept,
+    assert_groups_kept,
+    edges_of,
+    fin_on_square,
+    groups_of,
+    on_input_facets,
+    one_marker_two_boxes,
+)
 
 import tetpipe as tp
-from tetpipe._kernels.locate import TriangleLocator
 from tetpipe._kernels.shells import enclosed_volume
-from tetpipe._triangulate import triangulate_plc
 from tetpipe.errors import BackendError, OptionError
 
 mmgpy = pytest.importorskip("mmgpy")
 from tetpipe._surfmesh import _check_conforming, remesh_groups  # noqa: E402
-
-
-def edges_of(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return np.unique(np.sort(t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0, return_counts=True)
 
 
 @pytest.mark.parametrize("make", [box, one_marker_two_boxes, lambda: nested_boxes(hole=True, regions=False)])
@@ -27,20 +30,7 @@ def test_mmg_groups_keep_their_plane_area_and_conform(make):
     tris, g, n = groups_of(plc)
     h = 0.15
     pts, t, tg = remesh_groups(plc.points, tris, g, np.full(n, h), mesher="mmg")
-    assert np.array_equal(pts[: len(plc.points)], plc.points)  # the input points first, unchanged
-    assert np.array_equal(np.unique(tg), np.arange(n))
-    for k in range(n):
-        old, new = tris[g == k], t[tg == k]
-        a = plc.points[old]
-        nrm = np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]).sum(axis=0)
-        nrm /= np.linalg.norm(nrm)
-        assert np.abs((pts[new] - a[0, 0]) @ nrm).max() <= 1e-14  # on the group's plane
-        b = pts[new]
-        area_new = np.cross(b[:, 1] - b[:, 0], b[:, 2] - b[:, 0]) @ nrm
-        assert np.all(area_new > 0)  # oriented as the input
-        assert area_new.sum() == pytest.approx((np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]) @ nrm).sum(), rel=1e-12)
-    # closed and conforming: as many triangles on every edge as before (2, or 3 on the interface's rim)
-    assert set(edges_of(t)[1].tolist()) == set(edges_of(tris)[1].tolist())
+    assert_groups_kept(plc, tris, g, n, pts, t, tg)
     # the enclosed volume is the PLC's (the hollow box: 64 - 8)
     assert enclosed_volume(pts, t[tg >= 0]) == pytest.approx(enclosed_volume(plc.points, tris), rel=1e-12)
     assert angles(pts, t).min() >= 25.0
@@ -51,20 +41,8 @@ def test_mmg_groups_keep_their_plane_area_and_conform(make):
 
 def test_mmg_keeps_a_segment_inside_a_group():
     """A fin stands on the middle of a square (one group): the line it stands on must survive, unsplit."""
-    pts = np.array(
-        [[0, 0, 0], [0.5, 0, 0], [1, 0, 0], [0, 1, 0], [0.5, 1, 0], [1, 1, 0], [0.5, 0, 0.5], [0.5, 1, 0.5]], float
-    )
-    sq = [[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]]
-    fin = [[1, 4, 7], [1, 7, 6]]
-    tris = np.array(sq + fin)
-    g = np.array([0, 0, 0, 0, 1, 1])
-    p, t, tg = remesh_groups(pts, tris, g, np.array([0.1, 0.1]), mesher="mmg")
-    xs = p[t[tg == 0]][..., 0]
-    assert not np.any((xs.min(axis=1) < 0.5 - 1e-12) & (xs.max(axis=1) > 0.5 + 1e-12))
-    e, cnt = edges_of(t)
-    on_line = np.all(np.abs(p[e][..., 0] - 0.5) < 1e-15, axis=1) & np.all(np.abs(p[e][..., 2]) < 1e-15, axis=1)
-    assert on_line.sum() == 10 and np.all(cnt[on_line] == 3)  # its 10 pieces, each under both halves and the fin
-    assert set(cnt[~on_line].tolist()) == {1, 2}
+    pts, tris, g = fin_on_square()
+    assert_fin_line_kept(*remesh_groups(pts, tris, g, np.array([0.1, 0.1]), mesher="mmg"))
 
 
 def test_mmg_meshes_each_group_at_its_own_size():
@@ -124,18 +102,6 @@ def test_bad_sizes_are_option_errors():
 
 
 gmsh = pytest.importorskip("gmsh")
-
-
-def on_input_facets(plc: tp.PLC, m: tp.TetMesh) -> None:
-    """Every boundary / interface triangle of `m` lies on an input facet and carries its marker."""
-    tris, tri_facet = triangulate_plc(plc)
-    lo, hi = plc.bounding_box
-    diag = float(np.linalg.norm(hi - lo))
-    loc = TriangleLocator(plc.points, tris)
-    d_v, _, _ = loc.query(m.points[m.faces].reshape(-1, 3))
-    d_c, tri, _ = loc.query(m.points[m.faces].mean(axis=1))
-    assert d_v.max() <= 1e-12 * diag and d_c.max() <= 1e-12 * diag
-    assert np.array_equal(plc.facet_markers[tri_facet[tri]], m.face_markers)
 
 
 @pytest.mark.parametrize(
