@@ -122,10 +122,10 @@ def test_thin_torus_comes_into_the_interval_within_the_bound(torus_run):
     assert log.after.errors == ()
     t_out, _ = triangulate_plc(out)
     a = tri_angles(out.points, t_out)
-    # a closed smooth surface forces no angle; mmgs brings all but a few into the interval
-    # (measured on a finer torus: 9 of 6288 corners, 24-30 degrees): at most 0.5 %, none below 20
-    bad = (a < LO) | (a > HI)
-    assert bad.sum() <= 0.005 * a.size and a.min() >= 20 and a.max() <= HI, (bad.sum(), a.min(), a.max())
+    # a closed smooth surface forces no angle: every corner comes into the interval (the
+    # choice puts the interval before the size: a smaller result with one 27.5-degree corner
+    # was kept before)
+    assert a.min() >= LO and a.max() <= HI, (a.min(), a.max())
     stated = moved_bound(log)
     assert 0 < stated <= h
     # measured here, both ways and more finely than apply() does: within the bound
@@ -242,11 +242,12 @@ def test_one_facet_wound_the_other_way_does_not_turn_the_piece(torus_run):
 
 def test_the_smallest_result_about_as_good_as_the_best_is_kept():
     """Of mmgs's accepted results, the one with the fewest triangles among those within 1.1 x
-    the fewest corners outside (or one more) is kept; distances are measured only where they
-    can change the choice (candidate 0, far worse, is never measured)."""
+    the fewest corners outside is kept, and none with a corner outside when the best has none;
+    distances are measured only where they can change the choice (candidate 0, far worse, is
+    never measured)."""
     from tetpipe._surfremesh import _choose
 
-    keys = [(50, 100), (0, 1000), (1, 400), (0, 900), (2, 300)]  # (corners outside, triangles)
+    keys = [(50, 100), (0, 1000), (1, 400), (0, 900), (20, 300), (22, 250), (23, 200)]  # (corners outside, triangles)
     rejected = {3}
     calls: list[int] = []
 
@@ -254,13 +255,51 @@ def test_the_smallest_result_about_as_good_as_the_best_is_kept():
         calls.append(i)
         return None if i in rejected else {"out_after": keys[i][0], "i": i}
 
-    assert _choose(keys, measured)["i"] == 2  # 1 corner outside is "about as good" as 0
-    assert calls == [3, 1, 2]
-    rejected, calls = {3, 2}, []
-    assert _choose(keys, measured)["i"] == 1  # 2 corners outside is not: the best stays
-    assert calls == [3, 1, 2]
-    rejected, calls = set(range(5)), []
-    assert _choose(keys, measured) is None and sorted(calls) == list(range(5))
+    assert _choose(keys, measured)["i"] == 1  # 1 corner outside is not as good as none
+    assert calls == [3, 1]
+    rejected, calls = {3, 1, 2}, []
+    assert _choose(keys, measured)["i"] == 5  # 22 is about as good as 20 (23 is not)
+    assert calls == [3, 1, 2, 4, 5]
+    rejected, calls = {3, 1, 2, 5}, []
+    assert _choose(keys, measured)["i"] == 4
+    assert calls == [3, 1, 2, 4, 5]
+    rejected, calls = set(range(7)), []
+    assert _choose(keys, measured) is None and sorted(calls) == list(range(7))
+
+
+def test_polish_brings_corners_into_the_interval_on_the_input():
+    """The polish of a result (or of the input): on a cylinder patch whose outline is required,
+    one inner point pushed next to its neighbour and one pushed onto the outline (corners
+    4.6-134 degrees), the flips and moves bring every corner into the interval; the required
+    points stay exactly, the moved ones are on the input, the outline is kept."""
+    from tetpipe._surfpolish import polish
+    from tetpipe._surfremesh import _check, _edge_table
+
+    nu, nz = 7, 6
+    th, z = np.radians(np.linspace(0, 60, nu)), np.linspace(0, 1, nz)
+    TH, Z = np.meshgrid(th, z, indexing="ij")
+    TH[2, 2] += 0.8 * (th[1] - th[0])
+    Z[4, 1] -= 0.85 * (z[1] - z[0])
+    p = np.c_[np.cos(TH.ravel()), np.sin(TH.ravel()), Z.ravel()]
+    t = []
+    for i in range(nu - 1):
+        for j in range(nz - 1):
+            a, b, c, d = i * nz + j, (i + 1) * nz + j, (i + 1) * nz + j + 1, i * nz + j + 1
+            t += [[a, b, c], [a, c, d]]
+    t = np.array(t)
+    key, _, cnt = _edge_table(t)
+    e = key[cnt == 1]
+    req = np.zeros(len(p), bool)
+    req[np.unique(e)] = True
+    a0 = tri_angles(p, t)
+    assert ((a0 < LO) | (a0 > HI)).sum() >= 6
+    loc = TriangleLocator(p, t)
+    q, u, old = polish(p, t, np.arange(len(p)), e, req, loc, LO, HI, 0.05)
+    a1 = tri_angles(q, u)
+    assert a1.min() >= LO and a1.max() <= HI, (a1.min(), a1.max())
+    assert np.array_equal(q[req], p[req]) and np.all(old[req] == np.flatnonzero(req))
+    assert (old < 0).any() and loc.query(q[old < 0])[0].max() <= 1e-12
+    assert _check(t, e, q, u, old) == ""
 
 
 def test_the_vertex_pair_filter_drops_only_pairs_that_do_not_meet():

@@ -16,6 +16,7 @@ from test_recommendations import random_box, wedge
 import tetpipe as tp
 from tetpipe import recommendations as R
 from tetpipe._kernels.cdt import triangulate_loops
+from tetpipe._surfremesh import corner_angles_of
 from tetpipe._triangulate import triangulate_plc
 from tetpipe.poly import PLC
 
@@ -310,6 +311,48 @@ def test_cdt_refinement_quality_and_sides():
     # interior-only refinement leaves the long sides alone
     pts, tri, side, t = triangulate_loops([rect], min_angle=30.0)
     assert not (side >= 0).any()
+
+
+#: a face of the Klein bottle model where the neck meets the body (its plane coordinates, as
+#: apply() hands them to the triangulator): two 54-degree corners, sides split unevenly
+KLEIN_FACE = [
+    [0.7551, -0.1502],
+    [0.7416, -0.1317],
+    [0.7276, -0.0885],
+    [0.7136, -0.0454],
+    [0.7136, 0.0454],
+    [0.7276, 0.0885],
+    [0.7416, 0.1317],
+    [0.7551, 0.1502],
+    [0.7266, 0.1502],
+    [0.6982, 0.1502],
+    [0.6413, 0.1502],
+    [0.5844, 0.1502],
+    [0.5275, 0.1502],
+    [0.4138, 0.1502],
+    [0.3, 0.1502],
+    [0.3, 0.0751],
+    [0.3, 0.0],
+    [0.3, -0.0751],
+    [0.3, -0.1502],
+    [0.4138, -0.1502],
+    [0.5275, -0.1502],
+    [0.5844, -0.1502],
+    [0.6413, -0.1502],
+    [0.6982, -0.1502],
+    [0.7266, -0.1502],
+]
+
+
+def test_cdt_refines_beside_a_corner_it_can_keep_whole():
+    """Beside a 54-degree corner (below 60: Miller, Pav and Walkington's lens rule) a skinny
+    triangle whose short edge joins the corner's two sides at unequal distances is refined,
+    as Triangle does: the corner is above 30 degrees, so one more point fixes it (before: four
+    corners of 23-28 degrees left, counted as "not fixed" on the Klein bottle).  A corner below
+    the interval keeps its lens (the star's tips above stay forced)."""
+    pts, tri, side, t = triangulate_loops([np.array(KLEIN_FACE)], min_angle=30.0, split_sides=True, min_length=0.0063)
+    a = corner_angles_of(np.c_[pts, np.zeros(len(pts))], tri)
+    assert a.min() >= 30.0 and a.max() <= 160.0, (a.min(), a.max())
 
 
 @requires_tetgen

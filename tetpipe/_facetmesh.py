@@ -51,6 +51,7 @@ from ._kernels.cdt import triangulate_loops
 from ._kernels.polygons import plane_basis
 from ._kernels.predicates import self_intersections
 from ._plctopo import corner_angles
+from ._surfpolish import flip_within
 from ._triangulate import triangulate_plc
 from ._typing import FloatArray, IntArray
 from .poly import PLC
@@ -129,105 +130,6 @@ def _groups(points: FloatArray, tris: IntArray, tri_marker: IntArray, tol: float
     tris = tris.copy()
     tris[flip] = tris[flip][:, ::-1]
     return label.astype(np.int64), tris
-
-
-def _tri_min_angle(p: FloatArray, t: IntArray) -> FloatArray:
-    """(k,) smallest angle (degrees) of triangles t (k, 3)."""
-    q = p[t]
-    out = np.full(len(t), 180.0)
-    for k in range(3):
-        u, v = q[:, (k + 1) % 3] - q[:, k], q[:, (k + 2) % 3] - q[:, k]
-        a = np.degrees(np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ij,ij->i", u, v)))
-        out = np.minimum(out, a)
-    return out
-
-
-def _side(p: FloatArray, q: FloatArray, r: FloatArray, n: FloatArray) -> FloatArray:
-    """Signed area of (p, q, r) about the normals n (rows)."""
-    return np.einsum("ij,ij->i", np.cross(q - p, r - p), n)
-
-
-def flip_within(
-    pts: FloatArray, tris: IntArray, single: np.ndarray, marker: IntArray, bound: float, max_passes: int = 50
-) -> tuple[IntArray, np.ndarray, float]:
-    """Edge flips between single-triangle facets (a curved, triangulated surface) that raise the
-    pair's smallest angle, as long as the surface stays within `bound` of the input.
-
-    The two triangles of a pair and of its flip are graphs over their quad (projected on the
-    pair's mean plane, where the quad must be strictly convex); the gap between the two is
-    largest where the two diagonals cross, so that gap bounds the flip's Hausdorff distance.
-    Each triangle carries the sum of the gaps of the flips that made it (a bound on its
-    distance from the input); a flip must keep it at most `bound`.
-
-    Returns the triangles (same count, same order where unflipped), which ones changed, and
-    the largest bound reached.
-    """
-    tris = tris.copy()
-    err = np.zeros(len(tris))
-    changed = np.zeros(len(tris), bool)
-    for _ in range(max_passes):
-        sides = np.sort(tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-        key, inv, cnt = np.unique(sides, axis=0, return_inverse=True, return_counts=True)
-        inv = inv.reshape(-1)
-        owner = np.repeat(np.arange(len(tris)), 3)
-        two = cnt[inv] == 2
-        o = np.argsort(inv[two], kind="stable")
-        pair = owner[two][o].reshape(-1, 2)
-        e = key[inv[two][o][::2]]
-        t1, t2 = pair[:, 0], pair[:, 1]
-        ok = single[t1] & single[t2] & (marker[t1] == marker[t2])
-        t1, t2, e = t1[ok], t2[ok], e[ok]
-        if len(t1) == 0:
-            break
-        # the far vertices c (of t1) and d (of t2); old diagonal e = (a, b)
-        c = tris[t1].sum(axis=1) - e.sum(axis=1)
-        d = tris[t2].sum(axis=1) - e.sum(axis=1)
-        a, b = e[:, 0], e[:, 1]
-        A, B, C, D = pts[a], pts[b], pts[c], pts[d]
-        n = np.cross(B - A, C - A)
-        n2 = np.cross(A - B, D - B)
-        n = (
-            n / np.linalg.norm(n, axis=1)[:, None]
-            + n2 / np.linalg.norm(n2, axis=1)[:, None] * np.sign(np.einsum("ij,ij->i", n, n2))[:, None]
-        )
-        nn = np.linalg.norm(n, axis=1)
-        good = nn > 0
-        n = n / np.maximum(nn, 1e-300)[:, None]
-
-        # 2-D: the quad strictly convex (c, d on opposite sides of ab, a, b on opposite sides of cd)
-        s_c, s_d = _side(A, B, C, n), _side(A, B, D, n)
-        s_a, s_b = _side(C, D, A, n), _side(C, D, B, n)
-        convex = good & (s_c * s_d < 0) & (s_a * s_b < 0)
-        # crossing of the diagonals ab and cd in projection: a + u (b - a) = c + w (d - c)
-        u = s_a / np.where(s_a - s_b == 0, 1, s_a - s_b)  # fraction along c -> d where ab crosses
-        w = s_c / np.where(s_c - s_d == 0, 1, s_c - s_d)  # fraction along a -> b where cd crosses
-        P = A + w[:, None] * (B - A)
-        Q = C + u[:, None] * (D - C)
-        gap = np.abs(np.einsum("ij,ij->i", P - Q, n))
-        new1 = np.c_[c, d, a]
-        new2 = np.c_[d, c, b]
-        old_min = np.minimum(_tri_min_angle(pts, tris[t1]), _tri_min_angle(pts, tris[t2]))
-        new_min = np.minimum(_tri_min_angle(pts, new1), _tri_min_angle(pts, new2))
-        new_err = np.maximum(err[t1], err[t2]) + gap
-        cand = np.flatnonzero(convex & (new_min > old_min + 1e-9) & (new_err <= bound))
-        if len(cand) == 0:
-            break
-        # one flip per triangle per pass, the largest gains first
-        cand = cand[np.argsort(old_min[cand] - new_min[cand])]
-        taken = np.zeros(len(tris), bool)
-        for i in cand.tolist():
-            if taken[t1[i]] or taken[t2[i]]:
-                continue
-            taken[t1[i]] = taken[t2[i]] = True
-            # keep each facet's winding: new triangles wound like t1 (t1 = (a, b, c) in some rotation)
-            r = tris[t1[i]].tolist()
-            k = r.index(c[i])
-            x, y = r[(k + 1) % 3], r[(k + 2) % 3]  # t1 = (c, x, y): its edge x -> y is the diagonal
-            tris[t1[i]] = [c[i], x, d[i]]
-            tris[t2[i]] = [c[i], d[i], y]
-            err[t1[i]] = err[t2[i]] = new_err[i]
-            changed[t1[i]] = changed[t2[i]] = True
-    return tris, changed, float(err.max()) if len(err) else 0.0
 
 
 def _flat_groups(pts: FloatArray, tris: IntArray, label: IntArray, tol: float) -> tuple[IntArray, FloatArray]:

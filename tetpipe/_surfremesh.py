@@ -12,7 +12,11 @@ Used by :func:`tetpipe._facetmesh.remesh_planes` (``apply(hausdorff=h)`` with ``
 * Each piece is handed to mmgs as an open surface whose *required* edges are its outline,
   every sharp or non-manifold edge inside it, and whose required vertices are theirs; mmgs
   keeps those and remeshes the rest (no ridge detection: the feature edges are the required
-  ones), once with each of the options of :func:`_attempts`.
+  ones), once with each of the options of :func:`_attempts` (each that inserts points also
+  with a gentler size gradation, :data:`GRADATION`).
+* Each result with corners still outside the interval is also polished
+  (:func:`tetpipe._surfpolish.polish`: flips, and free points moved along the input), and so
+  is the input piece itself: more candidates, measured like mmgs's.
 * Of the accepted results, the one with the fewest triangles among those whose corners outside
   the interval are at most :data:`NEAR_BEST` x the fewest is kept.
 * A result is accepted only if every required edge is back with its exact end points,
@@ -38,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from ._kernels.locate import TriangleLocator
+from ._surfpolish import corner_angles_of, polish
 from ._typing import FloatArray, IntArray
 
 __all__ = ["available", "curved_patches", "local_pieces", "remesh_patches", "corner_angles_of", "PatchOutcome"]
@@ -51,7 +56,7 @@ RINGS = 2
 #: mmgs ``hausd`` of the curvature-sized attempts, as fractions of the bound
 HAUSD_STEPS = (0.7, 0.5, 0.1)
 #: an accepted result with at most this many times the fewest corners outside the interval
-#: (or one more) is as good: the one with the fewest triangles among those is kept
+#: is as good: the one with the fewest triangles among those is kept
 NEAR_BEST = 1.1
 #: mmgs's ``hmin`` relative to the median of the triangles' shortest edges, ``hmax`` to that of
 #: their longest (no finer, nor much coarser, than the input: the aim is the angles)
@@ -67,21 +72,13 @@ SAFETY = 0.9
 SNAP = 1e-10
 #: seconds the isolated mmgs child may take for all patches
 TIMEOUT = 600.0
+#: mmgs's ``hgrad`` and ``hgradreq`` of the second set of attempts (mmgs's defaults 1.3, 2.3)
+GRADATION = 1.1
 
 
 def available() -> bool:
     """True when :mod:`mmgpy` can be imported."""
     return importlib.util.find_spec("mmgpy") is not None
-
-
-def corner_angles_of(p: FloatArray, t: IntArray) -> FloatArray:
-    """(k, 3) corner angles (degrees) of triangles t of points p."""
-    q = p[t]
-    out = []
-    for k in range(3):
-        u, v = q[:, (k + 1) % 3] - q[:, k], q[:, (k + 2) % 3] - q[:, k]
-        out.append(np.degrees(np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ij,ij->i", u, v))))
-    return np.stack(out, axis=1) if len(t) else np.zeros((0, 3))
 
 
 def _edge_table(tris: IntArray) -> tuple[IntArray, IntArray, IntArray]:
@@ -365,6 +362,7 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
     short, long, med = float(np.median(el.min(axis=1))), float(np.median(el.max(axis=1))), float(np.median(el))
     reason = ""
     cands: list[tuple[int, int, int, FloatArray, IntArray, IntArray, float]] = []  # out, tris, order, q, u, old, hausd
+    loc_old = TriangleLocator(p, t)
     for opts in _attempts(bound, short, long, med, float(o["hmin"])):
         m = mmgpy.MmgMeshS()
         m.set_mesh_size(vertices=len(p), triangles=len(t), edges=len(e))
@@ -395,10 +393,25 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
             reason = reason or f"no gain ({out_before} -> {n_out} corners outside)"
             continue
         cands.append((n_out, len(u), len(cands), q, u, old, float(opts["hausd"])))
+        if n_out:  # the same result polished, as one more candidate
+            at = np.full(len(p), -1)
+            at[old[old >= 0]] = np.flatnonzero(old >= 0)
+            req = np.zeros(len(q), bool)
+            req[at[req_v]] = True
+            q2, u2, old2 = polish(q, u, old, np.sort(at[e], axis=1), req, loc_old, lo, hi, bound)
+            a2 = corner_angles_of(q2, u2)
+            n2 = int(((a2 < lo) | (a2 > hi)).sum())
+            if n2 < n_out and not _check(t, e, q2, u2, old2):
+                cands.append((n2, len(u2), len(cands), q2, u2, old2, float(opts["hausd"])))
+    # the input itself polished (no mmgs): where mmgs's surface is too far from a coarse input
+    q0, u0, old0 = polish(p, t, np.arange(len(p)), e, np.isin(np.arange(len(p)), req_v), loc_old, lo, hi, bound)
+    a0p = corner_angles_of(q0, u0)
+    n0p = int(((a0p < lo) | (a0p > hi)).sum())
+    if n0p < out_before and not _check(t, e, q0, u0, old0):
+        cands.append((n0p, len(u0), len(cands), q0, u0, old0, 0.0))
     if not cands:
         r["reason"] = reason or "no attempt"
         return r
-    loc_old = TriangleLocator(p, t)
     s_old = _samples(p, t)
     v_old = _volume(p, t)
 
@@ -451,14 +464,15 @@ def _choose(keys: list[tuple[int, int]], measured: Callable[[int], dict[str, Any
     """The result kept among candidates with `keys` (corners outside the interval, triangles):
     ``measured(i)`` is candidate i's accepted result (with its ``out_after``) or None.  In order
     of corners outside (then size) the first accepted one is the best; then the smaller ones
-    with at most :data:`NEAR_BEST` x its corners outside (or one more) are measured, smallest
-    first, and the first accepted one wins.  Nothing else is measured."""
+    with at most :data:`NEAR_BEST` x its corners outside are measured, smallest first, and
+    the first accepted one wins (none with more, when the best has none outside: the
+    interval comes before the size).  Nothing else is measured."""
     order = sorted(range(len(keys)), key=lambda i: (keys[i][0], keys[i][1], i))
     for n, i in enumerate(order):
         got = measured(i)
         if got is None:
             continue
-        limit = max(NEAR_BEST * got["out_after"], got["out_after"] + 1)
+        limit = NEAR_BEST * got["out_after"]
         for j in sorted(
             (j for j in order[n + 1 :] if keys[j][0] <= limit and keys[j][1] < keys[i][1]),
             key=lambda j: (keys[j][1], j),
@@ -517,7 +531,9 @@ def _attempts(bound: float, short: float, long: float, med: float, hmin: float) 
         hausd = max(step * bound, floor)
         if all(o.get("hausd") != hausd or "noinsert" in o or o.get("hmin") != sized["hmin"] for o in out):
             out.append(dict(sized, hausd=hausd))
-    return out
+    # each that inserts points again with a gentler size gradation, from the required edges
+    # too (their sides are kept, so sizes must grow from them slowly for the angles next to them)
+    return out + [dict(o, hgrad=GRADATION, hgradreq=GRADATION) for o in out if "noinsert" not in o]
 
 
 def _assess(

@@ -493,13 +493,22 @@ def triangulate_loops(
 
         def forced(tr: list[int], k: int) -> bool:
             """The small angle at corner k sits between two sides at a sharp input corner, or
-            the edge opposite it joins the two sides of one (the lens beside a sharp corner,
-            which no refinement removes; Miller, Pav and Walkington's rule, as in Triangle)."""
+            the edge opposite it joins the two sides of one (below 60 degrees: the lens beside
+            it, which no refinement removes; Miller, Pav and Walkington's rule, as in
+            Triangle).  Where the corner itself is at least `min_angle`, only when the two ends
+            are at equal distances from it, as Triangle asks: else one more point fixes it."""
             v, x, y = tr[k], tr[(k + 1) % 3], tr[(k + 2) % 3]
             if M.key(v, x) in M.fixed and M.key(v, y) in M.fixed:
                 return True
             sx, sy = sides_of(x), sides_of(y)
-            return any((a in sx and b in sy) or (a in sy and b in sx) for a, b in sharp_pairs)
+            for a, b in sharp_pairs:  # sides a (ending at the corner vertex b) and b
+                if (a in sx and b in sy) or (a in sy and b in sx):
+                    if corner[b] < min_angle:
+                        return True
+                    dx, dy = np.linalg.norm(p[x] - p[b]), np.linalg.norm(p[y] - p[b])
+                    if abs(dx - dy) <= 1e-3 * max(dx, dy):
+                        return True
+            return False
 
         def push(ids: list[int]) -> None:
             for i in ids:
