@@ -325,3 +325,49 @@ def test_the_vertex_pair_filter_drops_only_pairs_that_do_not_meet():
     ft = np.array([[0, 1 + k, 1 + (k + 1) % 8] for k in range(8)])
     fp = np.array([(i, j) for i in range(8) for j in range(i + 1, 8) if (j - i) % 8 not in (1, 7)])
     assert len(fp) == 20 and _apart_at_vertex(fan, ft, fp).all()
+
+
+def quad_torus(n: int = 30, m: int = 12, R0: float = 2.0, r: float = 0.5) -> PLC:
+    """A torus of n x m quads (each one facet, planar to round-off): near square inside, 2:1
+    on the outside (corners of 27 degrees in their triangles there)."""
+    u, v = 2 * np.pi * np.arange(n) / n, 2 * np.pi * np.arange(m) / m
+    U, V = np.meshgrid(u, v, indexing="ij")
+    pts = np.c_[
+        ((R0 + r * np.cos(V)) * np.cos(U)).ravel(), ((R0 + r * np.cos(V)) * np.sin(U)).ravel(), (r * np.sin(V)).ravel()
+    ]
+    quads = [
+        [i * m + j, ((i + 1) % n) * m + j, ((i + 1) % n) * m + (j + 1) % m, i * m + (j + 1) % m]
+        for i in range(n)
+        for j in range(m)
+    ]
+    return PLC.from_polygons(pts, quads, [5] * len(quads))
+
+
+def test_quads_no_piece_touches_stay_one_facet():
+    """An input quad outside every remeshed piece keeps its one facet: split into two triangle
+    facets, its halves would be two facets in one plane to round-off (the Klein bottle's ring
+    quads: 5644 such pairs after apply(), where TetGen left flat tets of volume 1e-20)."""
+    from tetpipe._surfremesh import _manifold_pairs
+
+    plc = quad_torus()
+    out, log = R.apply(plc, hausdorff=1e-2 * diagonal(plc), return_log=True)
+    assert "mmgs remeshed" in str(log) and log.after.errors == ()
+
+    def quads(q: PLC) -> set:
+        """Each 4-gon facet as the set of its corners' coordinates."""
+        polys = [q.facet(f) for f in range(q.n_facets)]
+        return {frozenset(map(tuple, q.points[pp[0]].tolist())) for pp in polys if len(pp) == 1 and len(pp[0]) == 4}
+
+    q_in, q_out = quads(plc), quads(out)
+    assert q_out <= q_in and len(q_out) >= 0.3 * len(q_in), (len(q_out), len(q_in))
+    # no two output facets meet nearly flat (within 1e-4 degrees) but not flat: the input has none
+    t, tf = triangulate_plc(out)[:2]
+    t = np.asarray(t)
+    p = out.points
+    nrm = np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    _, _, pair = _manifold_pairs(t)
+    sep = pair[tf[pair[:, 0]] != tf[pair[:, 1]]]
+    cos = np.einsum("ij,ij->i", nrm[sep[:, 0]], nrm[sep[:, 1]])
+    near = (cos > np.cos(np.radians(1e-4))) & (cos < 1.0)
+    assert not near.any(), int(near.sum())

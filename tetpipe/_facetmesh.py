@@ -507,13 +507,29 @@ def _curved_stage(
                 reasons["crosses the surface"] = reasons.get("crosses the surface", 0) + 1
             else:
                 del flips[k]
-    tri_p, _ = assembled()
+    # the groups with a changed triangle are replaced (one facet per triangle); the others keep
+    # their input facets: an input quad split into two facets would be two facets nearly in
+    # one plane (to round-off), where TetGen leaves flat tets
     for p in range(n_p):
-        if any(owner[k] == p for k in (*new, *flips)):
-            g0, *others = members[p].tolist()
-            result[g0] = tri_p[p]
-            for g in others:
-                result[g] = np.zeros((0, 3), np.int64)
+        grp = np.repeat(members[p], [len(group_tris[g]) for g in members[p]])  # of old[p]'s triangles
+        touched = np.zeros(len(old[p]), bool)
+        parts = []
+        for k, t in new.items():
+            if owner[k] == p:
+                touched[where[k]] = True
+                parts.append(t)
+        for k, (ft, _) in flips.items():
+            if owner[k] == p:
+                ch = (ft != pieces[k]).any(axis=1)
+                touched[where[k][ch]] = True
+                parts.append(ft[ch])
+        if not touched.any():
+            continue
+        changed_g = np.unique(grp[touched])
+        g0, *others = changed_g.tolist()
+        result[g0] = np.concatenate([old[p][~touched & np.isin(grp, changed_g)], *parts]).reshape(-1, 3)
+        for g in others:
+            result[g] = np.zeros((0, 3), np.int64)
     R.flips += sum(int((f[0] != pieces[k]).any(axis=1).sum()) // 2 for k, f in flips.items())
     done = [outs[k] for k in new]
     if done:
