@@ -34,7 +34,13 @@ def kernels(request, monkeypatch):
 @functools.cache
 def raw(shape: str) -> tp.TetMesh:
     """A TetGen mesh with poor angles (no quality bound), several regions and markers."""
-    plc = {"two": lambda: two_boxes(0.004, 0.01), "nested": lambda: nested_boxes(False, True, 0.02, 0.2)}[shape]()
+    plc = {
+        "two": lambda: two_boxes(0.004, 0.01),
+        # 260 tets, 11 of them left outside (28, 125) by the plain passes and none after two
+        # widened ones: the same branches as "two" at a seventh of its cost on the numpy path
+        "two-small": lambda: two_boxes(0.02, 0.04),
+        "nested": lambda: nested_boxes(False, True, 0.02, 0.2),
+    }[shape]()
     return tp.tetrahedralize(plc, backend="tetgen", quality=False)
 
 
@@ -303,7 +309,7 @@ def test_improve_raises_both_angles_and_keeps_the_very_boundary(shape):
     np.testing.assert_array_equal(np.sort(m.points[b], axis=0), np.sort(o.points[ob], axis=0))
 
 
-@pytest.mark.parametrize("shape", ["two"])
+@pytest.mark.parametrize("shape", ["two-small"])
 def test_widened_passes_leave_fewer_tets_outside_and_keep_the_boundary(shape, monkeypatch):
     from tetpipe import optimization
     from tetpipe.optimization import _tet_quality

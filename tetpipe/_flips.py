@@ -36,6 +36,7 @@ import time
 import numpy as np
 
 from . import _optbuf, _optkernels, _optstuck
+from ._kernels.arrays import cross
 from .mesh import TET_FACES
 
 log = logging.getLogger(__name__)
@@ -44,6 +45,8 @@ log = logging.getLogger(__name__)
 # permutation of (0, 1, 2, 3): orient(t[i], t[j], t[p], t[q]) = orient(t) > 0
 _EDGES = np.array([[0, 1, 2, 3], [0, 2, 3, 1], [0, 3, 1, 2], [1, 2, 0, 3], [1, 3, 2, 0], [2, 3, 0, 1]])
 _EPS = 1e-9  # least quality gain that counts as an improvement
+#: the face pairs (i, j) of a tet, one per edge (the dihedral angle between faces i and j)
+_PAIR_I, _PAIR_J = np.array([0, 0, 0, 1, 1, 2]), np.array([1, 2, 3, 2, 3, 3])
 
 
 def tet_quality(p: np.ndarray, target: tuple[float, float]) -> np.ndarray:
@@ -55,17 +58,19 @@ def tet_quality(p: np.ndarray, target: tuple[float, float]) -> np.ndarray:
     """
     if _optkernels.ENABLED:
         return _optkernels.quality_points(p, target)
-    e1, e2, e3 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
-    vol = np.einsum("ij,ij->i", e1, np.cross(e2, e3))
-    # outward normals of the faces opposite each corner (for vol > 0)
-    n0 = np.cross(p[:, 2] - p[:, 1], p[:, 3] - p[:, 1])
-    n1 = np.cross(e2, e3)
-    n2 = np.cross(e3, e1)
-    n3 = np.cross(e1, e2)
-    ns = np.stack([n0, -n1, -n2, -n3], axis=1)
-    ns /= np.maximum(np.linalg.norm(ns, axis=2, keepdims=True), 1e-300)
-    i, j = np.array([0, 0, 0, 1, 1, 2]), np.array([1, 2, 3, 2, 3, 3])
-    c = np.clip(-np.einsum("mkd,mkd->mk", ns[:, i], ns[:, j]), -1.0, 1.0)
+    # the same arithmetic as np.cross / np.linalg.norm (bit for bit), without their per-call overhead:
+    # this runs on a handful of tets at a time, thousands of times per pass
+    p0 = p[:, 0]
+    e1, e2, e3 = p[:, 1] - p0, p[:, 2] - p0, p[:, 3] - p0
+    ns = np.empty((len(p), 4, 3))
+    ns[:, 0] = cross(p[:, 2] - p[:, 1], p[:, 3] - p[:, 1])
+    n1 = cross(e2, e3)
+    vol = np.einsum("ij,ij->i", e1, n1)
+    np.negative(n1, out=ns[:, 1])
+    np.negative(cross(e3, e1), out=ns[:, 2])
+    np.negative(cross(e1, e2), out=ns[:, 3])
+    ns /= np.maximum(np.sqrt(np.add.reduce(ns * ns, axis=2, keepdims=True)), 1e-300)
+    c = np.clip(-np.einsum("mkd,mkd->mk", ns[:, _PAIR_I], ns[:, _PAIR_J]), -1.0, 1.0)
     ang = np.degrees(np.arccos(c))
     lo, hi = target
     q = np.minimum(ang.min(axis=1) / lo, (180.0 - ang.max(axis=1)) / (180.0 - hi))
@@ -317,7 +322,7 @@ def flip_pass(L: _Local, bad: np.ndarray, rng: np.random.Generator):
 def _circumcentres(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Circumcentres (m, 3) and squared circumradii (m,) of tets with corners ``p`` (m, 4, 3)."""
     a, b, c = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
-    bc, ca, ab = np.cross(b, c), np.cross(c, a), np.cross(a, b)
+    bc, ca, ab = cross(b, c), cross(c, a), cross(a, b)
     den = 2.0 * np.einsum("ij,ij->i", a, bc)
     num = (a * a).sum(1)[:, None] * bc + (b * b).sum(1)[:, None] * ca + (c * c).sum(1)[:, None] * ab
     off = num / np.where(np.abs(den) > 1e-300, den, 1e-300)[:, None]
@@ -373,7 +378,7 @@ def _best_point(fp: np.ndarray, seed: np.ndarray, mid: np.ndarray, target, rng) 
 def _best_point_numpy(fp: np.ndarray, seed: np.ndarray, mid: np.ndarray, target, rng) -> tuple[float, np.ndarray]:
     """:func:`_best_point` in numpy (the compiled one's reference)."""
     cen = fp.mean(axis=1)
-    nrm = np.cross(fp[:, 1] - fp[:, 0], fp[:, 2] - fp[:, 0])
+    nrm = cross(fp[:, 1] - fp[:, 0], fp[:, 2] - fp[:, 0])
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
     el = np.linalg.norm(fp - fp[:, [1, 2, 0]], axis=2).mean(axis=1)
     ideal = (cen + nrm * (np.sqrt(2.0 / 3.0) * el)[:, None]).mean(axis=0)
@@ -710,7 +715,7 @@ class Stars:
         P = pts[self.tets[st]]  # (e, 4, 3)
         a = np.take_along_axis(P, TET_FACES[loc][:, :, None], axis=1)
         cen = a.mean(axis=1)
-        nrm = np.cross(a[:, 2] - a[:, 0], a[:, 1] - a[:, 0])  # towards the vertex (TET_FACES is outward)
+        nrm = cross(a[:, 2] - a[:, 0], a[:, 1] - a[:, 0])  # towards the vertex (TET_FACES is outward)
         nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
         el = np.linalg.norm(a - a[:, [1, 2, 0]], axis=2).mean(axis=1)
         return {
