@@ -66,7 +66,13 @@ if [ "$("$VENV/bin/uv" --version 2>/dev/null | cut -d' ' -f2)" != "$uv_ver" ]; t
   "$VENV/bin/python" -m pip install -q --disable-pip-version-check "uv==$uv_ver"
 fi
 UV=("$VENV/bin/uv" pip)
-"${UV[@]}" sync -q --python "$VENV/bin/python" --require-hashes "$LOCK"
+# --compile-bytecode: the .pyc files are written now, once.  uv leaves them out by default, and
+# where PYTHONDONTWRITEBYTECODE is set Python never writes them either, so every process (each
+# CLI call, each isolated backend run, each test child) compiled numpy, matplotlib, pyvista ...
+# from source again: 1-4 s per start on a small machine.
+"${UV[@]}" sync -q --python "$VENV/bin/python" --require-hashes --compile-bytecode "$LOCK"
 "${UV[@]}" install -q --python "$VENV/bin/python" --no-deps --no-build-isolation -e .
+# tetpipe's own modules too (a module edited later is compiled again where it is stale: always correct)
+"$VENV/bin/python" -m compileall -q tetpipe >/dev/null || say "could not byte-compile tetpipe (it runs anyway)"
 "$VENV/bin/python" -c 'import tetpipe' || { say "tetpipe does not import in $VENV"; exit 1; }
 say "ready: $VENV ($("$VENV/bin/python" -c 'import sys; print(sys.version.split()[0])')), $(grep -c '^[a-z]' "$LOCK") locked packages; try $VENV/bin/tetpipe --help"
