@@ -337,3 +337,26 @@ def test_tetgen_lib_crash_is_diagnosed_only_when_the_input_intersects_itself():
     assert "munmap_chunk()" in str(err.value)  # TetGen's own output is kept
     timeout = BackendTimeout("tetgen-lib did not finish within 1 s", "", "tetgen-lib")
     assert tetgen_lib._diagnose(timeout, bad, tris_b, facet_b) is None
+
+
+def test_pytetwild_kernel_loads_the_extension_without_pyvista():
+    """An isolated pytetwild run imports fTetWild's extension only, not the package's pyvista/VTK."""
+    import subprocess
+    import sys
+
+    if not ptw.available():
+        pytest.skip("pytetwild is not installed")
+    code = (
+        "import sys; from tetpipe.backends._common import compiled_submodule as c; "
+        "m = c('pytetwild', 'PyfTetWildWrapper'); assert callable(m.tetrahedralize_mesh); "
+        "print(sorted(k for k in ('pyvista', 'vtk', 'pytetwild') if k in sys.modules)); "
+        "import pytetwild.PyfTetWildWrapper as w; print(w is m)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split("\n")[:2] == ["[]", "True"]  # nothing else loaded; a later import gets the same module
+    import json.decoder
+
+    from tetpipe.backends._common import compiled_submodule
+
+    assert compiled_submodule("json", "decoder") is json.decoder  # no extension file: the plain import

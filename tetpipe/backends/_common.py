@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.machinery
 import importlib.util
 import math
+import sys
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -24,6 +28,31 @@ def package_version(dist: str, template: str = "{name} {version}") -> str:
         return template.format(name=dist, version=version(dist))
     except Exception:
         return "unknown"
+
+
+def compiled_submodule(package: str, name: str) -> ModuleType:
+    """``package.name``, a compiled extension, loaded without running ``package/__init__.py``.
+
+    pytetwild's ``__init__`` imports pyvista and VTK (1.5-2.5 s on a small machine), which an
+    isolated backend run would pay in every child process for a module it never uses.  Falls
+    back to the plain import where the extension file is not found beside the package.
+    """
+    full = f"{package}.{name}"
+    if full in sys.modules:
+        return sys.modules[full]
+    spec = importlib.util.find_spec(package)  # locates the package; runs nothing
+    for folder in (spec.submodule_search_locations or []) if spec else []:
+        for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+            path = Path(folder) / f"{name}{suffix}"
+            if path.is_file():
+                sub = importlib.util.spec_from_file_location(full, path)
+                if sub is None or sub.loader is None:
+                    break
+                mod = importlib.util.module_from_spec(sub)
+                sub.loader.exec_module(mod)
+                sys.modules[full] = mod  # a later ``import package`` finds this very module
+                return mod
+    return importlib.import_module(full)
 
 
 def edge_length_for_volume(volume: float) -> float:

@@ -54,7 +54,7 @@ from ..errors import BackendError, BackendUnavailable, OptionError
 from ..mesh import TET_FACES, TetMesh, boundary_faces
 from ..sizefield import GRID_CELLS, SizeField, evaluate
 from . import _isolate
-from ._common import edge_length_for_volume, package_available, package_version
+from ._common import compiled_submodule, edge_length_for_volume, package_available, package_version
 
 __all__ = [
     "tetrahedralize",
@@ -122,7 +122,7 @@ def region_sizing_field(
 # ============================================================================ the backend
 def _kernel(arrays: dict[str, np.ndarray], options: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Worker side: one fTetWild call on the triangle soup."""
-    from pytetwild import PyfTetWildWrapper
+    PyfTetWildWrapper = compiled_submodule("pytetwild", "PyfTetWildWrapper")  # noqa: N806 - the module's name
 
     bg = arrays.get("bg_points")
     bg_v = np.zeros((0, 3)) if bg is None else np.array(bg, dtype=np.float64)
