@@ -360,3 +360,25 @@ def test_pytetwild_kernel_loads_the_extension_without_pyvista():
     from tetpipe.backends._common import compiled_submodule
 
     assert compiled_submodule("json", "decoder") is json.decoder  # no extension file: the plain import
+
+
+def test_tetgen_version_is_asked_once_per_program(monkeypatch, tmp_path):
+    """``dpkg-query`` runs once per TetGen program file, not once per mesh (its info names the version)."""
+    import subprocess
+
+    from tetpipe.backends import tetgen as tg
+
+    if not tg.available():
+        pytest.skip("the TetGen program is not installed")
+    calls: list[object] = []
+    run = subprocess.run
+    monkeypatch.setattr(subprocess, "run", lambda *a, **k: calls.append(a) or run(*a, **k))
+    tg._version_of.cache_clear()
+    first = tg.version()
+    assert [tg.version() for _ in range(3)] == [first] * 3
+    assert len(calls) == (1 if os.path.realpath(tg.executable()).startswith("/usr/bin/") else 0)
+    fake = tmp_path / "tetgen"  # another program: its own answer
+    fake.write_text("#!/bin/sh\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("TETPIPE_TETGEN", str(fake))
+    assert tg.version() == "unknown"

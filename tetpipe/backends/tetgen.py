@@ -26,6 +26,7 @@ additionally keeps the input surface triangles themselves.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import shutil
 import signal
@@ -95,7 +96,21 @@ def version() -> str:
     exe = executable()
     if exe is None:
         return "not installed"
-    if os.path.realpath(exe).startswith("/usr/bin/") and shutil.which("dpkg-query"):
+    real = os.path.realpath(exe)
+    try:
+        st = os.stat(real)
+    except OSError:
+        return "unknown"
+    return _version_of(real, st.st_mtime_ns, st.st_ino)
+
+
+@functools.lru_cache(maxsize=8)
+def _version_of(real: str, mtime_ns: int, inode: int) -> str:
+    """:func:`version` of the program at `real`, asked once per file (an upgrade changes its inode or time).
+
+    Every mesh's info names the version, and ``dpkg-query`` costs 20-50 ms a call.
+    """
+    if real.startswith("/usr/bin/") and shutil.which("dpkg-query"):
         r = subprocess.run(
             ["dpkg-query", "-W", "-f", "${Version}", "tetgen"], capture_output=True, text=True, timeout=10
         )
