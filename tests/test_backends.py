@@ -158,13 +158,17 @@ def test_triangle_locator_is_exact_against_brute_force():
     tris, _ = triangulate_plc(plc)
     loc = locate.TriangleLocator(plc.points, tris, max_samples=5000)
     x = np.random.default_rng(1).uniform(-0.5, 2.5, (400, 3))
-    d, _, _ = loc.query(x)
+    d, tri, closest = loc.query(x)
     n, t = len(x), len(tris)
     xr = np.repeat(x, t, axis=0)
     tv = np.tile(tris, (n, 1))
     cp = locate.closest_points_on_triangles(xr, *(plc.points[tv[:, i]] for i in range(3)))
     brute = np.linalg.norm(cp - xr, axis=1).reshape(n, t).min(axis=1)
     np.testing.assert_allclose(d, brute, rtol=0, atol=1e-14)
+    # the triangle and the closest point returned are that distance's own
+    own = locate.closest_points_on_triangles(x, *(plc.points[tris[tri, i]] for i in range(3)))
+    np.testing.assert_array_equal(closest, own)
+    np.testing.assert_allclose(np.linalg.norm(closest - x, axis=1), d, rtol=0, atol=1e-14)
 
 
 def test_shells_and_winding_signatures_identify_cells():

@@ -161,15 +161,28 @@ class TriangleLocator:
             d_s, i_s = self.tree.query(x[todo], k=k)
             d_s, i_s = d_s.reshape(len(todo), -1), i_s.reshape(len(todo), -1)
             cand = self.owner[i_s]  # (r, k)
-            xr = np.repeat(x[todo], cand.shape[1], axis=0)
-            tv = self.tris[cand.reshape(-1)]
-            cp = closest_points_on_triangles(xr, self.points[tv[:, 0]], self.points[tv[:, 1]], self.points[tv[:, 2]])
-            dd = np.linalg.norm(cp - xr, axis=1).reshape(len(todo), -1)
+            r, kk = cand.shape
+            # each triangle once per row, in its first column: its other samples give the very same
+            # distance, and argmin takes the first column of the least one either way
+            order = np.argsort(cand, axis=1, kind="stable")
+            sc = np.take_along_axis(cand, order, axis=1)
+            first = np.ones((r, kk), bool)
+            first[:, 1:] = sc[:, 1:] != sc[:, :-1]
+            keep = np.zeros((r, kk), bool)
+            np.put_along_axis(keep, order, first, axis=1)
+            rr, cc = np.nonzero(keep)
+            xr = x[todo][rr]
+            tv = self.tris[cand[rr, cc]]
+            cpk = closest_points_on_triangles(xr, self.points[tv[:, 0]], self.points[tv[:, 1]], self.points[tv[:, 2]])
+            dd = np.full((r, kk), np.inf)
+            dd[rr, cc] = np.linalg.norm(cpk - xr, axis=1)
+            at = np.zeros((r, kk), np.int64)
+            at[rr, cc] = np.arange(len(rr))
             best = np.argmin(dd, axis=1)
-            rows = np.arange(len(todo))
+            rows = np.arange(r)
             dist[todo] = dd[rows, best]
             tri[todo] = cand[rows, best]
-            closest[todo] = cp.reshape(len(todo), -1, 3)[rows, best]
+            closest[todo] = cpk[at[rows, best]]
             if k >= ns:
                 break
             # unseen samples are at least d_s[:, -1] away; their triangles at least that minus R
