@@ -158,13 +158,17 @@ def test_triangle_locator_is_exact_against_brute_force():
     tris, _ = triangulate_plc(plc)
     loc = locate.TriangleLocator(plc.points, tris, max_samples=5000)
     x = np.random.default_rng(1).uniform(-0.5, 2.5, (400, 3))
-    d, _, _ = loc.query(x)
+    d, tri, closest = loc.query(x)
     n, t = len(x), len(tris)
     xr = np.repeat(x, t, axis=0)
     tv = np.tile(tris, (n, 1))
     cp = locate.closest_points_on_triangles(xr, *(plc.points[tv[:, i]] for i in range(3)))
     brute = np.linalg.norm(cp - xr, axis=1).reshape(n, t).min(axis=1)
     np.testing.assert_allclose(d, brute, rtol=0, atol=1e-14)
+    # the triangle and the closest point returned are that distance's own
+    own = locate.closest_points_on_triangles(x, *(plc.points[tris[tri, i]] for i in range(3)))
+    np.testing.assert_array_equal(closest, own)
+    np.testing.assert_allclose(np.linalg.norm(closest - x, axis=1), d, rtol=0, atol=1e-14)
 
 
 def test_shells_and_winding_signatures_identify_cells():
@@ -337,3 +341,48 @@ def test_tetgen_lib_crash_is_diagnosed_only_when_the_input_intersects_itself():
     assert "munmap_chunk()" in str(err.value)  # TetGen's own output is kept
     timeout = BackendTimeout("tetgen-lib did not finish within 1 s", "", "tetgen-lib")
     assert tetgen_lib._diagnose(timeout, bad, tris_b, facet_b) is None
+
+
+def test_pytetwild_kernel_loads_the_extension_without_pyvista():
+    """An isolated pytetwild run imports fTetWild's extension only, not the package's pyvista/VTK."""
+    import subprocess
+    import sys
+
+    if not ptw.available():
+        pytest.skip("pytetwild is not installed")
+    code = (
+        "import sys; from tetpipe.backends._common import compiled_submodule as c; "
+        "m = c('pytetwild', 'PyfTetWildWrapper'); assert callable(m.tetrahedralize_mesh); "
+        "print(sorted(k for k in ('pyvista', 'vtk', 'pytetwild') if k in sys.modules)); "
+        "import pytetwild.PyfTetWildWrapper as w; print(w is m)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split("\n")[:2] == ["[]", "True"]  # nothing else loaded; a later import gets the same module
+    import json.decoder
+
+    from tetpipe.backends._common import compiled_submodule
+
+    assert compiled_submodule("json", "decoder") is json.decoder  # no extension file: the plain import
+
+
+def test_tetgen_version_is_asked_once_per_program(monkeypatch, tmp_path):
+    """``dpkg-query`` runs once per TetGen program file, not once per mesh (its info names the version)."""
+    import subprocess
+
+    from tetpipe.backends import tetgen as tg
+
+    if not tg.available():
+        pytest.skip("the TetGen program is not installed")
+    calls: list[object] = []
+    run = subprocess.run
+    monkeypatch.setattr(subprocess, "run", lambda *a, **k: calls.append(a) or run(*a, **k))
+    tg._version_of.cache_clear()
+    first = tg.version()
+    assert [tg.version() for _ in range(3)] == [first] * 3
+    assert len(calls) == (1 if os.path.realpath(tg.executable()).startswith("/usr/bin/") else 0)
+    fake = tmp_path / "tetgen"  # another program: its own answer
+    fake.write_text("#!/bin/sh\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("TETPIPE_TETGEN", str(fake))
+    assert tg.version() == "unknown"
