@@ -10,6 +10,7 @@ import tetpipe as tp
 from tetpipe import recommendations as R
 from tetpipe._kernels.locate import TriangleLocator
 from tetpipe._triangulate import triangulate_plc
+from tetpipe.errors import GeometryError
 from tetpipe.poly import PLC
 
 pytest.importorskip("mmgpy")
@@ -371,3 +372,46 @@ def test_quads_no_piece_touches_stay_one_facet():
     cos = np.einsum("ij,ij->i", nrm[sep[:, 0]], nrm[sep[:, 1]])
     near = (cos > np.cos(np.radians(1e-4))) & (cos < 1.0)
     assert not near.any(), int(near.sum())
+
+
+def sphere_with_cavity_under_its_sliver(gap: float = 1e-3, half: float = 0.008, depth: float = 0.05) -> PLC:
+    """The sliver sphere (marker 7) with a small box cavity (marker 9, wound inward) just under
+    its sliver: the box's top is `gap` below the sliver triangle's plane."""
+    sp, stris = sliver_sphere()
+    tri = next(t for t in stris.tolist() if len(sp) - 1 in t)
+    p = sp[tri]
+    n = np.cross(p[1] - p[0], p[2] - p[0])
+    n /= np.linalg.norm(n)
+    n *= np.sign(n @ p.mean(axis=0))
+    u = np.cross(n, [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    c = p.mean(axis=0) - (gap + depth) * n
+    box = np.array([c + a * half * u + b * half * v + z * depth * n for z in (0, 1) for a in (-1, 1) for b in (-1, 1)])
+    quads = [[1, 3, 2, 0], [6, 7, 5, 4], [4, 5, 1, 0], [3, 7, 6, 2], [2, 6, 4, 0], [5, 7, 3, 1]]  # inward
+    polys = stris.tolist() + [[len(sp) + i for i in q] for q in quads]
+    return PLC.from_polygons(np.vstack([sp, box]), polys, [7] * len(stris) + [9] * 6)
+
+
+def test_a_piece_that_would_cross_the_rest_is_reverted(monkeypatch):
+    """mmgs's remesh of the sliver would pass through the cavity 1e-3 under it: the exact
+    crossing test of the curved stage reverts that piece, the surface stays the input's and
+    valid.  Without that test (patched out), the same apply() returns a surface check() finds
+    self-intersecting (apply()'s last check raises): the case does cross."""
+    from tetpipe import _facetmesh
+
+    plc = sphere_with_cavity_under_its_sliver()
+    assert R.check(plc).errors == ()
+    h = 1e-2 * diagonal(plc)
+    out, log = R.apply(plc, hausdorff=h, return_log=True)
+    assert "crosses the surface: 1" in str(log), str(log)
+    assert log.after.errors == ()
+    assert np.array_equal(out.points, plc.points)
+
+    def rows(q: PLC) -> set:
+        return {frozenset(q.facet(f)[0].tolist()) for f in range(q.n_facets)}
+
+    assert rows(out) == rows(plc)
+    monkeypatch.setattr(_facetmesh, "self_intersections", lambda *a, **k: np.zeros(0, np.int64))
+    with pytest.raises(GeometryError, match="apply.. produced an invalid PLC .self-intersection"):
+        R.apply(plc, hausdorff=h)
