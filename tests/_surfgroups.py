@@ -98,3 +98,19 @@ def on_input_facets(plc: tp.PLC, m: tp.TetMesh) -> None:
     d_c, tri, _ = loc.query(m.points[m.faces].mean(axis=1))
     assert d_v.max() <= 1e-12 * diag and d_c.max() <= 1e-12 * diag
     assert np.array_equal(plc.facet_markers[tri_facet[tri]], m.face_markers)
+
+
+def near_flat_facet_pairs(plc: tp.PLC, deg: float = 1e-4) -> int:
+    """Edges where two different facets meet within `deg` of flat without being flat: facets in
+    one plane to round-off only, where TetGen leaves flat tets."""
+    from tetpipe._surfremesh import _manifold_pairs
+
+    t, tf = triangulate_plc(plc)[:2]
+    t = np.asarray(t)
+    p = plc.points
+    nrm = np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    _, _, pair = _manifold_pairs(t)
+    sep = pair[tf[pair[:, 0]] != tf[pair[:, 1]]]
+    cos = np.einsum("ij,ij->i", nrm[sep[:, 0]], nrm[sep[:, 1]])
+    return int(((cos > np.cos(np.radians(deg))) & (cos < 1.0)).sum())

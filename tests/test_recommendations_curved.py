@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from _shapes import cube_sphere, enclosed_volume, torus_surface
+from _surfgroups import near_flat_facet_pairs
 
 import tetpipe as tp
 from tetpipe import recommendations as R
@@ -348,8 +349,6 @@ def test_quads_no_piece_touches_stay_one_facet():
     """An input quad outside every remeshed piece keeps its one facet: split into two triangle
     facets, its halves would be two facets in one plane to round-off (the Klein bottle's ring
     quads: 5644 such pairs after apply(), where TetGen left flat tets of volume 1e-20)."""
-    from tetpipe._surfremesh import _manifold_pairs
-
     plc = quad_torus()
     out, log = R.apply(plc, hausdorff=1e-2 * diagonal(plc), return_log=True)
     assert "mmgs remeshed" in str(log) and log.after.errors == ()
@@ -362,16 +361,7 @@ def test_quads_no_piece_touches_stay_one_facet():
     q_in, q_out = quads(plc), quads(out)
     assert q_out <= q_in and len(q_out) >= 0.3 * len(q_in), (len(q_out), len(q_in))
     # no two output facets meet nearly flat (within 1e-4 degrees) but not flat: the input has none
-    t, tf = triangulate_plc(out)[:2]
-    t = np.asarray(t)
-    p = out.points
-    nrm = np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
-    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
-    _, _, pair = _manifold_pairs(t)
-    sep = pair[tf[pair[:, 0]] != tf[pair[:, 1]]]
-    cos = np.einsum("ij,ij->i", nrm[sep[:, 0]], nrm[sep[:, 1]])
-    near = (cos > np.cos(np.radians(1e-4))) & (cos < 1.0)
-    assert not near.any(), int(near.sum())
+    assert near_flat_facet_pairs(plc) == 0 and near_flat_facet_pairs(out) == 0
 
 
 def sphere_with_cavity_under_its_sliver(gap: float = 1e-3, half: float = 0.008, depth: float = 0.05) -> PLC:
