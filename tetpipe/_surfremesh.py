@@ -363,6 +363,21 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
     reason = ""
     cands: list[tuple[int, int, int, FloatArray, IntArray, IntArray, float]] = []  # out, tris, order, q, u, old, hausd
     loc_old = TriangleLocator(p, t)
+
+    def outside(q: FloatArray, u: IntArray) -> int:
+        a = corner_angles_of(q, u)
+        return int(((a < lo) | (a > hi)).sum())
+
+    def add_polished(
+        q: FloatArray, u: IntArray, old: IntArray, req: np.ndarray, fixed_e: IntArray, hausd: float, beat: int
+    ) -> None:
+        """`q`, `u` polished (:func:`tetpipe._surfpolish.polish`): one more candidate if it has
+        fewer than `beat` corners outside."""
+        q2, u2, old2 = polish(q, u, old, fixed_e, req, loc_old, lo, hi, bound)
+        n2 = outside(q2, u2)
+        if n2 < beat and not _check(t, e, q2, u2, old2):
+            cands.append((n2, len(u2), len(cands), q2, u2, old2, hausd))
+
     for opts in _attempts(bound, short, long, med, float(o["hmin"])):
         m = mmgpy.MmgMeshS()
         m.set_mesh_size(vertices=len(p), triangles=len(t), edges=len(e))
@@ -387,28 +402,19 @@ def _one_patch(mmgpy: Any, p: FloatArray, t: IntArray, e: IntArray, o: dict[str,
         if bad:
             reason = reason or bad
             continue
-        a1 = corner_angles_of(q, u)
-        n_out = int(((a1 < lo) | (a1 > hi)).sum())
+        n_out = outside(q, u)
         if n_out >= out_before:
             reason = reason or f"no gain ({out_before} -> {n_out} corners outside)"
             continue
         cands.append((n_out, len(u), len(cands), q, u, old, float(opts["hausd"])))
-        if n_out:  # the same result polished, as one more candidate
+        if n_out:  # the same result polished
             at = np.full(len(p), -1)
             at[old[old >= 0]] = np.flatnonzero(old >= 0)
             req = np.zeros(len(q), bool)
             req[at[req_v]] = True
-            q2, u2, old2 = polish(q, u, old, np.sort(at[e], axis=1), req, loc_old, lo, hi, bound)
-            a2 = corner_angles_of(q2, u2)
-            n2 = int(((a2 < lo) | (a2 > hi)).sum())
-            if n2 < n_out and not _check(t, e, q2, u2, old2):
-                cands.append((n2, len(u2), len(cands), q2, u2, old2, float(opts["hausd"])))
+            add_polished(q, u, old, req, np.sort(at[e], axis=1), float(opts["hausd"]), n_out)
     # the input itself polished (no mmgs): where mmgs's surface is too far from a coarse input
-    q0, u0, old0 = polish(p, t, np.arange(len(p)), e, np.isin(np.arange(len(p)), req_v), loc_old, lo, hi, bound)
-    a0p = corner_angles_of(q0, u0)
-    n0p = int(((a0p < lo) | (a0p > hi)).sum())
-    if n0p < out_before and not _check(t, e, q0, u0, old0):
-        cands.append((n0p, len(u0), len(cands), q0, u0, old0, 0.0))
+    add_polished(p, t, np.arange(len(p)), np.isin(np.arange(len(p)), req_v), e, 0.0, out_before)
     if not cands:
         r["reason"] = reason or "no attempt"
         return r
