@@ -146,13 +146,16 @@ def polish(
     hi: float,
     bound: float,
 ) -> tuple[FloatArray, IntArray, IntArray]:
-    """mmgs's result `q`, `u` (`old`: input id of each point or -1) with its corners outside
-    [lo, hi] worked on, :data:`POLISH_ROUNDS` times: edge flips that raise the pair's smallest
-    angle (:func:`flip_within` within :data:`POLISH_FLIP` x `bound`, never across `fixed_e`),
-    then each vertex of a triangle with such a corner that is not required (`req`, per point)
-    moved toward the centre of its ring (:data:`POLISH_STEPS`) and put on the input, where
-    that raises the ring's smallest angle and turns no triangle over.  A moved input point
-    becomes a new one (``old`` -1).  The distance of the result is measured by the caller."""
+    """A surface `q`, `u` (an mmgs result, or the input piece itself; `old`: input id of each
+    point or -1) with its corners outside [lo, hi] worked on, :data:`POLISH_ROUNDS` times:
+    edge flips that raise the pair's smallest angle (:func:`flip_within` within
+    :data:`POLISH_FLIP` x `bound`, never across `fixed_e`), then each vertex of a triangle with
+    such a corner that is not required (`req`, per point) moved toward the centre of its ring,
+    or toward the apex of the equilateral triangle on a required side of it
+    (:data:`POLISH_STEPS` of the way), and put on the input (`loc_old`), where that raises the
+    ring's smallest angle, turns no triangle over and leaves the vertex's old place within
+    :data:`POLISH_MOVE` x `bound` of its new triangles.  A moved input point becomes a new one
+    (``old`` -1).  The distance of the result is measured by the caller."""
     q, old = q.copy(), old.copy()
     one, zero = np.ones(len(u), bool), np.zeros(len(u), np.int64)
 
